@@ -1,0 +1,294 @@
+//! Case description: everything MODEL.md §15 lists, in SI units, as plain data.
+//!
+//! A case is read from TOML ([`load_case_file`], [`parse_case`]); every key carries its unit in its
+//! name (`_m`, `_pa`, `_kg_m3`, …) or, for dimensionless values, says so in its doc comment. Unknown
+//! keys are refused. After parsing, [`validate`] checks the physical rules and reports each
+//! violation with the key path, so [`diagnostics`] can point at the line in the file.
+
+pub mod diagnostics;
+pub mod validate;
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+pub use diagnostics::{CaseError, CaseSource, Problem, load_case_file, parse_case};
+pub use validate::{PathSeg, Violation};
+
+/// The built-in paper case (Qiu & Yang 2013, Fig. 3: ω_d = 15 rad/s, r_h = 0.6, 80 s).
+pub const BUILTIN_CASE_NAME: &str = "qiu-yang-2013/stick-slip-15";
+/// Text of the built-in case, embedded from `examples/qiu-yang-2013/stick-slip-15.toml`.
+pub const BUILTIN_CASE_TOML: &str = include_str!("../../examples/qiu-yang-2013/stick-slip-15.toml");
+
+/// A complete simulation case.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Case {
+    /// Free-text title of the case.
+    #[serde(default)]
+    pub title: String,
+    /// Named materials, referenced by `sections[].material`.
+    pub materials: BTreeMap<String, Material>,
+    /// String sections, top to bottom (MODEL.md §2).
+    pub sections: Vec<Section>,
+    /// Gravity and other environment values.
+    pub environment: Environment,
+    /// Rayleigh damping `C = α M + β K` (MODEL.md §4).
+    pub damping: Damping,
+    /// Top boundary conditions (MODEL.md §4).
+    #[serde(default)]
+    pub top: TopBoundary,
+    /// Stabilizers (MODEL.md §5).
+    #[serde(default)]
+    pub stabilizers: Vec<Stabilizer>,
+    /// Borehole wall contact (MODEL.md §8).
+    pub borehole: Borehole,
+    /// Rock under the bit (MODEL.md §7).
+    pub rock: Rock,
+    /// Bit–rock law (MODEL.md §7).
+    pub bit: Bit,
+    /// DC-motor top drive (MODEL.md §9).
+    pub top_drive: TopDrive,
+    /// Set points and their timed changes (MODEL.md §11).
+    pub operation: Operation,
+    /// Random bit torque (MODEL.md §10). Absent means deterministic (`S₀ = 0`).
+    #[serde(default)]
+    pub noise: Noise,
+    /// Simulation settings.
+    pub simulation: Simulation,
+}
+
+/// Isotropic linear-elastic material.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Material {
+    /// Young's modulus E [Pa].
+    pub youngs_modulus_pa: f64,
+    /// Shear modulus G [Pa].
+    pub shear_modulus_pa: f64,
+    /// Density ρ [kg/m³].
+    pub density_kg_m3: f64,
+}
+
+/// One section of the string: uniform tube meshed with equal elements.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Section {
+    /// Name for reports (e.g. "drill pipe").
+    #[serde(default)]
+    pub name: String,
+    /// Length [m].
+    pub length_m: f64,
+    /// Outer diameter D [m].
+    pub outer_diameter_m: f64,
+    /// Inner (bore) diameter d [m]; 0 for a solid shaft.
+    pub inner_diameter_m: f64,
+    /// Number of equal elements.
+    pub elements: usize,
+    /// Key into `[materials]`.
+    pub material: String,
+    /// Whether the section's nodes carry the lateral DOFs `v, w, θv, θw` (MODEL.md §2).
+    pub lateral: bool,
+}
+
+/// Environment.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Environment {
+    /// Gravitational acceleration g [m/s²].
+    pub gravity_m_s2: f64,
+}
+
+/// Rayleigh damping coefficients.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Damping {
+    /// Mass-proportional coefficient α [1/s].
+    pub alpha_per_s: f64,
+    /// Stiffness-proportional coefficient β [s].
+    pub beta_s: f64,
+}
+
+/// Which DOFs of the top node are clamped. Default: all free (the paper case).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TopBoundary {
+    /// Clamp the top's axial displacement `u`.
+    #[serde(default)]
+    pub fix_axial: bool,
+    /// Clamp the top's twist `θu`.
+    #[serde(default)]
+    pub fix_torsion: bool,
+    /// Clamp the top's lateral DOFs `v, w, θv, θw` (where the top node has them).
+    #[serde(default)]
+    pub fix_lateral: bool,
+}
+
+impl TopBoundary {
+    /// Every DOF of the top node clamped ("top fixed").
+    pub fn fixed() -> Self {
+        Self { fix_axial: true, fix_torsion: true, fix_lateral: true }
+    }
+}
+
+/// A stabilizer at a node (MODEL.md §5).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Stabilizer {
+    /// Depth below the top node [m]; must coincide with a node.
+    pub depth_m: f64,
+    /// Mass m_s [kg].
+    pub mass_kg: f64,
+    /// Lateral spring k_st on `v` and `w` [N/m].
+    #[serde(default)]
+    pub lateral_stiffness_n_m: f64,
+    /// Tilt spring k_tilt on `θv` and `θw` [N·m/rad].
+    #[serde(default)]
+    pub tilt_stiffness_nm_rad: f64,
+    /// Mass eccentricity e of the unbalance [m]; 0 means no unbalance.
+    #[serde(default)]
+    pub eccentricity_m: f64,
+    /// Whether the stabilizer rubs the wall, giving a friction torque (MODEL.md §5).
+    #[serde(default)]
+    pub wall_contact: bool,
+}
+
+/// Borehole wall contact (MODEL.md §8).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Borehole {
+    /// Radial clearance g_c between string and wall [m].
+    pub clearance_m: f64,
+    /// Wall contact stiffness k_w [N/m]; absent means the rock stiffness k_c.
+    #[serde(default)]
+    pub wall_stiffness_n_m: Option<f64>,
+    /// Wall friction coefficient μ_w (dimensionless).
+    pub friction_coefficient: f64,
+    /// Friction radius R_w [m].
+    pub friction_radius_m: f64,
+}
+
+/// Rock under the bit (MODEL.md §7).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Rock {
+    /// Young's modulus E₀ [Pa].
+    pub youngs_modulus_pa: f64,
+    /// Poisson ratio ν (dimensionless).
+    pub poisson_ratio: f64,
+    /// Density ρ₀ [kg/m³].
+    pub density_kg_m3: f64,
+    /// Foundation radius r₀ [m].
+    pub foundation_radius_m: f64,
+    /// Amplitude s₀ of the formation surface `s = s₀ sin(n_b φ)` [m].
+    pub surface_amplitude_m: f64,
+    /// Number of surface lobes per revolution n_b (dimensionless).
+    pub surface_lobes: f64,
+}
+
+/// Bit–rock law (MODEL.md §7).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Bit {
+    /// Bit radius r_b [m].
+    pub radius_m: f64,
+    /// Friction scale μ₀ (dimensionless).
+    pub mu0: f64,
+    /// α₁ of μ(φ̇) [s/rad].
+    pub alpha1_s_rad: f64,
+    /// α₂ of μ(φ̇) [s²/rad²].
+    pub alpha2_s2_rad2: f64,
+    /// Viscous term ν_f of μ(φ̇) [s/rad].
+    pub nu_f_s_rad: f64,
+    /// Cutting coefficient ξ₀ (dimensionless).
+    pub xi0: f64,
+    /// ROP coefficient c₁ in `ROP = c₁ F₀ √ω̄ + c₂` [m/s per N·(rad/s)^½].
+    pub rop_c1: f64,
+    /// ROP offset c₂ [m/s].
+    pub rop_c2_m_s: f64,
+}
+
+/// DC-motor top drive through a gearbox (MODEL.md §9).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TopDrive {
+    /// Armature inductance L [H].
+    pub inductance_h: f64,
+    /// Armature resistance R_m [Ω].
+    pub resistance_ohm: f64,
+    /// Motor constant K_m [V·s/rad = N·m/A].
+    pub motor_constant_v_s_rad: f64,
+    /// Gear ratio n (dimensionless).
+    pub gear_ratio: f64,
+    /// Initial current I₀ [A].
+    pub initial_current_a: f64,
+    /// Lumped top-drive inertia J_td on the top `θu` [kg·m²].
+    #[serde(default)]
+    pub inertia_kg_m2: f64,
+}
+
+/// Set points and their timed changes (MODEL.md §11).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Operation {
+    /// Desired table speed ω_d at t = 0 [rad/s].
+    pub desired_speed_rad_s: f64,
+    /// Hook-load ratio r_h at t = 0 (dimensionless, in (0, 1)).
+    pub hook_load_ratio: f64,
+    /// Timed changes, in increasing time order.
+    #[serde(default)]
+    pub changes: Vec<SetPointChange>,
+}
+
+/// A change of set points at a given time; absent values stay as they were.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SetPointChange {
+    /// Time of the change [s].
+    pub time_s: f64,
+    /// New desired speed [rad/s].
+    #[serde(default)]
+    pub desired_speed_rad_s: Option<f64>,
+    /// New hook-load ratio (dimensionless).
+    #[serde(default)]
+    pub hook_load_ratio: Option<f64>,
+}
+
+/// Random bit torque (MODEL.md §10).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Noise {
+    /// Two-sided spectral intensity S₀ of the white-noise bit torque [(N·m)²·s].
+    #[serde(default)]
+    pub intensity: f64,
+}
+
+/// Time-integration scheme.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum IntegratorKind {
+    /// The paper's central-difference scheme, MODEL.md §12.1.
+    Paper,
+}
+
+impl IntegratorKind {
+    /// The name used in case files and summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            IntegratorKind::Paper => "paper",
+        }
+    }
+}
+
+/// Simulation settings.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Simulation {
+    /// Simulated time [s].
+    pub duration_s: f64,
+    /// Time step Δt [s].
+    pub dt_s: f64,
+    /// Integrator.
+    pub integrator: IntegratorKind,
+    /// Interval between rows of the time-series output [s] (rounded to a whole number of steps).
+    pub output_interval_s: f64,
+}

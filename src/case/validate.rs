@@ -1,0 +1,577 @@
+//! Physical and numerical rules a parsed [`Case`] must satisfy before a run.
+//!
+//! [`validate`] returns every rule that is broken, each as a [`Violation`] carrying the key path of
+//! the offending value, so [`super::diagnostics`] can point at the line of the case file. The rules
+//! follow MODEL.md: the string and mesh (§2), Rayleigh damping (§4), stabilizers (§5), loads (§6),
+//! bit–rock law (§7), wall contact (§8), top drive (§9), noise (§10), set points (§11) and time
+//! integration (§12). Every number must also be finite.
+
+use super::{Case, Section};
+use std::f64::consts::PI;
+use std::fmt;
+
+/// One step of a key path into the case file: a table key or an array index.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub enum PathSeg {
+    /// A key of a table (or inline table).
+    Key(String),
+    /// An index into an array or array of tables.
+    Index(usize),
+}
+
+impl PathSeg {
+    /// A [`PathSeg::Key`].
+    pub fn key(k: &str) -> Self {
+        PathSeg::Key(k.to_owned())
+    }
+}
+
+/// Writes a key path the way a reader finds it in the file: `sections[1].inner_diameter_m`.
+/// Keys that are not bare TOML keys are quoted (`materials."high strength".density_kg_m3`).
+pub fn display_path(path: &[PathSeg]) -> String {
+    let mut out = String::new();
+    for seg in path {
+        match seg {
+            PathSeg::Key(k) => {
+                if !out.is_empty() {
+                    out.push('.');
+                }
+                let bare = !k.is_empty()
+                    && k.chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+                if bare {
+                    out.push_str(k);
+                } else {
+                    out.push_str(&format!("{k:?}"));
+                }
+            }
+            PathSeg::Index(i) => out.push_str(&format!("[{i}]")),
+        }
+    }
+    out
+}
+
+/// A broken rule: where (key path), what (the value as text) and which rule.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Violation {
+    /// Key path of the offending value (or of the table/entry the rule is about).
+    pub path: Vec<PathSeg>,
+    /// The offending value, as text.
+    pub value: String,
+    /// The rule, phrased to follow the value: "must be > 0".
+    pub rule: String,
+}
+
+impl fmt::Display for Violation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "`{}` = {}: {}", display_path(&self.path), self.value, self.rule)
+    }
+}
+
+/// Tolerance [m] within which a depth coincides with a node (MODEL.md §5): 1e-6 of the string
+/// length, and never less than 1 µm.
+pub fn node_depth_tolerance_m(total_length_m: f64) -> f64 {
+    1e-6 * total_length_m.abs().max(1.0)
+}
+
+/// Where a depth falls on the mesh of MODEL.md §2.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NodeLookup {
+    /// The depth coincides with this node (0 = top); `lateral` tells whether it carries `v, w, θv, θw`.
+    Node {
+        /// Global node index, top = 0.
+        index: usize,
+        /// Node depth [m].
+        depth_m: f64,
+        /// Whether the node carries the lateral DOFs (node of, or shared with, a lateral section).
+        lateral: bool,
+    },
+    /// The depth lies between two nodes at these depths [m].
+    Between(f64, f64),
+    /// The depth is above the top or below the bit; the string spans `[0, total]` [m].
+    Outside(f64),
+}
+
+/// Locates `depth_m` on the mesh of `sections` (MODEL.md §2: cumulative section lengths, each split
+/// into equal elements; node depths are computed from the section start as in the mesh builder).
+/// Returns `None` if a section has a non-positive or non-finite length or no elements.
+pub fn node_at_depth(sections: &[Section], depth_m: f64) -> Option<NodeLookup> {
+    if sections.is_empty()
+        || sections
+            .iter()
+            .any(|s| !(s.length_m.is_finite() && s.length_m > 0.0) || s.elements == 0)
+    {
+        return None;
+    }
+    let total: f64 = sections.iter().map(|s| s.length_m).sum();
+    let tol = node_depth_tolerance_m(total);
+    if !depth_m.is_finite() || depth_m < -tol || depth_m > total + tol {
+        return Some(NodeLookup::Outside(total));
+    }
+    let mut start = 0.0;
+    let mut first_node = 0usize;
+    for (si, s) in sections.iter().enumerate() {
+        let end = start + s.length_m;
+        let is_last = si + 1 == sections.len();
+        if depth_m <= end + tol || is_last {
+            let n = s.elements;
+            let h = s.length_m / n as f64;
+            let node_depth = |k: usize| {
+                if k == n {
+                    end
+                } else {
+                    start + k as f64 * h
+                }
+            };
+            let rel = ((depth_m - start) / h).clamp(0.0, n as f64);
+            let below = (rel.floor() as usize).min(n);
+            let above = (rel.ceil() as usize).min(n);
+            for k in [below, above] {
+                let d = node_depth(k);
+                if (d - depth_m).abs() <= tol {
+                    // The section's first node is shared with the section above, its last with
+                    // the one below; such a node is lateral if either neighbour is.
+                    let lateral = s.lateral
+                        || (k == 0 && si > 0 && sections[si - 1].lateral)
+                        || (k == n && !is_last && sections[si + 1].lateral);
+                    return Some(NodeLookup::Node { index: first_node + k, depth_m: d, lateral });
+                }
+            }
+            return Some(NodeLookup::Between(node_depth(below), node_depth(above)));
+        }
+        start = end;
+        first_node += s.elements;
+    }
+    Some(NodeLookup::Outside(total))
+}
+
+/// Cross-section area `A = π/4 (D² − d²)` [m²] (MODEL.md §2).
+pub fn section_area_m2(section: &Section) -> f64 {
+    PI / 4.0
+        * (section.outer_diameter_m * section.outer_diameter_m
+            - section.inner_diameter_m * section.inner_diameter_m)
+}
+
+/// Total weight `W = Σ ρ g A L + Σ m_s g` [N] of string and stabilizers (MODEL.md §6).
+/// `None` if a section names a material that is not defined.
+pub fn total_weight_n(case: &Case) -> Option<f64> {
+    let g = case.environment.gravity_m_s2;
+    let mut w = 0.0;
+    for s in &case.sections {
+        let m = case.materials.get(&s.material)?;
+        w += m.density_kg_m3 * g * section_area_m2(s) * s.length_m;
+    }
+    w += case.stabilizers.iter().map(|st| st.mass_kg * g).sum::<f64>();
+    Some(w)
+}
+
+/// Rate of penetration `ROP = c₁ F₀ √ω_d + c₂` [m/s] at the set point (ω_d, r_h), with
+/// `F₀ = WOB_static = (1 − r_h) W` (MODEL.md §6–§7).
+pub fn rate_of_penetration_m_s(case: &Case, weight_n: f64, omega_d: f64, r_h: f64) -> f64 {
+    let f0 = (1.0 - r_h) * weight_n;
+    case.bit.rop_c1 * f0 * omega_d.sqrt() + case.bit.rop_c2_m_s
+}
+
+/// Formats a number for a message: plain for ordinary magnitudes (`0.127`, `1000`), exponent
+/// notation for very large or small ones (`2.1e11`, `-1.9e-4`).
+pub fn fmt_num(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 {
+        "0".to_owned()
+    } else if !v.is_finite() {
+        format!("{v}")
+    } else if !(1e-3..1e6).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// A derived value for a message, rounded to 6 significant digits.
+fn fmt_derived(v: f64) -> String {
+    let rounded = format!("{v:.5e}").parse::<f64>().unwrap_or(v);
+    fmt_num(rounded)
+}
+
+/// Builds a key path from a base and one more key.
+fn at(base: &[PathSeg], key: &str) -> Vec<PathSeg> {
+    let mut p = base.to_vec();
+    p.push(PathSeg::key(key));
+    p
+}
+
+/// Builds a key path from a base and one more index.
+fn idx(base: &[PathSeg], i: usize) -> Vec<PathSeg> {
+    let mut p = base.to_vec();
+    p.push(PathSeg::Index(i));
+    p
+}
+
+/// Collects violations; each check returns whether the value passed.
+#[derive(Default)]
+struct Checker {
+    out: Vec<Violation>,
+}
+
+impl Checker {
+    fn push(&mut self, path: Vec<PathSeg>, value: String, rule: impl Into<String>) {
+        self.out.push(Violation { path, value, rule: rule.into() });
+    }
+
+    fn finite(&mut self, path: Vec<PathSeg>, v: f64) -> bool {
+        if v.is_finite() {
+            true
+        } else {
+            self.push(path, fmt_num(v), "must be a finite number");
+            false
+        }
+    }
+
+    fn positive(&mut self, path: Vec<PathSeg>, v: f64) -> bool {
+        if !self.finite(path.clone(), v) {
+            return false;
+        }
+        if v > 0.0 {
+            true
+        } else {
+            self.push(path, fmt_num(v), "must be > 0");
+            false
+        }
+    }
+
+    fn non_negative(&mut self, path: Vec<PathSeg>, v: f64) -> bool {
+        if !self.finite(path.clone(), v) {
+            return false;
+        }
+        if v >= 0.0 {
+            true
+        } else {
+            self.push(path, fmt_num(v), "must be ≥ 0");
+            false
+        }
+    }
+
+    /// `lo < v < hi`.
+    fn open_interval(&mut self, path: Vec<PathSeg>, v: f64, lo: f64, hi: f64) -> bool {
+        if !self.finite(path.clone(), v) {
+            return false;
+        }
+        if lo < v && v < hi {
+            true
+        } else {
+            let rule = format!(
+                "must lie strictly between {} and {} ({} < value < {})",
+                fmt_num(lo),
+                fmt_num(hi),
+                fmt_num(lo),
+                fmt_num(hi)
+            );
+            self.push(path, fmt_num(v), rule);
+            false
+        }
+    }
+
+    /// The hook-load ratio r_h of MODEL.md §6 lies in (0, 1): the hook carries part of the weight,
+    /// the bit the rest.
+    fn hook_load_ratio(&mut self, path: Vec<PathSeg>, v: f64) -> bool {
+        self.open_interval(path, v, 0.0, 1.0)
+    }
+}
+
+/// Checks every rule on `case` and returns all violations (empty when the case is valid).
+pub fn validate(case: &Case) -> Vec<Violation> {
+    let mut c = Checker::default();
+
+    // Materials (MODEL.md §2).
+    for (name, m) in &case.materials {
+        let base = vec![PathSeg::key("materials"), PathSeg::key(name)];
+        c.positive(at(&base, "youngs_modulus_pa"), m.youngs_modulus_pa);
+        c.positive(at(&base, "shear_modulus_pa"), m.shear_modulus_pa);
+        c.positive(at(&base, "density_kg_m3"), m.density_kg_m3);
+    }
+
+    // Sections (MODEL.md §2).
+    let sections_path = vec![PathSeg::key("sections")];
+    if case.sections.is_empty() {
+        c.push(sections_path.clone(), "[]".into(), "must list at least one section");
+    }
+    let mut sections_ok = !case.sections.is_empty();
+    for (i, s) in case.sections.iter().enumerate() {
+        let base = idx(&sections_path, i);
+        let before = c.out.len();
+        c.positive(at(&base, "length_m"), s.length_m);
+        let outer_ok = c.positive(at(&base, "outer_diameter_m"), s.outer_diameter_m);
+        if c.non_negative(at(&base, "inner_diameter_m"), s.inner_diameter_m)
+            && outer_ok
+            && s.inner_diameter_m >= s.outer_diameter_m
+        {
+            c.push(
+                at(&base, "inner_diameter_m"),
+                fmt_num(s.inner_diameter_m),
+                format!(
+                    "must be less than outer_diameter_m = {}",
+                    fmt_num(s.outer_diameter_m)
+                ),
+            );
+        }
+        if s.elements < 1 {
+            c.push(at(&base, "elements"), s.elements.to_string(), "must be ≥ 1");
+        }
+        if !case.materials.contains_key(&s.material) {
+            let known = if case.materials.is_empty() {
+                "none are defined".to_owned()
+            } else {
+                let names: Vec<String> =
+                    case.materials.keys().map(|k| format!("\"{k}\"")).collect();
+                format!("defined: {}", names.join(", "))
+            };
+            c.push(
+                at(&base, "material"),
+                format!("\"{}\"", s.material),
+                format!("must name a material under [materials] ({known})"),
+            );
+        }
+        sections_ok &= c.out.len() == before;
+    }
+    let materials_ok = c.out.is_empty();
+
+    // Environment (MODEL.md §6) and damping (MODEL.md §4).
+    let gravity_ok = c.non_negative(
+        vec![PathSeg::key("environment"), PathSeg::key("gravity_m_s2")],
+        case.environment.gravity_m_s2,
+    );
+    let damping = vec![PathSeg::key("damping")];
+    c.non_negative(at(&damping, "alpha_per_s"), case.damping.alpha_per_s);
+    c.non_negative(at(&damping, "beta_s"), case.damping.beta_s);
+
+    // Stabilizers (MODEL.md §5).
+    let stabilizers_path = vec![PathSeg::key("stabilizers")];
+    let mut masses_ok = true;
+    for (i, st) in case.stabilizers.iter().enumerate() {
+        let base = idx(&stabilizers_path, i);
+        masses_ok &= c.non_negative(at(&base, "mass_kg"), st.mass_kg);
+        c.non_negative(at(&base, "lateral_stiffness_n_m"), st.lateral_stiffness_n_m);
+        c.non_negative(at(&base, "tilt_stiffness_nm_rad"), st.tilt_stiffness_nm_rad);
+        c.non_negative(at(&base, "eccentricity_m"), st.eccentricity_m);
+        let depth_path = at(&base, "depth_m");
+        if !c.finite(depth_path.clone(), st.depth_m) || !sections_ok {
+            continue;
+        }
+        match node_at_depth(&case.sections, st.depth_m) {
+            None => {}
+            Some(NodeLookup::Outside(total)) => c.push(
+                depth_path,
+                fmt_num(st.depth_m),
+                format!(
+                    "must lie on the string, between 0 and its length {} m",
+                    fmt_num(total)
+                ),
+            ),
+            Some(NodeLookup::Between(a, b)) => c.push(
+                depth_path,
+                fmt_num(st.depth_m),
+                format!(
+                    "must coincide with a node; the nearest nodes are at {} m and {} m",
+                    fmt_num(a),
+                    fmt_num(b)
+                ),
+            ),
+            Some(NodeLookup::Node { index, depth_m, lateral: false }) => {
+                let node = format!(
+                    "the node at {} m (node {index}) has no lateral DOFs (it belongs only to \
+                     sections with lateral = false)",
+                    fmt_num(depth_m)
+                );
+                let lateral_uses = [
+                    ("lateral_stiffness_n_m", st.lateral_stiffness_n_m != 0.0, fmt_num(st.lateral_stiffness_n_m)),
+                    ("tilt_stiffness_nm_rad", st.tilt_stiffness_nm_rad != 0.0, fmt_num(st.tilt_stiffness_nm_rad)),
+                    ("eccentricity_m", st.eccentricity_m != 0.0, fmt_num(st.eccentricity_m)),
+                    ("wall_contact", st.wall_contact, st.wall_contact.to_string()),
+                ];
+                for (key, used, value) in lateral_uses {
+                    if used {
+                        c.push(
+                            at(&base, key),
+                            value,
+                            format!("needs a node with lateral DOFs, but {node}"),
+                        );
+                    }
+                }
+            }
+            Some(NodeLookup::Node { .. }) => {}
+        }
+    }
+
+    // Borehole wall contact (MODEL.md §8).
+    let bh = vec![PathSeg::key("borehole")];
+    c.positive(at(&bh, "clearance_m"), case.borehole.clearance_m);
+    if let Some(kw) = case.borehole.wall_stiffness_n_m {
+        c.positive(at(&bh, "wall_stiffness_n_m"), kw);
+    }
+    c.non_negative(at(&bh, "friction_coefficient"), case.borehole.friction_coefficient);
+    c.non_negative(at(&bh, "friction_radius_m"), case.borehole.friction_radius_m);
+
+    // Rock (MODEL.md §7): G₀ = E₀/(2(1+ν)) and k_c = G₀ r₀/(1−ν) need −1 < ν < 0.5.
+    let rock = vec![PathSeg::key("rock")];
+    c.positive(at(&rock, "youngs_modulus_pa"), case.rock.youngs_modulus_pa);
+    c.open_interval(at(&rock, "poisson_ratio"), case.rock.poisson_ratio, -1.0, 0.5);
+    c.positive(at(&rock, "density_kg_m3"), case.rock.density_kg_m3);
+    c.positive(at(&rock, "foundation_radius_m"), case.rock.foundation_radius_m);
+    c.non_negative(at(&rock, "surface_amplitude_m"), case.rock.surface_amplitude_m);
+    c.non_negative(at(&rock, "surface_lobes"), case.rock.surface_lobes);
+
+    // Bit (MODEL.md §7).
+    let bit = vec![PathSeg::key("bit")];
+    let bit_before = c.out.len();
+    c.positive(at(&bit, "radius_m"), case.bit.radius_m);
+    c.non_negative(at(&bit, "mu0"), case.bit.mu0);
+    c.finite(at(&bit, "alpha1_s_rad"), case.bit.alpha1_s_rad);
+    c.non_negative(at(&bit, "alpha2_s2_rad2"), case.bit.alpha2_s2_rad2);
+    c.finite(at(&bit, "nu_f_s_rad"), case.bit.nu_f_s_rad);
+    c.non_negative(at(&bit, "xi0"), case.bit.xi0);
+    c.finite(at(&bit, "rop_c1"), case.bit.rop_c1);
+    c.finite(at(&bit, "rop_c2_m_s"), case.bit.rop_c2_m_s);
+    let bit_ok = c.out.len() == bit_before;
+
+    // Top drive (MODEL.md §9).
+    let td = vec![PathSeg::key("top_drive")];
+    c.positive(at(&td, "inductance_h"), case.top_drive.inductance_h);
+    c.positive(at(&td, "resistance_ohm"), case.top_drive.resistance_ohm);
+    c.positive(at(&td, "motor_constant_v_s_rad"), case.top_drive.motor_constant_v_s_rad);
+    c.positive(at(&td, "gear_ratio"), case.top_drive.gear_ratio);
+    c.finite(at(&td, "initial_current_a"), case.top_drive.initial_current_a);
+    c.non_negative(at(&td, "inertia_kg_m2"), case.top_drive.inertia_kg_m2);
+
+    // Noise (MODEL.md §10).
+    c.non_negative(vec![PathSeg::key("noise"), PathSeg::key("intensity")], case.noise.intensity);
+
+    // Simulation (MODEL.md §12).
+    let sim = vec![PathSeg::key("simulation")];
+    let s = &case.simulation;
+    let duration_ok = c.positive(at(&sim, "duration_s"), s.duration_s);
+    if c.positive(at(&sim, "dt_s"), s.dt_s) {
+        if duration_ok && s.dt_s >= s.duration_s {
+            c.push(
+                at(&sim, "dt_s"),
+                fmt_num(s.dt_s),
+                format!("must be less than duration_s = {}", fmt_num(s.duration_s)),
+            );
+        }
+        if c.finite(at(&sim, "output_interval_s"), s.output_interval_s)
+            && s.output_interval_s < s.dt_s
+        {
+            c.push(
+                at(&sim, "output_interval_s"),
+                fmt_num(s.output_interval_s),
+                format!("must be ≥ dt_s = {}", fmt_num(s.dt_s)),
+            );
+        }
+    } else {
+        c.positive(at(&sim, "output_interval_s"), s.output_interval_s);
+    }
+
+    // Operation: set points and their changes (MODEL.md §11).
+    let op = vec![PathSeg::key("operation")];
+    let ops_before = c.out.len();
+    c.positive(at(&op, "desired_speed_rad_s"), case.operation.desired_speed_rad_s);
+    c.hook_load_ratio(at(&op, "hook_load_ratio"), case.operation.hook_load_ratio);
+    let changes_path = at(&op, "changes");
+    let mut previous_time: Option<f64> = None;
+    for (i, ch) in case.operation.changes.iter().enumerate() {
+        let base = idx(&changes_path, i);
+        let time_path = at(&base, "time_s");
+        if c.non_negative(time_path.clone(), ch.time_s) {
+            if duration_ok && ch.time_s >= s.duration_s {
+                c.push(
+                    time_path.clone(),
+                    fmt_num(ch.time_s),
+                    format!("must be less than simulation.duration_s = {}", fmt_num(s.duration_s)),
+                );
+            }
+            if let Some(prev) = previous_time {
+                if ch.time_s <= prev {
+                    c.push(
+                        time_path,
+                        fmt_num(ch.time_s),
+                        format!(
+                            "must be later than the previous change (operation.changes[{}].time_s = {})",
+                            i - 1,
+                            fmt_num(prev)
+                        ),
+                    );
+                }
+            }
+            previous_time = Some(ch.time_s);
+        }
+        if ch.desired_speed_rad_s.is_none() && ch.hook_load_ratio.is_none() {
+            c.push(
+                base.clone(),
+                format!("{{ time_s = {} }}", fmt_num(ch.time_s)),
+                "must set desired_speed_rad_s or hook_load_ratio (or both)",
+            );
+        }
+        if let Some(w) = ch.desired_speed_rad_s {
+            c.positive(at(&base, "desired_speed_rad_s"), w);
+        }
+        if let Some(r) = ch.hook_load_ratio {
+            c.hook_load_ratio(at(&base, "hook_load_ratio"), r);
+        }
+    }
+    let ops_ok = c.out.len() == ops_before;
+
+    // Rate of penetration at every set point (MODEL.md §7): δ_c = 2π ROP/ω_d enters √(δ_c/r_b).
+    if sections_ok && materials_ok && gravity_ok && masses_ok && bit_ok && ops_ok {
+        if let Some(weight) = total_weight_n(case) {
+            check_rop_at_set_points(&mut c, case, weight, &op, &changes_path);
+        }
+    }
+
+    c.out
+}
+
+/// Checks `ROP > 0` at the initial set point and after every change (MODEL.md §7, §11).
+fn check_rop_at_set_points(
+    c: &mut Checker,
+    case: &Case,
+    weight: f64,
+    op: &[PathSeg],
+    changes_path: &[PathSeg],
+) {
+    let mut omega = case.operation.desired_speed_rad_s;
+    let mut r_h = case.operation.hook_load_ratio;
+    check_rop(c, case, weight, op.to_vec(), 0.0, omega, r_h);
+    for (i, ch) in case.operation.changes.iter().enumerate() {
+        omega = ch.desired_speed_rad_s.unwrap_or(omega);
+        r_h = ch.hook_load_ratio.unwrap_or(r_h);
+        check_rop(c, case, weight, idx(changes_path, i), ch.time_s, omega, r_h);
+    }
+}
+
+/// Checks `ROP > 0` at one set point (ω_d, r_h) in force from time `t` [s].
+fn check_rop(
+    c: &mut Checker,
+    case: &Case,
+    weight: f64,
+    path: Vec<PathSeg>,
+    t: f64,
+    omega: f64,
+    r_h: f64,
+) {
+    let rop = rate_of_penetration_m_s(case, weight, omega, r_h);
+    if rop.is_finite() && rop > 0.0 {
+        return;
+    }
+    let f0 = (1.0 - r_h) * weight;
+    let rule = format!(
+        "the rate of penetration ROP = c₁ F₀ √ω_d + c₂ must be > 0 at the set point from t = {} s \
+         (ω_d = {} rad/s, r_h = {}, F₀ = (1 − r_h) W = {} N, c₁ = {}, c₂ = {} m/s), because the \
+         depth of cut δ_c = 2π ROP/ω_d goes under a square root (MODEL.md §7)",
+        fmt_num(t),
+        fmt_num(omega),
+        fmt_num(r_h),
+        fmt_derived(f0),
+        fmt_num(case.bit.rop_c1),
+        fmt_num(case.bit.rop_c2_m_s)
+    );
+    c.push(path, format!("ROP = {} m/s", fmt_derived(rop)), rule);
+}

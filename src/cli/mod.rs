@@ -1,0 +1,88 @@
+//! The `drillsim` command line: a thin layer over the library.
+
+pub mod run;
+pub mod static_cmd;
+
+use clap::{Parser, Subcommand};
+use drillsim::case::validate::PathSeg;
+use drillsim::case::{BUILTIN_CASE_NAME, BUILTIN_CASE_TOML, Case, CaseSource, load_case_file, parse_case};
+use std::path::PathBuf;
+
+/// Drill-string vibration simulator (finite elements, Qiu & Yang 2013).
+#[derive(Debug, Parser)]
+#[command(name = "drillsim", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Simulate a case and write `timeseries.csv` and `summary.json`.
+    Run(run::RunArgs),
+    /// Print the static (hanging, weight-on-bit) state of a case.
+    Static(static_cmd::StaticArgs),
+}
+
+/// A failure, split by exit status: 2 for bad input, 1 for a failed run.
+#[derive(Debug)]
+pub enum CliError {
+    /// Bad input: refused before any work.
+    Input(miette::Report),
+    /// The run failed (divergence, I/O).
+    Failure(miette::Report),
+}
+
+impl CliError {
+    /// Process exit status.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CliError::Input(_) => 2,
+            CliError::Failure(_) => 1,
+        }
+    }
+
+    /// The report to print.
+    pub fn report(&self) -> &miette::Report {
+        match self {
+            CliError::Input(r) | CliError::Failure(r) => r,
+        }
+    }
+}
+
+/// A bad-input error with a plain message.
+pub fn input_error(msg: impl std::fmt::Display) -> CliError {
+    CliError::Input(miette::miette!("{msg}"))
+}
+
+/// Loads the case at `path`, or the built-in paper case when `None`.
+pub fn load_case(path: Option<&PathBuf>) -> Result<(Case, CaseSource), CliError> {
+    let loaded = match path {
+        Some(p) => load_case_file(p),
+        None => parse_case(BUILTIN_CASE_NAME, BUILTIN_CASE_TOML),
+    };
+    loaded.map_err(|e| CliError::Input(miette::Report::new(e)))
+}
+
+/// The key path `simulation.dt_s`.
+pub fn dt_path() -> Vec<PathSeg> {
+    vec![PathSeg::key("simulation"), PathSeg::key("dt_s")]
+}
+
+/// Parses a `T0:T1` window.
+pub fn parse_window(s: &str) -> Result<drillsim::output::Window, String> {
+    let (a, b) = s.split_once(':').ok_or_else(|| format!("window `{s}` must be written T0:T1 (seconds)"))?;
+    let t0: f64 = a.trim().parse().map_err(|_| format!("window start `{a}` is not a number"))?;
+    let t1: f64 = b.trim().parse().map_err(|_| format!("window end `{b}` is not a number"))?;
+    Ok(drillsim::output::Window { t0, t1 })
+}
+
+/// Runs the parsed command line.
+pub fn main_with(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Run(args) => run::run(args),
+        Command::Static(args) => static_cmd::run(args),
+    }
+}

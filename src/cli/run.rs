@@ -1,0 +1,179 @@
+//! `drillsim run`: a deterministic simulation (MODEL.md §12–§13).
+
+use super::{CliError, dt_path, input_error, load_case, parse_window};
+use clap::Args;
+use drillsim::case::validate::fmt_num;
+use drillsim::model::Model;
+use drillsim::output::Window;
+use drillsim::output::files::{
+    DivergenceSummary, LimitsSummary, RunSummary, StaticSummary, write_json, write_timeseries_csv,
+};
+use drillsim::simulation::{RunError, RunRequest, RunStatus, check_request, default_window, simulate};
+use std::path::PathBuf;
+
+/// Arguments of `drillsim run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Case file (TOML); the built-in paper case (stick-slip at 15 rad/s) when omitted.
+    pub case: Option<PathBuf>,
+    /// Output folder (created if needed).
+    #[arg(long, default_value = "drillsim-out")]
+    pub out: PathBuf,
+    /// Metrics window `T0:T1` in seconds; repeat for several. Default: the last quarter of the run.
+    #[arg(long = "window", value_parser = parse_window)]
+    pub windows: Vec<Window>,
+    /// Override the simulated time [s].
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Override the time step [s].
+    #[arg(long)]
+    pub dt: Option<f64>,
+}
+
+/// Runs `drillsim run`.
+pub fn run(args: RunArgs) -> Result<(), CliError> {
+    let (case, source) = load_case(args.case.as_ref())?;
+    if case.top.fix_axial || case.top.fix_torsion {
+        return Err(input_error(format!(
+            "{}: `top.fix_axial` and `top.fix_torsion` must be false for a run: the top carries the \
+             hook load and the top-drive torque (MODEL.md §4, §9); clamped tops are for modal analysis",
+            source.name
+        )));
+    }
+    let model = Model::new(&case).map_err(|e| input_error(format!("{}: {e}", source.name)))?;
+    let mut req = RunRequest::from_model(&model);
+    if let Some(d) = args.duration {
+        if !(d > 0.0) || !d.is_finite() {
+            return Err(input_error(format!("--duration = {d}: must be a finite number > 0 (seconds)")));
+        }
+        req.duration = d;
+    }
+    if let Some(dt) = args.dt {
+        if !(dt > 0.0) || !dt.is_finite() {
+            return Err(input_error(format!("--dt = {dt}: must be a finite number > 0 (seconds)")));
+        }
+        req.dt = dt;
+    }
+    if req.dt >= req.duration {
+        return Err(input_error(format!(
+            "time step {} s must be smaller than the duration {} s",
+            fmt_num(req.dt),
+            fmt_num(req.duration)
+        )));
+    }
+    req.windows = if args.windows.is_empty() { vec![default_window(req.duration)] } else { args.windows.clone() };
+
+    // Refuse before any work: windows and the stability limit.
+    match check_request(&model, &req) {
+        Ok(_) => {}
+        Err(RunError::UnstableStep { dt, limits }) => {
+            let rule = format!(
+                "must be below the paper scheme's stability limit {:.4e} s (2/ω_max = {:.4e} s, ω_max = {:.2} rad/s; \
+                 2/λ_max(M⁻¹C) = {:.4e} s); a safe step is {:e} s",
+                limits.dt_max(),
+                limits.dt_displacement,
+                limits.omega_max,
+                limits.dt_velocity,
+                limits.suggested_dt()
+            );
+            return Err(if args.dt.is_some() {
+                input_error(format!("--dt = {}: {rule}", fmt_num(dt)))
+            } else {
+                CliError::Input(miette::Report::new(source.error_at(&dt_path(), "simulation.dt_s", fmt_num(dt), rule)))
+            });
+        }
+        Err(RunError::WindowOutsideRun { t0, t1, duration }) => {
+            return Err(input_error(format!(
+                "--window {}:{}: must satisfy 0 ≤ T0 < T1 ≤ duration = {} s",
+                fmt_num(t0),
+                fmt_num(t1),
+                fmt_num(duration)
+            )));
+        }
+        Err(e) => return Err(CliError::Failure(miette::miette!("{e}"))),
+    }
+
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| CliError::Failure(miette::miette!("cannot create output folder {}: {e}", args.out.display())))?;
+    let summary_path = args.out.join("summary.json");
+    // A stale summary must not vouch for the new, unfinished output.
+    let _ = std::fs::remove_file(&summary_path);
+
+    eprintln!(
+        "drillsim run: {} — {} DOFs, Δt = {} s, {} s ({} steps), integrator {}",
+        source.name,
+        model.n_dofs(),
+        fmt_num(req.dt),
+        fmt_num(req.duration),
+        req.n_steps(),
+        case.simulation.integrator.name()
+    );
+    let result = simulate(&model, &req).map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
+    let io_err = |e: std::io::Error| CliError::Failure(miette::miette!("cannot write output in {}: {e}", args.out.display()));
+    write_timeseries_csv(&args.out.join("timeseries.csv"), &result.series).map_err(io_err)?;
+    let (status, divergence) = match &result.status {
+        RunStatus::Ok => ("ok", None),
+        RunStatus::Diverged(d) => {
+            ("diverged", Some(DivergenceSummary { time_s: d.time, step: d.step, quantity: d.what.clone() }))
+        }
+    };
+    let summary = RunSummary {
+        case: source.name.clone(),
+        title: case.title.clone(),
+        dofs: model.n_dofs(),
+        dt: req.dt,
+        duration_s: req.duration,
+        integrator: case.simulation.integrator.name().to_string(),
+        steps: result.steps,
+        wall_time_s: result.wall_time_s,
+        status: status.to_string(),
+        divergence,
+        static_state: StaticSummary::from(&result.static_state),
+        stability: LimitsSummary {
+            omega_max_rad_s: result.limits.omega_max,
+            dt_displacement_s: result.limits.dt_displacement,
+            dt_velocity_s: result.limits.dt_velocity,
+            dt_max_s: result.limits.dt_max(),
+        },
+        windows: result.windows.clone(),
+    };
+    write_json(&summary_path, &summary).map_err(io_err)?;
+
+    if let RunStatus::Diverged(d) = &result.status {
+        return Err(CliError::Failure(miette::miette!(
+            "{d}; partial time series and status \"diverged\" written to {}",
+            args.out.display()
+        )));
+    }
+    println!(
+        "{} steps in {:.2} s wall time; outputs in {}",
+        result.steps,
+        result.wall_time_s,
+        args.out.display()
+    );
+    println!(
+        "static: W = {:.4e} N, hook load = {:.4e} N, WOB_static = {:.4e} N",
+        result.static_state.total_weight_n, result.static_state.hook_load_n, result.static_state.wob_static_n
+    );
+    for w in &result.windows {
+        let period = w.period_s.map_or("—".to_string(), |p| format!("{p:.2} s"));
+        println!(
+            "window {}–{} s: bit speed {:.2}…{:.2} rad/s (mean {:.2}), SSI {:.3}, {}; period {}; \
+             WOB mean {:.3e} N (min {:.3e}); TOB mean {:.3e} N·m; bit bounce {:.1} %; max lateral {:.3e} m",
+            fmt_num(w.t0),
+            fmt_num(w.t1),
+            w.bit_speed.min,
+            w.bit_speed.max,
+            w.bit_speed.mean,
+            w.ssi,
+            if w.stick_slip { "STICK-SLIP" } else { "no stick-slip" },
+            period,
+            w.wob.mean,
+            w.wob.min,
+            w.tob.mean,
+            100.0 * w.bit_bounce_fraction,
+            w.max_lateral_m
+        );
+    }
+    Ok(())
+}

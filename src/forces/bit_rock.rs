@@ -1,0 +1,112 @@
+//! Bit–rock interaction (MODEL.md §7, eqs. 19–27).
+
+use crate::case::{Bit, Rock};
+
+/// Rock contact constants of eqs. 20–22 and the formation surface of eq. 23.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RockContact {
+    /// Shear modulus `G₀ = E₀ / (2(1+ν))` [Pa].
+    pub shear_modulus: f64,
+    /// Contact stiffness `k_c = G₀ r₀ / (1−ν)` [N/m].
+    pub stiffness: f64,
+    /// Contact damping `c = 3.4 r₀² √(G₀ ρ₀) / (1−ν)` [N·s/m].
+    pub damping: f64,
+    /// Surface amplitude s₀ [m].
+    pub surface_amplitude: f64,
+    /// Surface lobes n_b.
+    pub lobes: f64,
+}
+
+impl RockContact {
+    /// Derives the contact constants from the rock description.
+    pub fn new(rock: &Rock) -> Self {
+        let nu = rock.poisson_ratio;
+        let g0 = rock.youngs_modulus_pa / (2.0 * (1.0 + nu));
+        let r0 = rock.foundation_radius_m;
+        Self {
+            shear_modulus: g0,
+            stiffness: g0 * r0 / (1.0 - nu),
+            damping: 3.4 * r0 * r0 * (g0 * rock.density_kg_m3).sqrt() / (1.0 - nu),
+            surface_amplitude: rock.surface_amplitude_m,
+            lobes: rock.surface_lobes,
+        }
+    }
+
+    /// Weight on bit (eq. 19, clamped at zero): `max(0, k_c (x − s) + c (ẋ − ṡ))` when `x ≥ s`,
+    /// with `s = s₀ sin(n_b φ)`, `ṡ = s₀ n_b cos(n_b φ) φ̇`. `x`, `ẋ` are the bit's `u`, `u̇`.
+    #[inline]
+    pub fn weight_on_bit(&self, x: f64, x_dot: f64, phi: f64, phi_dot: f64) -> f64 {
+        let (sin, cos) = (self.lobes * phi).sin_cos();
+        let s = self.surface_amplitude * sin;
+        if x < s {
+            return 0.0;
+        }
+        let s_dot = self.surface_amplitude * self.lobes * cos * phi_dot;
+        (self.stiffness * (x - s) + self.damping * (x_dot - s_dot)).max(0.0)
+    }
+}
+
+/// The bit's torque law (eqs. 24–27).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BitLaw {
+    /// Bit radius r_b [m].
+    pub radius: f64,
+    /// μ₀.
+    pub mu0: f64,
+    /// α₁ [s/rad].
+    pub alpha1: f64,
+    /// α₂ [s²/rad²].
+    pub alpha2: f64,
+    /// ν_f [s/rad].
+    pub nu_f: f64,
+    /// ξ₀.
+    pub xi0: f64,
+    /// ROP coefficient c₁.
+    pub c1: f64,
+    /// ROP offset c₂ [m/s].
+    pub c2: f64,
+}
+
+impl BitLaw {
+    /// From the case's bit description.
+    pub fn new(bit: &Bit) -> Self {
+        Self {
+            radius: bit.radius_m,
+            mu0: bit.mu0,
+            alpha1: bit.alpha1_s_rad,
+            alpha2: bit.alpha2_s2_rad2,
+            nu_f: bit.nu_f_s_rad,
+            xi0: bit.xi0,
+            c1: bit.rop_c1,
+            c2: bit.rop_c2_m_s,
+        }
+    }
+
+    /// Friction law `μ(φ̇) = μ₀ (tanh φ̇ + α₁ φ̇ / (1 + α₂ φ̇²) + ν_f φ̇)` (eq. 27).
+    #[inline]
+    pub fn friction(&self, phi_dot: f64) -> f64 {
+        self.mu0
+            * (phi_dot.tanh() + self.alpha1 * phi_dot / (1.0 + self.alpha2 * phi_dot * phi_dot) + self.nu_f * phi_dot)
+    }
+
+    /// Rate of penetration `ROP = c₁ F₀ √ω̄ + c₂` (eq. 26) [m/s].
+    pub fn rate_of_penetration(&self, static_wob: f64, mean_speed: f64) -> f64 {
+        self.c1 * static_wob * mean_speed.sqrt() + self.c2
+    }
+
+    /// Depth of cut per revolution `δ_c = 2π ROP / ω̄` (eq. 25) [m].
+    pub fn depth_of_cut(&self, static_wob: f64, mean_speed: f64) -> f64 {
+        2.0 * std::f64::consts::PI * self.rate_of_penetration(static_wob, mean_speed) / mean_speed
+    }
+
+    /// Cutting term `ξ₀ √(δ_c / r_b)` of eq. 24 at an operating point.
+    pub fn cutting_term(&self, static_wob: f64, mean_speed: f64) -> f64 {
+        self.xi0 * (self.depth_of_cut(static_wob, mean_speed) / self.radius).sqrt()
+    }
+
+    /// Torque on bit `TOB = WOB r_b (μ(φ̇) + ξ₀ √(δ_c / r_b))` (eq. 24).
+    #[inline]
+    pub fn torque_on_bit(&self, wob: f64, phi_dot: f64, cutting_term: f64) -> f64 {
+        wob * self.radius * (self.friction(phi_dot) + cutting_term)
+    }
+}

@@ -1,0 +1,15 @@
+//! drillsim — finite-element simulation of drill-string vibrations (Qiu & Yang 2013 model).
+//!
+//! The physics follows `MODEL.md`: a case ([`case`]) becomes a [`model::Model`] (mesh, matrices,
+//! force laws), whose static state, stability limits and time response the [`solvers`] compute;
+//! [`simulation`] strings them together for a run and [`output`] writes what it produced.
+
+pub mod case;
+pub mod fe;
+pub mod forces;
+pub mod linalg;
+pub mod model;
+pub mod operation;
+pub mod output;
+pub mod simulation;
+pub mod solvers;

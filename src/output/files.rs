@@ -1,0 +1,135 @@
+//! Files of a run: `timeseries.csv` and `summary.json`.
+//!
+//! Files are written to a temporary name and renamed into place, and `summary.json` — the file
+//! that says whether a run is complete — is written last, so an interrupted run never leaves a
+//! folder that looks complete.
+
+use super::{TimeSeries, WindowMetrics};
+use crate::solvers::StaticState;
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The static part of `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct StaticSummary {
+    /// Total weight [N].
+    pub total_weight_n: f64,
+    /// Hook load [N].
+    pub hook_load_n: f64,
+    /// Static weight on bit [N].
+    pub wob_static_n: f64,
+    /// Bit axial displacement [m].
+    pub bit_axial_displacement_m: f64,
+    /// Top axial displacement [m].
+    pub top_axial_displacement_m: f64,
+    /// Neutral-point depth [m].
+    pub neutral_point_depth_m: Option<f64>,
+}
+
+impl From<&StaticState> for StaticSummary {
+    fn from(s: &StaticState) -> Self {
+        Self {
+            total_weight_n: s.total_weight_n,
+            hook_load_n: s.hook_load_n,
+            wob_static_n: s.wob_static_n,
+            bit_axial_displacement_m: s.bit_axial_displacement_m,
+            top_axial_displacement_m: s.top_axial_displacement_m,
+            neutral_point_depth_m: s.neutral_point_depth_m,
+        }
+    }
+}
+
+/// Where and why a run diverged.
+#[derive(Debug, Clone, Serialize)]
+pub struct DivergenceSummary {
+    /// Time [s].
+    pub time_s: f64,
+    /// Step.
+    pub step: u64,
+    /// The non-finite quantity.
+    pub quantity: String,
+}
+
+/// Stability limits as reported.
+#[derive(Debug, Clone, Serialize)]
+pub struct LimitsSummary {
+    /// ω_max [rad/s].
+    pub omega_max_rad_s: f64,
+    /// `2/ω_max` [s].
+    pub dt_displacement_s: f64,
+    /// `2/λ_max(M⁻¹C)` [s].
+    pub dt_velocity_s: f64,
+    /// Binding limit [s].
+    pub dt_max_s: f64,
+}
+
+/// `summary.json` of a deterministic run.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary {
+    /// Case name (file path or built-in name).
+    pub case: String,
+    /// Case title.
+    pub title: String,
+    /// Free DOFs.
+    pub dofs: usize,
+    /// Time step [s].
+    pub dt: f64,
+    /// Simulated duration [s].
+    pub duration_s: f64,
+    /// Integrator name.
+    pub integrator: String,
+    /// Steps taken.
+    pub steps: u64,
+    /// Wall-clock time of the integration [s].
+    pub wall_time_s: f64,
+    /// `"ok"` or `"diverged"`.
+    pub status: String,
+    /// Divergence details, when diverged.
+    pub divergence: Option<DivergenceSummary>,
+    /// Static state.
+    #[serde(rename = "static")]
+    pub static_state: StaticSummary,
+    /// Stability limits of the integrator.
+    pub stability: LimitsSummary,
+    /// Window metrics.
+    pub windows: Vec<WindowMetrics>,
+}
+
+fn temp_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    name.push(".partial");
+    path.with_file_name(name)
+}
+
+/// Writes `series` as CSV to `path` (via a temporary file).
+pub fn write_timeseries_csv(path: &Path, series: &TimeSeries) -> std::io::Result<()> {
+    let tmp = temp_path(path);
+    {
+        let file = std::fs::File::create(&tmp)?;
+        let mut w = csv::Writer::from_writer(std::io::BufWriter::new(file));
+        w.write_record(&series.columns)?;
+        let mut buf: Vec<String> = Vec::with_capacity(series.columns.len());
+        for r in 0..series.rows() {
+            buf.clear();
+            for v in series.row(r) {
+                buf.push(format!("{v:e}"));
+            }
+            w.write_record(&buf)?;
+        }
+        w.flush()?;
+    }
+    std::fs::rename(&tmp, path)
+}
+
+/// Writes a serializable value as pretty JSON to `path` (via a temporary file).
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> std::io::Result<()> {
+    let tmp = temp_path(path);
+    {
+        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
+        serde_json::to_writer_pretty(&mut f, value).map_err(std::io::Error::other)?;
+        f.write_all(b"\n")?;
+        f.flush()?;
+    }
+    std::fs::rename(&tmp, path)
+}

@@ -1,0 +1,8 @@
+//! Output quantities (MODEL.md §13): time-series channels, window metrics and the files of a run.
+
+pub mod channels;
+pub mod files;
+pub mod metrics;
+
+pub use channels::{TimeSeries, TimeSeriesRecorder};
+pub use metrics::{Window, WindowAccumulator, WindowMetrics};

@@ -1,0 +1,181 @@
+//! A deterministic run end to end: static state (MODEL.md §6), initial conditions (§11), the
+//! integrator with its stability check (§12), and the outputs of §13 — one pipeline, called by
+//! the CLI and usable from other programs.
+
+use crate::model::Model;
+use crate::output::{TimeSeries, TimeSeriesRecorder, Window, WindowAccumulator, WindowMetrics};
+use crate::solvers::stability::StabilityLimits;
+use crate::solvers::{Divergence, NoNoise, NoiseSource, PaperScheme, StaticState, paper_limits, solve_static};
+use std::ops::ControlFlow;
+use std::time::Instant;
+
+/// What to run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunRequest {
+    /// Simulated time [s].
+    pub duration: f64,
+    /// Time step [s].
+    pub dt: f64,
+    /// Output interval [s] (rounded to a whole number of steps, at least one).
+    pub output_interval: f64,
+    /// Windows for the metrics.
+    pub windows: Vec<Window>,
+}
+
+impl RunRequest {
+    /// The request a case describes, with one window over the last quarter of the run.
+    pub fn from_model(model: &Model) -> Self {
+        let s = &model.case.simulation;
+        Self {
+            duration: s.duration_s,
+            dt: s.dt_s,
+            output_interval: s.output_interval_s,
+            windows: vec![default_window(s.duration_s)],
+        }
+    }
+
+    /// Number of steps `N = round(duration / Δt)`.
+    pub fn n_steps(&self) -> u64 {
+        (self.duration / self.dt).round() as u64
+    }
+
+    /// Steps between output rows.
+    pub fn output_every(&self) -> u64 {
+        ((self.output_interval / self.dt).round() as u64).max(1)
+    }
+}
+
+/// The window over the last quarter of a run of length `duration`.
+pub fn default_window(duration: f64) -> Window {
+    Window { t0: 0.75 * duration, t1: duration }
+}
+
+/// Why a run could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The step is beyond the integrator's stability limit.
+    #[error(
+        "time step {dt} s exceeds the stability limit {limit:.4e} s of the paper scheme \
+         (2/ω_max = {disp:.4e} s with ω_max = {omega:.4} rad/s; 2/λ_max(M⁻¹C) = {vel:.4e} s); use dt_s ≤ {suggested:e} s"
+    , limit = limits.dt_max(), disp = limits.dt_displacement, omega = limits.omega_max,
+      vel = limits.dt_velocity, suggested = limits.suggested_dt())]
+    UnstableStep {
+        /// Requested step.
+        dt: f64,
+        /// The limits.
+        limits: StabilityLimits,
+    },
+    /// A window lies outside the run.
+    #[error("window {t0}:{t1} is outside the run [0, {duration}] s or empty")]
+    WindowOutsideRun {
+        /// Start.
+        t0: f64,
+        /// End.
+        t1: f64,
+        /// Run length.
+        duration: f64,
+    },
+    /// A numerical failure before the run (e.g. a matrix not positive definite).
+    #[error("{0}")]
+    Numerical(String),
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunStatus {
+    /// Completed.
+    Ok,
+    /// Stopped at a non-finite value.
+    Diverged(Divergence),
+}
+
+/// Everything a deterministic run produces.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// The static state the run starts from.
+    pub static_state: StaticState,
+    /// The integrator's stability limits.
+    pub limits: StabilityLimits,
+    /// The time series.
+    pub series: TimeSeries,
+    /// Window metrics (empty when diverged).
+    pub windows: Vec<WindowMetrics>,
+    /// Steps taken.
+    pub steps: u64,
+    /// Wall-clock time of the integration [s].
+    pub wall_time_s: f64,
+    /// Completion status.
+    pub status: RunStatus,
+}
+
+/// Checks a request against the model before any work: windows inside the run and a stable step.
+pub fn check_request(model: &Model, req: &RunRequest) -> Result<StabilityLimits, RunError> {
+    for w in &req.windows {
+        let ok = w.t0.is_finite() && w.t1.is_finite() && w.t0 >= 0.0 && w.t1 > w.t0 && w.t1 <= req.duration * (1.0 + 1e-12);
+        if !ok {
+            return Err(RunError::WindowOutsideRun { t0: w.t0, t1: w.t1, duration: req.duration });
+        }
+    }
+    let limits = paper_limits(&model.matrices).map_err(|e| RunError::Numerical(e.to_string()))?;
+    if !(req.dt > 0.0) || req.dt >= limits.dt_max() {
+        return Err(RunError::UnstableStep { dt: req.dt, limits });
+    }
+    Ok(limits)
+}
+
+/// Initial velocity `q̇(0)`: every `θu` at ω_d(0), all else zero (MODEL.md §11).
+pub fn initial_velocity(model: &Model) -> Vec<f64> {
+    let omega = model.schedule.initial().desired_speed;
+    let mut v = vec![0.0; model.n_dofs()];
+    for node in &model.mesh.nodes {
+        if let Some(d) = node.dof(crate::fe::Dof::ThetaU) {
+            v[d] = omega;
+        }
+    }
+    v
+}
+
+/// Runs a deterministic simulation (no noise).
+pub fn simulate(model: &Model, req: &RunRequest) -> Result<RunResult, RunError> {
+    simulate_with_noise(model, req, &mut NoNoise)
+}
+
+/// Runs a simulation with the given bit-torque noise source.
+pub fn simulate_with_noise(model: &Model, req: &RunRequest, noise: &mut impl NoiseSource) -> Result<RunResult, RunError> {
+    let limits = check_request(model, req)?;
+    let static_state =
+        solve_static(model, model.schedule.initial()).map_err(|e| RunError::Numerical(e.to_string()))?;
+    let mut scheme = PaperScheme::new(model, req.dt).map_err(|e| RunError::Numerical(e.to_string()))?;
+    let n_steps = req.n_steps();
+    let mut recorder = TimeSeriesRecorder::new(model, req.output_every(), n_steps);
+    let mut accs: Vec<WindowAccumulator> = req.windows.iter().map(|&w| WindowAccumulator::new(w, req.dt)).collect();
+    let kn = model.top_drive.torque_constant();
+    let (bit_theta, bit_lateral) = (model.dofs.bit_theta, model.dofs.bit_lateral);
+    let q_dot0 = initial_velocity(model);
+    let start = Instant::now();
+    let mut observer = |v: &crate::solvers::StepView<'_>| {
+        recorder.observe(v, kn);
+        let lateral = bit_lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b]));
+        for acc in accs.iter_mut() {
+            acc.push(v.time, v.q_dot[bit_theta], v.forces.wob, v.forces.tob, lateral);
+        }
+        ControlFlow::Continue(())
+    };
+    let outcome = scheme.run(model, &static_state.q0, &q_dot0, n_steps, noise, &mut observer);
+    let wall_time_s = start.elapsed().as_secs_f64();
+    let (status, steps) = match outcome {
+        Ok(end) => (RunStatus::Ok, end.steps),
+        Err(d) => {
+            let s = d.step;
+            (RunStatus::Diverged(d), s)
+        }
+    };
+    let windows = match status {
+        RunStatus::Ok => accs
+            .iter()
+            .map(|a| a.finish(model.schedule.at(a.window().t1).desired_speed))
+            .collect(),
+        RunStatus::Diverged(_) => Vec::new(),
+    };
+    Ok(RunResult { static_state, limits, series: recorder.finish(), windows, steps, wall_time_s, status })
+}

@@ -1,0 +1,261 @@
+//! The paper's central-difference scheme (`paper`), MODEL.md §12.1, eqs. 40–51 and steps 1–12.
+//!
+//! `A = M + Δt/2 C` and `M` are factored once; each step is two sparse products for eq. 43, two
+//! for the acceleration, two sparse triangular solve pairs and the force evaluation, with every
+//! buffer allocated before the loop.
+
+use crate::linalg::{CsrMatrix, SparseCholesky};
+use crate::model::{ForceReport, Model};
+use std::ops::ControlFlow;
+
+/// Source of the random bit torque `w_i` (MODEL.md §10), one value per step.
+pub trait NoiseSource {
+    /// The bit torque of the next step [N·m].
+    fn next_torque(&mut self) -> f64;
+}
+
+/// Deterministic runs: no noise.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoNoise;
+
+impl NoiseSource for NoNoise {
+    #[inline]
+    fn next_torque(&mut self) -> f64 {
+        0.0
+    }
+}
+
+/// What an observer sees at each step `i` (after `F_i` is known).
+#[derive(Debug, Clone, Copy)]
+pub struct StepView<'a> {
+    /// Step index i.
+    pub step: u64,
+    /// `t_i = i Δt` [s].
+    pub time: f64,
+    /// Index of the operating point in force.
+    pub operating_point: usize,
+    /// `q_i`.
+    pub q: &'a [f64],
+    /// `q̇_i`.
+    pub q_dot: &'a [f64],
+    /// Motor current `I_i` [A].
+    pub current: f64,
+    /// Forces reported by `F_i`.
+    pub forces: ForceReport,
+    /// Random bit torque in `F_i` [N·m].
+    pub noise_torque: f64,
+}
+
+/// Receives every step of a run.
+pub trait Observer {
+    /// Called at steps 0, 1, …, N. Returning `Break` stops the run.
+    fn observe(&mut self, view: &StepView<'_>) -> ControlFlow<()>;
+}
+
+impl<F: FnMut(&StepView<'_>) -> ControlFlow<()>> Observer for F {
+    fn observe(&mut self, view: &StepView<'_>) -> ControlFlow<()> {
+        self(view)
+    }
+}
+
+/// A run produced a non-finite value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("the solution diverged at t = {time} s (step {step}): {what} is not finite")]
+pub struct Divergence {
+    /// Step at which it was detected.
+    pub step: u64,
+    /// Time [s].
+    pub time: f64,
+    /// The first non-finite quantity (a DOF, the current or a force).
+    pub what: String,
+}
+
+/// The paper's scheme, factored for one model and step.
+pub struct PaperScheme {
+    dt: f64,
+    a_factor: SparseCholesky,
+    m_factor: SparseCholesky,
+    /// `2M − Δt² K`.
+    b_current: CsrMatrix,
+    /// `Δt/2 C − M`.
+    b_previous: CsrMatrix,
+}
+
+impl std::fmt::Debug for PaperScheme {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PaperScheme").field("dt", &self.dt).finish()
+    }
+}
+
+/// Outcome of a completed run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunEnd {
+    /// Steps taken.
+    pub steps: u64,
+    /// Whether the observer stopped the run early.
+    pub stopped_early: bool,
+}
+
+impl PaperScheme {
+    /// Forms and factors the scheme's matrices for step `dt`.
+    pub fn new(model: &Model, dt: f64) -> Result<Self, crate::linalg::cholesky::FactorError> {
+        let m = &model.matrices;
+        let a = m.mass.linear_combination(1.0, &m.damping, 0.5 * dt);
+        let b_current = m.mass.linear_combination(2.0, &m.stiffness, -dt * dt);
+        let b_previous = m.damping.linear_combination(0.5 * dt, &m.mass, -1.0);
+        Ok(Self {
+            dt,
+            a_factor: SparseCholesky::new(&a)?,
+            m_factor: SparseCholesky::new(&m.mass)?,
+            b_current,
+            b_previous,
+        })
+    }
+
+    /// Time step [s].
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Integrates `n_steps` steps from `q(0) = q0`, `q̇(0) = q_dot0`, `I(0) = I(−Δt) = I₀`,
+    /// calling `observer` at every step (including step 0).
+    pub fn run(
+        &mut self,
+        model: &Model,
+        q0: &[f64],
+        q_dot0: &[f64],
+        n_steps: u64,
+        noise: &mut impl NoiseSource,
+        observer: &mut impl Observer,
+    ) -> Result<RunEnd, Divergence> {
+        let n = model.n_dofs();
+        let dt = self.dt;
+        let m = &model.matrices;
+        let td = &model.top_drive;
+        let top_theta = model.dofs.top_theta;
+        let schedule = model.schedule.points();
+
+        let mut q = q0.to_vec();
+        let mut q_dot = q_dot0.to_vec();
+        let mut q_prev = vec![0.0; n];
+        let mut q_next = vec![0.0; n];
+        let mut f = vec![0.0; n];
+        let mut acc = vec![0.0; n];
+
+        // Steps 1–4: F₀, q̈₀ and q₋₁.
+        let mut op_index = model.schedule.index_at_step(0, dt);
+        let mut current = td.initial_current;
+        let mut current_prev = current;
+        let mut noise_torque = noise.next_torque();
+        let mut report = model.forces(&schedule[op_index], &q, &q_dot, current, noise_torque, &mut f);
+        self.acceleration(m, &f, &q, &q_dot, &mut acc);
+        for i in 0..n {
+            q_prev[i] = q[i] - dt * q_dot[i] + 0.5 * dt * dt * acc[i];
+        }
+        check_finite(model, 0, 0.0, &q_prev, current, &report)?;
+        let view = StepView {
+            step: 0,
+            time: 0.0,
+            operating_point: op_index,
+            q: &q,
+            q_dot: &q_dot,
+            current,
+            forces: report,
+            noise_torque,
+        };
+        if observer.observe(&view).is_break() {
+            return Ok(RunEnd { steps: 0, stopped_early: true });
+        }
+
+        let dt2 = dt * dt;
+        for i in 0..n_steps {
+            // Eq. 43: A q_{i+1} = Δt² F_i + (2M − Δt² K) q_i + (Δt/2 C − M) q_{i−1}.
+            self.b_current.mul_vec(&q, &mut q_next);
+            self.b_previous.mul_vec_add(1.0, &q_prev, &mut q_next);
+            for (r, fi) in q_next.iter_mut().zip(&f) {
+                *r += dt2 * fi;
+            }
+            self.a_factor.solve_in_place(&mut q_next);
+            // Eq. 51 (leapfrog current) with V_c and φ̇_top at t_i.
+            let top_speed_i = top_theta.map_or(0.0, |d| q_dot[d]);
+            let voltage = schedule[op_index].command_voltage;
+            let current_next = current_prev + 2.0 * dt * td.current_rate(voltage, top_speed_i, current);
+            current_prev = current;
+            current = current_next;
+            // Eq. 48: q̇_{i+1} = q̇_i + Δt q̈_i (in place).
+            for (v, a) in q_dot.iter_mut().zip(&acc) {
+                *v += dt * a;
+            }
+            std::mem::swap(&mut q_prev, &mut q);
+            std::mem::swap(&mut q, &mut q_next);
+
+            // Steps 10–11 at t_{i+1}.
+            let step = i + 1;
+            let time = step as f64 * dt;
+            op_index = model.schedule.index_at_step(step, dt);
+            noise_torque = noise.next_torque();
+            report = model.forces(&schedule[op_index], &q, &q_dot, current, noise_torque, &mut f);
+            self.acceleration(m, &f, &q, &q_dot, &mut acc);
+            check_finite(model, step, time, &q, current, &report)?;
+            let view = StepView {
+                step,
+                time,
+                operating_point: op_index,
+                q: &q,
+                q_dot: &q_dot,
+                current,
+                forces: report,
+                noise_torque,
+            };
+            if observer.observe(&view).is_break() {
+                return Ok(RunEnd { steps: step, stopped_early: true });
+            }
+        }
+        Ok(RunEnd { steps: n_steps, stopped_early: false })
+    }
+
+    /// `q̈ = M⁻¹ (F − C q̇ − K q)` into `acc`.
+    #[inline]
+    fn acceleration(
+        &mut self,
+        m: &crate::fe::GlobalMatrices,
+        f: &[f64],
+        q: &[f64],
+        q_dot: &[f64],
+        acc: &mut [f64],
+    ) {
+        acc.copy_from_slice(f);
+        m.damping.mul_vec_add(-1.0, q_dot, acc);
+        m.stiffness.mul_vec_add(-1.0, q, acc);
+        self.m_factor.solve_in_place(acc);
+    }
+}
+
+/// Detects NaN/Inf: a sum is finite only if every term is, so the full scan runs only on failure.
+#[inline]
+fn check_finite(
+    model: &Model,
+    step: u64,
+    time: f64,
+    q: &[f64],
+    current: f64,
+    report: &ForceReport,
+) -> Result<(), Divergence> {
+    let sum: f64 = q.iter().sum::<f64>() + current + report.wob + report.tob;
+    if sum.is_finite() {
+        return Ok(());
+    }
+    let what = if let Some(d) = q.iter().position(|x| !x.is_finite()) {
+        model.mesh.describe_dof(d)
+    } else if !current.is_finite() {
+        "the motor current".to_string()
+    } else if !report.wob.is_finite() {
+        "the weight on bit".to_string()
+    } else if !report.tob.is_finite() {
+        "the torque on bit".to_string()
+    } else {
+        // All finite individually but the sum overflowed: values beyond ~1e308.
+        "the solution (overflow)".to_string()
+    };
+    Err(Divergence { step, time, what })
+}

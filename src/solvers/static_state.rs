@@ -1,0 +1,120 @@
+//! The static hanging state with weight on bit (MODEL.md §6, eq. 36), by a direct sparse solve of
+//! `(K + k_c e_b e_bᵀ) q₀ = F_g − F_h e_top` over the axial DOFs.
+
+use crate::fe::Dof;
+use crate::linalg::SparseCholesky;
+use crate::model::Model;
+use crate::operation::OperatingPoint;
+use serde::Serialize;
+
+/// The static state and the quantities an engineer reads off it.
+#[derive(Debug, Clone, Serialize)]
+pub struct StaticState {
+    /// Full static displacement vector `q₀` (only axial DOFs nonzero).
+    #[serde(skip)]
+    pub q0: Vec<f64>,
+    /// Total weight `W` [N].
+    pub total_weight_n: f64,
+    /// Hook load `F_h = r_h W` [N].
+    pub hook_load_n: f64,
+    /// `WOB_static = k_c u_bit` [N].
+    pub wob_static_n: f64,
+    /// Bit axial displacement [m].
+    pub bit_axial_displacement_m: f64,
+    /// Top axial displacement [m].
+    pub top_axial_displacement_m: f64,
+    /// Depth where the axial force changes from tension to compression [m] (None if the string
+    /// is entirely in tension or compression).
+    pub neutral_point_depth_m: Option<f64>,
+    /// Node depths [m].
+    pub node_depth_m: Vec<f64>,
+    /// Axial force (tension positive) just above each node [N]; at the top node, the hook load.
+    pub axial_force_above_n: Vec<f64>,
+    /// Axial force just below each node [N]; at the bit, the rock reaction `−WOB_static`.
+    pub axial_force_below_n: Vec<f64>,
+}
+
+/// Why the static state could not be found.
+#[derive(Debug, thiserror::Error)]
+pub enum StaticError {
+    /// The axial stiffness with the rock spring is singular.
+    #[error("the axial stiffness with the rock spring is not positive definite")]
+    Singular,
+}
+
+/// Solves the static state at the operating point `op`.
+pub fn solve_static(model: &Model, op: &OperatingPoint) -> Result<StaticState, StaticError> {
+    let mesh = &model.mesh;
+    let axial = mesh.axial_dofs();
+    let mut local = vec![usize::MAX; mesh.n_dofs];
+    for (k, &d) in axial.iter().enumerate() {
+        local[d] = k;
+    }
+    let k_axial = model.matrices.stiffness.principal_submatrix(&axial);
+    let bit_local = local[model.dofs.bit_u];
+    let k_sys = k_axial.with_diagonal_added(bit_local, model.rock.stiffness);
+    let mut rhs: Vec<f64> = axial.iter().map(|&d| model.gravity.vector[d]).collect();
+    if let Some(top) = model.dofs.top_u {
+        rhs[local[top]] -= op.hook_load;
+    }
+    let mut chol = SparseCholesky::new(&k_sys).map_err(|_| StaticError::Singular)?;
+    chol.solve_in_place(&mut rhs);
+    let mut q0 = vec![0.0; mesh.n_dofs];
+    for (k, &d) in axial.iter().enumerate() {
+        q0[d] = rhs[k];
+    }
+
+    let u_at = |node: usize| mesh.dof(node, Dof::U).map_or(0.0, |d| q0[d]);
+    let g = model.case.environment.gravity_m_s2;
+    let n_nodes = mesh.nodes.len();
+    let mut above = vec![0.0; n_nodes];
+    let mut below = vec![0.0; n_nodes];
+    above[0] = if model.dofs.top_u.is_some() { op.hook_load } else { f64::NAN };
+    for el in &mesh.elements {
+        let [a, b] = el.nodes;
+        // Constant strain gives the force at mid-element; the weight per length w makes it linear.
+        let n_mid = el.props.e * el.props.area * (u_at(b) - u_at(a)) / el.length;
+        let half = 0.5 * el.props.weight_per_length(g) * el.length;
+        below[a] = n_mid + half;
+        above[b] = n_mid - half;
+    }
+    let bit_u = q0[model.dofs.bit_u];
+    let wob = model.rock.stiffness * bit_u;
+    below[n_nodes - 1] = -wob;
+    if model.dofs.top_u.is_none() {
+        above[0] = below[0];
+    }
+    let top_u = model.dofs.top_u.map_or(0.0, |d| q0[d]);
+    let depths: Vec<f64> = mesh.nodes.iter().map(|n| n.depth).collect();
+    let neutral = neutral_point(&depths, &above, &below);
+    Ok(StaticState {
+        q0,
+        total_weight_n: model.gravity.total_weight,
+        hook_load_n: op.hook_load,
+        wob_static_n: wob,
+        bit_axial_displacement_m: bit_u,
+        top_axial_displacement_m: top_u,
+        neutral_point_depth_m: neutral,
+        node_depth_m: depths,
+        axial_force_above_n: above,
+        axial_force_below_n: below,
+    })
+}
+
+/// First depth where the piecewise-linear axial force goes from tension (> 0) to ≤ 0.
+fn neutral_point(depth: &[f64], above: &[f64], below: &[f64]) -> Option<f64> {
+    // Profile points in depth order: (x_j, above_j), (x_j, below_j), …
+    let mut pts = Vec::with_capacity(2 * depth.len());
+    for j in 0..depth.len() {
+        pts.push((depth[j], above[j]));
+        pts.push((depth[j], below[j]));
+    }
+    pts.windows(2).find_map(|w| {
+        let ((x0, n0), (x1, n1)) = (w[0], w[1]);
+        if n0 > 0.0 && n1 <= 0.0 {
+            Some(if x1 == x0 { x0 } else { x0 + n0 / (n0 - n1) * (x1 - x0) })
+        } else {
+            None
+        }
+    })
+}
