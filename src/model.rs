@@ -117,8 +117,12 @@ impl Model {
         let dofs = KeyDofs {
             top_u: mesh.dof(0, Dof::U),
             top_theta: mesh.dof(0, Dof::ThetaU),
-            bit_u: mesh.dof(b, Dof::U).ok_or(ModelError::MissingBitDof("axial"))?,
-            bit_theta: mesh.dof(b, Dof::ThetaU).ok_or(ModelError::MissingBitDof("torsional"))?,
+            bit_u: mesh
+                .dof(b, Dof::U)
+                .ok_or(ModelError::MissingBitDof("axial"))?,
+            bit_theta: mesh
+                .dof(b, Dof::ThetaU)
+                .ok_or(ModelError::MissingBitDof("torsional"))?,
             bit_lateral: mesh.dof(b, Dof::V).zip(mesh.dof(b, Dof::W)),
         };
         let lateral_nodes: Vec<LateralNode> = mesh
@@ -126,7 +130,12 @@ impl Model {
             .iter()
             .enumerate()
             .filter_map(|(i, n)| {
-                Some(LateralNode { node: i, v: n.dof(Dof::V)?, w: n.dof(Dof::W)?, theta: n.dof(Dof::ThetaU)? })
+                Some(LateralNode {
+                    node: i,
+                    v: n.dof(Dof::V)?,
+                    w: n.dof(Dof::W)?,
+                    theta: n.dof(Dof::ThetaU)?,
+                })
             })
             .collect();
         let unbalances = stabilizers
@@ -134,7 +143,12 @@ impl Model {
             .filter(|s| s.eccentricity > 0.0 || s.wall_contact)
             .filter_map(|s| {
                 let dofs = *lateral_nodes.iter().find(|l| l.node == s.node)?;
-                Some(Unbalance { dofs, mass: s.mass, eccentricity: s.eccentricity, wall_contact: s.wall_contact })
+                Some(Unbalance {
+                    dofs,
+                    mass: s.mass,
+                    eccentricity: s.eccentricity,
+                    wall_contact: s.wall_contact,
+                })
             })
             .collect();
         let wall = WallContact {
@@ -184,7 +198,9 @@ impl Model {
         }
         // Bit–rock (§7).
         let (phi, phi_dot) = (q[d.bit_theta], q_dot[d.bit_theta]);
-        let wob = self.rock.weight_on_bit(q[d.bit_u], q_dot[d.bit_u], phi, phi_dot);
+        let wob = self
+            .rock
+            .weight_on_bit(q[d.bit_u], q_dot[d.bit_u], phi, phi_dot);
         let tob = self.bit.torque_on_bit(wob, phi_dot, op.cutting_term);
         f[d.bit_u] -= wob;
         f[d.bit_theta] += noise_torque - tob;
@@ -195,8 +211,13 @@ impl Model {
             f[s.dofs.v] += fv;
             f[s.dofs.w] += fw;
             if s.wall_contact {
-                f[s.dofs.theta] +=
-                    wall_friction_torque(self.wall.friction, self.wall.radius, s.mass, s.eccentricity, theta_dot);
+                f[s.dofs.theta] += wall_friction_torque(
+                    self.wall.friction,
+                    self.wall.radius,
+                    s.mass,
+                    s.eccentricity,
+                    theta_dot,
+                );
             }
         }
         // Borehole wall (§8).
@@ -211,6 +232,10 @@ impl Model {
         if let Some(top) = d.top_theta {
             f[top] += motor_torque;
         }
-        ForceReport { wob, tob, motor_torque }
+        ForceReport {
+            wob,
+            tob,
+            motor_torque,
+        }
     }
 }

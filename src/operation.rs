@@ -33,7 +33,14 @@ pub struct OperatingPoint {
 }
 
 impl OperatingPoint {
-    fn new(start_time: f64, omega: f64, r_h: f64, weight: f64, bit: &BitLaw, td: &TopDrive) -> Self {
+    fn new(
+        start_time: f64,
+        omega: f64,
+        r_h: f64,
+        weight: f64,
+        bit: &BitLaw,
+        td: &TopDrive,
+    ) -> Self {
         let static_wob = (1.0 - r_h) * weight;
         Self {
             start_time,
@@ -89,6 +96,8 @@ impl Schedule {
     /// from the first step with `t_i = i Δt ≥ t_s` (MODEL.md §12.1).
     pub fn index_at_step(&self, step: u64, dt: f64) -> usize {
         let t = step as f64 * dt;
-        self.points.partition_point(|p| p.start_time <= t).saturating_sub(1)
+        self.points
+            .partition_point(|p| p.start_time <= t)
+            .saturating_sub(1)
     }
 }

@@ -5,7 +5,9 @@
 use crate::model::Model;
 use crate::output::{TimeSeries, TimeSeriesRecorder, Window, WindowAccumulator, WindowMetrics};
 use crate::solvers::stability::StabilityLimits;
-use crate::solvers::{Divergence, NoNoise, NoiseSource, PaperScheme, StaticState, paper_limits, solve_static};
+use crate::solvers::{
+    Divergence, NoNoise, NoiseSource, PaperScheme, StaticState, paper_limits, solve_static,
+};
 use std::ops::ControlFlow;
 use std::time::Instant;
 
@@ -47,7 +49,10 @@ impl RunRequest {
 
 /// The window over the last quarter of a run of length `duration`.
 pub fn default_window(duration: f64) -> Window {
-    Window { t0: 0.75 * duration, t1: duration }
+    Window {
+        t0: 0.75 * duration,
+        t1: duration,
+    }
 }
 
 /// Why a run could not start.
@@ -111,9 +116,17 @@ pub struct RunResult {
 /// Checks a request against the model before any work: windows inside the run and a stable step.
 pub fn check_request(model: &Model, req: &RunRequest) -> Result<StabilityLimits, RunError> {
     for w in &req.windows {
-        let ok = w.t0.is_finite() && w.t1.is_finite() && w.t0 >= 0.0 && w.t1 > w.t0 && w.t1 <= req.duration * (1.0 + 1e-12);
+        let ok = w.t0.is_finite()
+            && w.t1.is_finite()
+            && w.t0 >= 0.0
+            && w.t1 > w.t0
+            && w.t1 <= req.duration * (1.0 + 1e-12);
         if !ok {
-            return Err(RunError::WindowOutsideRun { t0: w.t0, t1: w.t1, duration: req.duration });
+            return Err(RunError::WindowOutsideRun {
+                t0: w.t0,
+                t1: w.t1,
+                duration: req.duration,
+            });
         }
     }
     let limits = paper_limits(&model.matrices).map_err(|e| RunError::Numerical(e.to_string()))?;
@@ -141,14 +154,23 @@ pub fn simulate(model: &Model, req: &RunRequest) -> Result<RunResult, RunError> 
 }
 
 /// Runs a simulation with the given bit-torque noise source.
-pub fn simulate_with_noise(model: &Model, req: &RunRequest, noise: &mut impl NoiseSource) -> Result<RunResult, RunError> {
+pub fn simulate_with_noise(
+    model: &Model,
+    req: &RunRequest,
+    noise: &mut impl NoiseSource,
+) -> Result<RunResult, RunError> {
     let limits = check_request(model, req)?;
-    let static_state =
-        solve_static(model, model.schedule.initial()).map_err(|e| RunError::Numerical(e.to_string()))?;
-    let mut scheme = PaperScheme::new(model, req.dt).map_err(|e| RunError::Numerical(e.to_string()))?;
+    let static_state = solve_static(model, model.schedule.initial())
+        .map_err(|e| RunError::Numerical(e.to_string()))?;
+    let mut scheme =
+        PaperScheme::new(model, req.dt).map_err(|e| RunError::Numerical(e.to_string()))?;
     let n_steps = req.n_steps();
     let mut recorder = TimeSeriesRecorder::new(model, req.output_every(), n_steps);
-    let mut accs: Vec<WindowAccumulator> = req.windows.iter().map(|&w| WindowAccumulator::new(w, req.dt)).collect();
+    let mut accs: Vec<WindowAccumulator> = req
+        .windows
+        .iter()
+        .map(|&w| WindowAccumulator::new(w, req.dt))
+        .collect();
     let kn = model.top_drive.torque_constant();
     let (bit_theta, bit_lateral) = (model.dofs.bit_theta, model.dofs.bit_lateral);
     let q_dot0 = initial_velocity(model);
@@ -157,11 +179,24 @@ pub fn simulate_with_noise(model: &Model, req: &RunRequest, noise: &mut impl Noi
         recorder.observe(v, kn);
         let lateral = bit_lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b]));
         for acc in accs.iter_mut() {
-            acc.push(v.time, v.q_dot[bit_theta], v.forces.wob, v.forces.tob, lateral);
+            acc.push(
+                v.time,
+                v.q_dot[bit_theta],
+                v.forces.wob,
+                v.forces.tob,
+                lateral,
+            );
         }
         ControlFlow::Continue(())
     };
-    let outcome = scheme.run(model, &static_state.q0, &q_dot0, n_steps, noise, &mut observer);
+    let outcome = scheme.run(
+        model,
+        &static_state.q0,
+        &q_dot0,
+        n_steps,
+        noise,
+        &mut observer,
+    );
     let wall_time_s = start.elapsed().as_secs_f64();
     let (status, steps) = match outcome {
         Ok(end) => (RunStatus::Ok, end.steps),
@@ -177,5 +212,13 @@ pub fn simulate_with_noise(model: &Model, req: &RunRequest, noise: &mut impl Noi
             .collect(),
         RunStatus::Diverged(_) => Vec::new(),
     };
-    Ok(RunResult { static_state, limits, series: recorder.finish(), windows, steps, wall_time_s, status })
+    Ok(RunResult {
+        static_state,
+        limits,
+        series: recorder.finish(),
+        windows,
+        steps,
+        wall_time_s,
+        status,
+    })
 }

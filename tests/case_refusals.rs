@@ -4,7 +4,9 @@
 //! Every refusal must name the field (dotted key path), the value and the rule, and point at the
 //! line of the edited key (for a missing key: the header of its table).
 
-use drillsim::case::validate::{NodeLookup, node_at_depth, rate_of_penetration_m_s, total_weight_n};
+use drillsim::case::validate::{
+    NodeLookup, node_at_depth, rate_of_penetration_m_s, total_weight_n,
+};
 use drillsim::case::{CaseError, PathSeg, load_case_file, parse_case};
 use std::path::PathBuf;
 
@@ -20,10 +22,10 @@ fn key_line(lines: &[&str], header: &str, nth: usize, key: &str) -> usize {
     let mut i = head + 1;
     while i < lines.len() && !lines[i].trim_start().starts_with('[') {
         let l = lines[i].trim_start();
-        if let Some(rest) = l.strip_prefix(key) {
-            if rest.trim_start().starts_with('=') {
-                return i;
-            }
+        if let Some(rest) = l.strip_prefix(key)
+            && rest.trim_start().starts_with('=')
+        {
+            return i;
         }
         i += 1;
     }
@@ -95,7 +97,7 @@ fn refuse(text: &str) -> CaseError {
             let rendered = format!("{:?}", miette::Report::new(err));
             println!("{rendered}");
             // Re-parse to get the error back (the report consumed it); results are deterministic.
-            let again = parse_case("edited.toml", text).err().expect("refused again");
+            let again = parse_case("edited.toml", text).expect_err("refused again");
             assert_eq!(again.to_string(), message);
             again
         }
@@ -114,33 +116,64 @@ fn assert_refused(text: &str, field: &str, value: &str, rule: &str, line: usize)
         .unwrap_or_else(|| panic!("no problem on `{field}` in:\n{message}"));
     if !value.is_empty() {
         let v = problem.value.as_deref().unwrap_or("");
-        assert!(v.contains(value), "value {v:?} lacks {value:?} in:\n{message}");
+        assert!(
+            v.contains(value),
+            "value {v:?} lacks {value:?} in:\n{message}"
+        );
     }
-    assert!(problem.rule.contains(rule), "rule {:?} lacks {rule:?}", problem.rule);
+    assert!(
+        problem.rule.contains(rule),
+        "rule {:?} lacks {rule:?}",
+        problem.rule
+    );
     assert_eq!(problem.line, Some(line), "wrong line in:\n{message}");
     let shown = problem.to_string();
-    assert!(message.contains(&shown), "message lacks the problem:\n{message}");
+    assert!(
+        message.contains(&shown),
+        "message lacks the problem:\n{message}"
+    );
     for fragment in [field, value, rule, &format!("at line {line}")] {
-        assert!(message.contains(fragment), "message lacks {fragment:?}:\n{message}");
+        assert!(
+            message.contains(fragment),
+            "message lacks {fragment:?}:\n{message}"
+        );
     }
 }
 
 #[test]
 fn unknown_key() {
     let (text, line) = insert_after_key("[[sections]]", 1, "name", &["colour = \"red\""], 0);
-    assert_refused(&text, "sections[1].colour", "\"red\"", "unknown field `colour`", line);
+    assert_refused(
+        &text,
+        "sections[1].colour",
+        "\"red\"",
+        "unknown field `colour`",
+        line,
+    );
 }
 
 #[test]
 fn unknown_table() {
-    let (text, line) = insert_after_key("[simulation]", 0, "output_interval_s", &["", "[extras]", "x = 1"], 1);
+    let (text, line) = insert_after_key(
+        "[simulation]",
+        0,
+        "output_interval_s",
+        &["", "[extras]", "x = 1"],
+        1,
+    );
     assert_refused(&text, "extras", "", "unknown field `extras`", line);
 }
 
 #[test]
 fn wrong_type_string_for_number() {
     let (text, line) = replace_key("[simulation]", 0, "dt_s", "dt_s = \"fast\"");
-    assert_refused(&text, "simulation.dt_s", "\"fast\"", "invalid type: string", line);
+    assert_refused(
+        &text,
+        "simulation.dt_s",
+        "\"fast\"",
+        "invalid type: string",
+        line,
+    );
 }
 
 #[test]
@@ -152,18 +185,35 @@ fn wrong_type_float_for_count() {
 #[test]
 fn missing_required_key() {
     let (text, line) = remove_key("[environment]", 0, "gravity_m_s2");
-    assert_refused(&text, "environment.gravity_m_s2", "", "missing field `gravity_m_s2`", line);
+    assert_refused(
+        &text,
+        "environment.gravity_m_s2",
+        "",
+        "missing field `gravity_m_s2`",
+        line,
+    );
 }
 
 #[test]
 fn missing_key_in_array_of_tables() {
     let (text, line) = remove_key("[[stabilizers]]", 1, "mass_kg");
-    assert_refused(&text, "stabilizers[1].mass_kg", "", "missing field `mass_kg`", line);
+    assert_refused(
+        &text,
+        "stabilizers[1].mass_kg",
+        "",
+        "missing field `mass_kg`",
+        line,
+    );
 }
 
 #[test]
 fn inner_diameter_not_below_outer() {
-    let (text, line) = replace_key("[[sections]]", 0, "inner_diameter_m", "inner_diameter_m = 0.127");
+    let (text, line) = replace_key(
+        "[[sections]]",
+        0,
+        "inner_diameter_m",
+        "inner_diameter_m = 0.127",
+    );
     assert_refused(
         &text,
         "sections[0].inner_diameter_m",
@@ -171,7 +221,12 @@ fn inner_diameter_not_below_outer() {
         "must be less than outer_diameter_m = 0.127",
         line,
     );
-    let (text, line) = replace_key("[[sections]]", 1, "inner_diameter_m", "inner_diameter_m = 0.3");
+    let (text, line) = replace_key(
+        "[[sections]]",
+        1,
+        "inner_diameter_m",
+        "inner_diameter_m = 0.3",
+    );
     assert_refused(
         &text,
         "sections[1].inner_diameter_m",
@@ -198,20 +253,47 @@ fn zero_elements() {
 #[test]
 fn unknown_material() {
     let (text, line) = replace_key("[[sections]]", 1, "material", "material = \"titanium\"");
-    assert_refused(&text, "sections[1].material", "\"titanium\"", "defined: \"steel\"", line);
+    assert_refused(
+        &text,
+        "sections[1].material",
+        "\"titanium\"",
+        "defined: \"steel\"",
+        line,
+    );
 }
 
 #[test]
 fn youngs_modulus_not_positive() {
-    let (text, line) =
-        replace_key("[materials.steel]", 0, "youngs_modulus_pa", "youngs_modulus_pa = -210e9");
-    assert_refused(&text, "materials.steel.youngs_modulus_pa", "-2.1e11", "must be > 0", line);
+    let (text, line) = replace_key(
+        "[materials.steel]",
+        0,
+        "youngs_modulus_pa",
+        "youngs_modulus_pa = -210e9",
+    );
+    assert_refused(
+        &text,
+        "materials.steel.youngs_modulus_pa",
+        "-2.1e11",
+        "must be > 0",
+        line,
+    );
 }
 
 #[test]
 fn density_not_positive() {
-    let (text, line) = replace_key("[materials.steel]", 0, "density_kg_m3", "density_kg_m3 = 0.0");
-    assert_refused(&text, "materials.steel.density_kg_m3", "0", "must be > 0", line);
+    let (text, line) = replace_key(
+        "[materials.steel]",
+        0,
+        "density_kg_m3",
+        "density_kg_m3 = 0.0",
+    );
+    assert_refused(
+        &text,
+        "materials.steel.density_kg_m3",
+        "0",
+        "must be > 0",
+        line,
+    );
 }
 
 #[test]
@@ -227,9 +309,21 @@ fn stabilizer_not_at_a_node() {
     );
     // Pipe elements are 50 m long.
     let (text, line) = replace_key("[[stabilizers]]", 0, "depth_m", "depth_m = 990.0");
-    assert_refused(&text, "stabilizers[0].depth_m", "990", "nearest nodes are at 950 m and 1000 m", line);
+    assert_refused(
+        &text,
+        "stabilizers[0].depth_m",
+        "990",
+        "nearest nodes are at 950 m and 1000 m",
+        line,
+    );
     let (text, line) = replace_key("[[stabilizers]]", 1, "depth_m", "depth_m = 1250.0");
-    assert_refused(&text, "stabilizers[1].depth_m", "1250", "must lie on the string", line);
+    assert_refused(
+        &text,
+        "stabilizers[1].depth_m",
+        "1250",
+        "must lie on the string",
+        line,
+    );
 }
 
 #[test]
@@ -250,13 +344,25 @@ fn stabilizer_springs_need_lateral_node() {
 #[test]
 fn hook_load_ratio_zero() {
     let (text, line) = replace_key("[operation]", 0, "hook_load_ratio", "hook_load_ratio = 0.0");
-    assert_refused(&text, "operation.hook_load_ratio", "0", "must lie strictly between 0 and 1", line);
+    assert_refused(
+        &text,
+        "operation.hook_load_ratio",
+        "0",
+        "must lie strictly between 0 and 1",
+        line,
+    );
 }
 
 #[test]
 fn hook_load_ratio_one() {
     let (text, line) = replace_key("[operation]", 0, "hook_load_ratio", "hook_load_ratio = 1.0");
-    assert_refused(&text, "operation.hook_load_ratio", "1", "must lie strictly between 0 and 1", line);
+    assert_refused(
+        &text,
+        "operation.hook_load_ratio",
+        "1",
+        "must lie strictly between 0 and 1",
+        line,
+    );
 }
 
 #[test]
@@ -265,7 +371,12 @@ fn hook_load_ratio_in_a_change() {
         "[operation]",
         0,
         "hook_load_ratio",
-        &["", "[[operation.changes]]", "time_s = 40.0", "hook_load_ratio = 1.2"],
+        &[
+            "",
+            "[[operation.changes]]",
+            "time_s = 40.0",
+            "hook_load_ratio = 1.2",
+        ],
         3,
     );
     assert_refused(
@@ -283,7 +394,12 @@ fn change_after_the_end() {
         "[operation]",
         0,
         "hook_load_ratio",
-        &["", "[[operation.changes]]", "time_s = 90.0", "hook_load_ratio = 0.8"],
+        &[
+            "",
+            "[[operation.changes]]",
+            "time_s = 90.0",
+            "hook_load_ratio = 0.8",
+        ],
         2,
     );
     assert_refused(
@@ -298,11 +414,21 @@ fn change_after_the_end() {
 #[test]
 fn rate_of_penetration_not_positive() {
     // c₁ F₀ √ω_d < −c₂ for ω_d below about 1.2e-3 rad/s.
-    let (text, _) =
-        replace_key("[operation]", 0, "desired_speed_rad_s", "desired_speed_rad_s = 0.001");
+    let (text, _) = replace_key(
+        "[operation]",
+        0,
+        "desired_speed_rad_s",
+        "desired_speed_rad_s = 0.001",
+    );
     let lines: Vec<&str> = text.lines().collect();
     let line = header_line(&lines, "[operation]", 0) + 1;
-    assert_refused(&text, "operation", "ROP = -", "must be > 0 at the set point from t = 0 s", line);
+    assert_refused(
+        &text,
+        "operation",
+        "ROP = -",
+        "must be > 0 at the set point from t = 0 s",
+        line,
+    );
 }
 
 #[test]
@@ -316,13 +442,25 @@ fn time_step_not_positive() {
 #[test]
 fn time_step_not_below_duration() {
     let (text, line) = replace_key("[simulation]", 0, "dt_s", "dt_s = 100.0");
-    assert_refused(&text, "simulation.dt_s", "100", "must be less than duration_s = 80", line);
+    assert_refused(
+        &text,
+        "simulation.dt_s",
+        "100",
+        "must be less than duration_s = 80",
+        line,
+    );
 }
 
 #[test]
 fn poisson_ratio_out_of_range() {
     let (text, line) = replace_key("[rock]", 0, "poisson_ratio", "poisson_ratio = 0.5");
-    assert_refused(&text, "rock.poisson_ratio", "0.5", "strictly between -1 and 0.5", line);
+    assert_refused(
+        &text,
+        "rock.poisson_ratio",
+        "0.5",
+        "strictly between -1 and 0.5",
+        line,
+    );
 }
 
 #[test]
@@ -346,8 +484,16 @@ fn every_violation_is_reported() {
     text = text.replace("gravity_m_s2 = 9.84", "gravity_m_s2 = -9.84");
     text = text.replace("dt_s = 2e-4", "dt_s = 0.0");
     let err = refuse(&text);
-    let fields: Vec<&str> = err.problems().iter().filter_map(|p| p.field.as_deref()).collect();
-    for f in ["sections[0].elements", "environment.gravity_m_s2", "simulation.dt_s"] {
+    let fields: Vec<&str> = err
+        .problems()
+        .iter()
+        .filter_map(|p| p.field.as_deref())
+        .collect();
+    for f in [
+        "sections[0].elements",
+        "environment.gravity_m_s2",
+        "simulation.dt_s",
+    ] {
         assert!(fields.contains(&f), "{f} missing from {fields:?}");
     }
     assert!(err.to_string().contains("has 3 problems"), "{err}");
@@ -390,14 +536,22 @@ fn unreadable_file_names_the_path() {
 
 #[test]
 fn examples_load() {
-    for name in ["stick-slip-15.toml", "steady-30.toml", "speed-up-30.toml", "hook-load-0.8.toml"] {
+    for name in [
+        "stick-slip-15.toml",
+        "steady-30.toml",
+        "speed-up-30.toml",
+        "hook-load-0.8.toml",
+    ] {
         let path = examples_dir().join(name);
         if let Err(err) = load_case_file(&path) {
             panic!("{name}: {:?}", miette::Report::new(err));
         }
     }
-    parse_case(drillsim::case::BUILTIN_CASE_NAME, drillsim::case::BUILTIN_CASE_TOML)
-        .expect("built-in case loads");
+    parse_case(
+        drillsim::case::BUILTIN_CASE_NAME,
+        drillsim::case::BUILTIN_CASE_TOML,
+    )
+    .expect("built-in case loads");
 }
 
 #[test]
@@ -416,12 +570,47 @@ fn derived_values_of_the_paper_case() {
 fn node_lookup_follows_the_mesh() {
     let (case, _) = parse_case("paper.toml", BASE).expect("paper case loads");
     let node = |d: f64| node_at_depth(&case.sections, d).expect("mesh is valid");
-    assert_eq!(node(0.0), NodeLookup::Node { index: 0, depth_m: 0.0, lateral: false });
-    assert_eq!(node(500.0), NodeLookup::Node { index: 10, depth_m: 500.0, lateral: false });
+    assert_eq!(
+        node(0.0),
+        NodeLookup::Node {
+            index: 0,
+            depth_m: 0.0,
+            lateral: false
+        }
+    );
+    assert_eq!(
+        node(500.0),
+        NodeLookup::Node {
+            index: 10,
+            depth_m: 500.0,
+            lateral: false
+        }
+    );
     // The pipe–collar node is shared with a lateral section.
-    assert_eq!(node(1000.0), NodeLookup::Node { index: 20, depth_m: 1000.0, lateral: true });
-    assert_eq!(node(1200.0), NodeLookup::Node { index: 30, depth_m: 1200.0, lateral: true });
-    assert_eq!(node(1000.0 + 1e-7), NodeLookup::Node { index: 20, depth_m: 1000.0, lateral: true });
+    assert_eq!(
+        node(1000.0),
+        NodeLookup::Node {
+            index: 20,
+            depth_m: 1000.0,
+            lateral: true
+        }
+    );
+    assert_eq!(
+        node(1200.0),
+        NodeLookup::Node {
+            index: 30,
+            depth_m: 1200.0,
+            lateral: true
+        }
+    );
+    assert_eq!(
+        node(1000.0 + 1e-7),
+        NodeLookup::Node {
+            index: 20,
+            depth_m: 1000.0,
+            lateral: true
+        }
+    );
     assert_eq!(node(1030.0), NodeLookup::Between(1020.0, 1040.0));
     assert_eq!(node(-5.0), NodeLookup::Outside(1200.0));
 }

@@ -78,12 +78,10 @@ pub enum CaseError {
         source: std::io::Error,
     },
     /// The case text is not a valid case: one or more [`Problem`]s, all reported.
-    #[error("{}", invalid_message(.name, .problems))]
+    #[error("{}", invalid_message(.source_code.name(), .problems))]
     #[diagnostic(code(drillsim::case::invalid))]
     Invalid {
-        /// Name of the case source (its path).
-        name: String,
-        /// The case text, for rendering.
+        /// The case text and its name (its path), for rendering.
         #[source_code]
         source_code: NamedSource<String>,
         /// Every problem found.
@@ -123,7 +121,10 @@ fn invalid_message(name: &str, problems: &[Problem]) -> String {
 impl CaseSource {
     /// A source named `name` (shown in messages) with the TOML `text`.
     pub fn new(name: impl Into<String>, text: impl Into<String>) -> Self {
-        Self { name: name.into(), text: text.into() }
+        Self {
+            name: name.into(),
+            text: text.into(),
+        }
     }
 
     /// Byte range of the value at `path` in the text; if that key is absent, the range of the
@@ -139,15 +140,26 @@ impl CaseSource {
         let off = offset.min(bytes.len());
         let before = &bytes[..off];
         let line = 1 + before.iter().filter(|&&b| b == b'\n').count();
-        let line_start = before.iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
-        let column = 1 + String::from_utf8_lossy(&before[line_start..]).chars().count();
+        let line_start = before
+            .iter()
+            .rposition(|&b| b == b'\n')
+            .map_or(0, |p| p + 1);
+        let column = 1 + String::from_utf8_lossy(&before[line_start..])
+            .chars()
+            .count();
         (line, column)
     }
 
     /// An error about the value at `path` (reported as `field`), e.g. a time step past the
     /// integrator's stability limit found by the solver: `error_at(&[Key("simulation"),
     /// Key("dt_s")], "simulation.dt_s", "0.001".into(), "must be < 2.589e-4 s …".into())`.
-    pub fn error_at(&self, path: &[PathSeg], field: &str, value: String, rule: String) -> CaseError {
+    pub fn error_at(
+        &self,
+        path: &[PathSeg],
+        field: &str,
+        value: String,
+        rule: String,
+    ) -> CaseError {
         let span = self.span_of(path);
         let problem = self.problem(Some(field.to_owned()), Some(value), rule, span);
         self.invalid(vec![problem])
@@ -203,9 +215,7 @@ impl CaseSource {
                                 .and_then(|_| self.excerpt(&value_span));
                             (Some(display_path(&path)), value, message)
                         }
-                        Some(Hit::Item) => {
-                            (Some(display_path(&path)), self.excerpt(span), message)
-                        }
+                        Some(Hit::Item) => (Some(display_path(&path)), self.excerpt(span), message),
                         None => (None, self.excerpt(span), message),
                     }
                 }
@@ -246,7 +256,14 @@ impl CaseSource {
             }
             None => (None, None),
         };
-        Problem { field, value, rule, span, line, column }
+        Problem {
+            field,
+            value,
+            rule,
+            span,
+            line,
+            column,
+        }
     }
 
     fn invalid(&self, problems: Vec<Problem>) -> CaseError {
@@ -258,7 +275,6 @@ impl CaseSource {
             })
             .collect();
         CaseError::Invalid {
-            name: self.name.clone(),
             source_code: NamedSource::new(self.name.clone(), self.text.clone())
                 .with_language("toml"),
             problems,
@@ -366,7 +382,9 @@ pub fn parse_case(name: &str, text: &str) -> Result<(Case, CaseSource), CaseErro
 
 /// Reads, parses and validates the case file at `path` (see [`parse_case`]).
 pub fn load_case_file(path: &Path) -> Result<(Case, CaseSource), CaseError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| CaseError::Io { path: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| CaseError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     parse_case(&path.display().to_string(), &text)
 }

@@ -126,7 +126,11 @@ pub struct TopBoundary {
 impl TopBoundary {
     /// Every DOF of the top node clamped ("top fixed").
     pub fn fixed() -> Self {
-        Self { fix_axial: true, fix_torsion: true, fix_lateral: true }
+        Self {
+            fix_axial: true,
+            fix_torsion: true,
+            fix_lateral: true,
+        }
     }
 }
 

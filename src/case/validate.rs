@@ -64,7 +64,13 @@ pub struct Violation {
 
 impl fmt::Display for Violation {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "`{}` = {}: {}", display_path(&self.path), self.value, self.rule)
+        write!(
+            f,
+            "`{}` = {}: {}",
+            display_path(&self.path),
+            self.value,
+            self.rule
+        )
     }
 }
 
@@ -117,11 +123,7 @@ pub fn node_at_depth(sections: &[Section], depth_m: f64) -> Option<NodeLookup> {
             let n = s.elements;
             let h = s.length_m / n as f64;
             let node_depth = |k: usize| {
-                if k == n {
-                    end
-                } else {
-                    start + k as f64 * h
-                }
+                if k == n { end } else { start + k as f64 * h }
             };
             let rel = ((depth_m - start) / h).clamp(0.0, n as f64);
             let below = (rel.floor() as usize).min(n);
@@ -134,7 +136,11 @@ pub fn node_at_depth(sections: &[Section], depth_m: f64) -> Option<NodeLookup> {
                     let lateral = s.lateral
                         || (k == 0 && si > 0 && sections[si - 1].lateral)
                         || (k == n && !is_last && sections[si + 1].lateral);
-                    return Some(NodeLookup::Node { index: first_node + k, depth_m: d, lateral });
+                    return Some(NodeLookup::Node {
+                        index: first_node + k,
+                        depth_m: d,
+                        lateral,
+                    });
                 }
             }
             return Some(NodeLookup::Between(node_depth(below), node_depth(above)));
@@ -161,7 +167,11 @@ pub fn total_weight_n(case: &Case) -> Option<f64> {
         let m = case.materials.get(&s.material)?;
         w += m.density_kg_m3 * g * section_area_m2(s) * s.length_m;
     }
-    w += case.stabilizers.iter().map(|st| st.mass_kg * g).sum::<f64>();
+    w += case
+        .stabilizers
+        .iter()
+        .map(|st| st.mass_kg * g)
+        .sum::<f64>();
     Some(w)
 }
 
@@ -215,7 +225,11 @@ struct Checker {
 
 impl Checker {
     fn push(&mut self, path: Vec<PathSeg>, value: String, rule: impl Into<String>) {
-        self.out.push(Violation { path, value, rule: rule.into() });
+        self.out.push(Violation {
+            path,
+            value,
+            rule: rule.into(),
+        });
     }
 
     fn finite(&mut self, path: Vec<PathSeg>, v: f64) -> bool {
@@ -283,17 +297,23 @@ pub fn validate(case: &Case) -> Vec<Violation> {
     let mut c = Checker::default();
 
     // Materials (MODEL.md §2).
+    let materials_before = c.out.len();
     for (name, m) in &case.materials {
         let base = vec![PathSeg::key("materials"), PathSeg::key(name)];
         c.positive(at(&base, "youngs_modulus_pa"), m.youngs_modulus_pa);
         c.positive(at(&base, "shear_modulus_pa"), m.shear_modulus_pa);
         c.positive(at(&base, "density_kg_m3"), m.density_kg_m3);
     }
+    let materials_ok = c.out.len() == materials_before;
 
     // Sections (MODEL.md §2).
     let sections_path = vec![PathSeg::key("sections")];
     if case.sections.is_empty() {
-        c.push(sections_path.clone(), "[]".into(), "must list at least one section");
+        c.push(
+            sections_path.clone(),
+            "[]".into(),
+            "must list at least one section",
+        );
     }
     let mut sections_ok = !case.sections.is_empty();
     for (i, s) in case.sections.iter().enumerate() {
@@ -333,7 +353,6 @@ pub fn validate(case: &Case) -> Vec<Violation> {
         }
         sections_ok &= c.out.len() == before;
     }
-    let materials_ok = c.out.is_empty();
 
     // Environment (MODEL.md §6) and damping (MODEL.md §4).
     let gravity_ok = c.non_negative(
@@ -376,16 +395,32 @@ pub fn validate(case: &Case) -> Vec<Violation> {
                     fmt_num(b)
                 ),
             ),
-            Some(NodeLookup::Node { index, depth_m, lateral: false }) => {
+            Some(NodeLookup::Node {
+                index,
+                depth_m,
+                lateral: false,
+            }) => {
                 let node = format!(
                     "the node at {} m (node {index}) has no lateral DOFs (it belongs only to \
                      sections with lateral = false)",
                     fmt_num(depth_m)
                 );
                 let lateral_uses = [
-                    ("lateral_stiffness_n_m", st.lateral_stiffness_n_m != 0.0, fmt_num(st.lateral_stiffness_n_m)),
-                    ("tilt_stiffness_nm_rad", st.tilt_stiffness_nm_rad != 0.0, fmt_num(st.tilt_stiffness_nm_rad)),
-                    ("eccentricity_m", st.eccentricity_m != 0.0, fmt_num(st.eccentricity_m)),
+                    (
+                        "lateral_stiffness_n_m",
+                        st.lateral_stiffness_n_m != 0.0,
+                        fmt_num(st.lateral_stiffness_n_m),
+                    ),
+                    (
+                        "tilt_stiffness_nm_rad",
+                        st.tilt_stiffness_nm_rad != 0.0,
+                        fmt_num(st.tilt_stiffness_nm_rad),
+                    ),
+                    (
+                        "eccentricity_m",
+                        st.eccentricity_m != 0.0,
+                        fmt_num(st.eccentricity_m),
+                    ),
                     ("wall_contact", st.wall_contact, st.wall_contact.to_string()),
                 ];
                 for (key, used, value) in lateral_uses {
@@ -408,16 +443,33 @@ pub fn validate(case: &Case) -> Vec<Violation> {
     if let Some(kw) = case.borehole.wall_stiffness_n_m {
         c.positive(at(&bh, "wall_stiffness_n_m"), kw);
     }
-    c.non_negative(at(&bh, "friction_coefficient"), case.borehole.friction_coefficient);
-    c.non_negative(at(&bh, "friction_radius_m"), case.borehole.friction_radius_m);
+    c.non_negative(
+        at(&bh, "friction_coefficient"),
+        case.borehole.friction_coefficient,
+    );
+    c.non_negative(
+        at(&bh, "friction_radius_m"),
+        case.borehole.friction_radius_m,
+    );
 
     // Rock (MODEL.md §7): G₀ = E₀/(2(1+ν)) and k_c = G₀ r₀/(1−ν) need −1 < ν < 0.5.
     let rock = vec![PathSeg::key("rock")];
     c.positive(at(&rock, "youngs_modulus_pa"), case.rock.youngs_modulus_pa);
-    c.open_interval(at(&rock, "poisson_ratio"), case.rock.poisson_ratio, -1.0, 0.5);
+    c.open_interval(
+        at(&rock, "poisson_ratio"),
+        case.rock.poisson_ratio,
+        -1.0,
+        0.5,
+    );
     c.positive(at(&rock, "density_kg_m3"), case.rock.density_kg_m3);
-    c.positive(at(&rock, "foundation_radius_m"), case.rock.foundation_radius_m);
-    c.non_negative(at(&rock, "surface_amplitude_m"), case.rock.surface_amplitude_m);
+    c.positive(
+        at(&rock, "foundation_radius_m"),
+        case.rock.foundation_radius_m,
+    );
+    c.non_negative(
+        at(&rock, "surface_amplitude_m"),
+        case.rock.surface_amplitude_m,
+    );
     c.non_negative(at(&rock, "surface_lobes"), case.rock.surface_lobes);
 
     // Bit (MODEL.md §7).
@@ -437,13 +489,22 @@ pub fn validate(case: &Case) -> Vec<Violation> {
     let td = vec![PathSeg::key("top_drive")];
     c.positive(at(&td, "inductance_h"), case.top_drive.inductance_h);
     c.positive(at(&td, "resistance_ohm"), case.top_drive.resistance_ohm);
-    c.positive(at(&td, "motor_constant_v_s_rad"), case.top_drive.motor_constant_v_s_rad);
+    c.positive(
+        at(&td, "motor_constant_v_s_rad"),
+        case.top_drive.motor_constant_v_s_rad,
+    );
     c.positive(at(&td, "gear_ratio"), case.top_drive.gear_ratio);
-    c.finite(at(&td, "initial_current_a"), case.top_drive.initial_current_a);
+    c.finite(
+        at(&td, "initial_current_a"),
+        case.top_drive.initial_current_a,
+    );
     c.non_negative(at(&td, "inertia_kg_m2"), case.top_drive.inertia_kg_m2);
 
     // Noise (MODEL.md §10).
-    c.non_negative(vec![PathSeg::key("noise"), PathSeg::key("intensity")], case.noise.intensity);
+    c.non_negative(
+        vec![PathSeg::key("noise"), PathSeg::key("intensity")],
+        case.noise.intensity,
+    );
 
     // Simulation (MODEL.md §12).
     let sim = vec![PathSeg::key("simulation")];
@@ -473,10 +534,13 @@ pub fn validate(case: &Case) -> Vec<Violation> {
     // Operation: set points and their changes (MODEL.md §11).
     let op = vec![PathSeg::key("operation")];
     let ops_before = c.out.len();
-    c.positive(at(&op, "desired_speed_rad_s"), case.operation.desired_speed_rad_s);
+    c.positive(
+        at(&op, "desired_speed_rad_s"),
+        case.operation.desired_speed_rad_s,
+    );
     c.hook_load_ratio(at(&op, "hook_load_ratio"), case.operation.hook_load_ratio);
     let changes_path = at(&op, "changes");
-    let mut previous_time: Option<f64> = None;
+    let mut previous_time: Option<(usize, f64)> = None;
     for (i, ch) in case.operation.changes.iter().enumerate() {
         let base = idx(&changes_path, i);
         let time_path = at(&base, "time_s");
@@ -485,23 +549,26 @@ pub fn validate(case: &Case) -> Vec<Violation> {
                 c.push(
                     time_path.clone(),
                     fmt_num(ch.time_s),
-                    format!("must be less than simulation.duration_s = {}", fmt_num(s.duration_s)),
+                    format!(
+                        "must be less than simulation.duration_s = {}",
+                        fmt_num(s.duration_s)
+                    ),
                 );
             }
-            if let Some(prev) = previous_time {
-                if ch.time_s <= prev {
-                    c.push(
-                        time_path,
-                        fmt_num(ch.time_s),
-                        format!(
-                            "must be later than the previous change (operation.changes[{}].time_s = {})",
-                            i - 1,
-                            fmt_num(prev)
-                        ),
-                    );
-                }
+            if let Some((j, prev)) = previous_time
+                && ch.time_s <= prev
+            {
+                c.push(
+                    time_path,
+                    fmt_num(ch.time_s),
+                    format!(
+                        "must be later than the previous change \
+                         (operation.changes[{j}].time_s = {})",
+                        fmt_num(prev)
+                    ),
+                );
             }
-            previous_time = Some(ch.time_s);
+            previous_time = Some((i, ch.time_s));
         }
         if ch.desired_speed_rad_s.is_none() && ch.hook_load_ratio.is_none() {
             c.push(
@@ -520,10 +587,15 @@ pub fn validate(case: &Case) -> Vec<Violation> {
     let ops_ok = c.out.len() == ops_before;
 
     // Rate of penetration at every set point (MODEL.md §7): δ_c = 2π ROP/ω_d enters √(δ_c/r_b).
-    if sections_ok && materials_ok && gravity_ok && masses_ok && bit_ok && ops_ok {
-        if let Some(weight) = total_weight_n(case) {
-            check_rop_at_set_points(&mut c, case, weight, &op, &changes_path);
-        }
+    if sections_ok
+        && materials_ok
+        && gravity_ok
+        && masses_ok
+        && bit_ok
+        && ops_ok
+        && let Some(weight) = total_weight_n(case)
+    {
+        check_rop_at_set_points(&mut c, case, weight, &op, &changes_path);
     }
 
     c.out

@@ -5,7 +5,9 @@ pub mod static_cmd;
 
 use clap::{Parser, Subcommand};
 use drillsim::case::validate::PathSeg;
-use drillsim::case::{BUILTIN_CASE_NAME, BUILTIN_CASE_TOML, Case, CaseSource, load_case_file, parse_case};
+use drillsim::case::{
+    BUILTIN_CASE_NAME, BUILTIN_CASE_TOML, Case, CaseSource, load_case_file, parse_case,
+};
 use std::path::PathBuf;
 
 /// Drill-string vibration simulator (finite elements, Qiu & Yang 2013).
@@ -73,9 +75,17 @@ pub fn dt_path() -> Vec<PathSeg> {
 
 /// Parses a `T0:T1` window.
 pub fn parse_window(s: &str) -> Result<drillsim::output::Window, String> {
-    let (a, b) = s.split_once(':').ok_or_else(|| format!("window `{s}` must be written T0:T1 (seconds)"))?;
-    let t0: f64 = a.trim().parse().map_err(|_| format!("window start `{a}` is not a number"))?;
-    let t1: f64 = b.trim().parse().map_err(|_| format!("window end `{b}` is not a number"))?;
+    let (a, b) = s
+        .split_once(':')
+        .ok_or_else(|| format!("window `{s}` must be written T0:T1 (seconds)"))?;
+    let t0: f64 = a
+        .trim()
+        .parse()
+        .map_err(|_| format!("window start `{a}` is not a number"))?;
+    let t1: f64 = b
+        .trim()
+        .parse()
+        .map_err(|_| format!("window end `{b}` is not a number"))?;
     Ok(drillsim::output::Window { t0, t1 })
 }
 

@@ -8,7 +8,9 @@ use drillsim::output::Window;
 use drillsim::output::files::{
     DivergenceSummary, LimitsSummary, RunSummary, StaticSummary, write_json, write_timeseries_csv,
 };
-use drillsim::simulation::{RunError, RunRequest, RunStatus, check_request, default_window, simulate};
+use drillsim::simulation::{
+    RunError, RunRequest, RunStatus, check_request, default_window, simulate,
+};
 use std::path::PathBuf;
 
 /// Arguments of `drillsim run`.
@@ -44,13 +46,17 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
     let mut req = RunRequest::from_model(&model);
     if let Some(d) = args.duration {
         if !(d > 0.0) || !d.is_finite() {
-            return Err(input_error(format!("--duration = {d}: must be a finite number > 0 (seconds)")));
+            return Err(input_error(format!(
+                "--duration = {d}: must be a finite number > 0 (seconds)"
+            )));
         }
         req.duration = d;
     }
     if let Some(dt) = args.dt {
         if !(dt > 0.0) || !dt.is_finite() {
-            return Err(input_error(format!("--dt = {dt}: must be a finite number > 0 (seconds)")));
+            return Err(input_error(format!(
+                "--dt = {dt}: must be a finite number > 0 (seconds)"
+            )));
         }
         req.dt = dt;
     }
@@ -61,7 +67,11 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             fmt_num(req.duration)
         )));
     }
-    req.windows = if args.windows.is_empty() { vec![default_window(req.duration)] } else { args.windows.clone() };
+    req.windows = if args.windows.is_empty() {
+        vec![default_window(req.duration)]
+    } else {
+        args.windows.clone()
+    };
 
     // Refuse before any work: windows and the stability limit.
     match check_request(&model, &req) {
@@ -79,7 +89,12 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             return Err(if args.dt.is_some() {
                 input_error(format!("--dt = {}: {rule}", fmt_num(dt)))
             } else {
-                CliError::Input(miette::Report::new(source.error_at(&dt_path(), "simulation.dt_s", fmt_num(dt), rule)))
+                CliError::Input(miette::Report::new(source.error_at(
+                    &dt_path(),
+                    "simulation.dt_s",
+                    fmt_num(dt),
+                    rule,
+                )))
             });
         }
         Err(RunError::WindowOutsideRun { t0, t1, duration }) => {
@@ -93,8 +108,12 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         Err(e) => return Err(CliError::Failure(miette::miette!("{e}"))),
     }
 
-    std::fs::create_dir_all(&args.out)
-        .map_err(|e| CliError::Failure(miette::miette!("cannot create output folder {}: {e}", args.out.display())))?;
+    std::fs::create_dir_all(&args.out).map_err(|e| {
+        CliError::Failure(miette::miette!(
+            "cannot create output folder {}: {e}",
+            args.out.display()
+        ))
+    })?;
     let summary_path = args.out.join("summary.json");
     // A stale summary must not vouch for the new, unfinished output.
     let _ = std::fs::remove_file(&summary_path);
@@ -109,13 +128,23 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         case.simulation.integrator.name()
     );
     let result = simulate(&model, &req).map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
-    let io_err = |e: std::io::Error| CliError::Failure(miette::miette!("cannot write output in {}: {e}", args.out.display()));
+    let io_err = |e: std::io::Error| {
+        CliError::Failure(miette::miette!(
+            "cannot write output in {}: {e}",
+            args.out.display()
+        ))
+    };
     write_timeseries_csv(&args.out.join("timeseries.csv"), &result.series).map_err(io_err)?;
     let (status, divergence) = match &result.status {
         RunStatus::Ok => ("ok", None),
-        RunStatus::Diverged(d) => {
-            ("diverged", Some(DivergenceSummary { time_s: d.time, step: d.step, quantity: d.what.clone() }))
-        }
+        RunStatus::Diverged(d) => (
+            "diverged",
+            Some(DivergenceSummary {
+                time_s: d.time,
+                step: d.step,
+                quantity: d.what.clone(),
+            }),
+        ),
     };
     let summary = RunSummary {
         case: source.name.clone(),
@@ -153,7 +182,9 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
     );
     println!(
         "static: W = {:.4e} N, hook load = {:.4e} N, WOB_static = {:.4e} N",
-        result.static_state.total_weight_n, result.static_state.hook_load_n, result.static_state.wob_static_n
+        result.static_state.total_weight_n,
+        result.static_state.hook_load_n,
+        result.static_state.wob_static_n
     );
     for w in &result.windows {
         let period = w.period_s.map_or("—".to_string(), |p| format!("{p:.2} s"));
@@ -166,7 +197,11 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             w.bit_speed.max,
             w.bit_speed.mean,
             w.ssi,
-            if w.stick_slip { "STICK-SLIP" } else { "no stick-slip" },
+            if w.stick_slip {
+                "STICK-SLIP"
+            } else {
+                "no stick-slip"
+            },
             period,
             w.wob.mean,
             w.wob.min,

@@ -19,7 +19,8 @@ pub struct StaticArgs {
 /// Runs `drillsim static`.
 pub fn run(args: StaticArgs) -> Result<(), CliError> {
     let (case, source) = load_case(args.case.as_ref())?;
-    let model = Model::new(&case).map_err(|e| super::input_error(format!("{}: {e}", source.name)))?;
+    let model =
+        Model::new(&case).map_err(|e| super::input_error(format!("{}: {e}", source.name)))?;
     let op = model.schedule.initial();
     let st = solve_static(&model, op).map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
     if args.json {
@@ -29,17 +30,29 @@ pub fn run(args: StaticArgs) -> Result<(), CliError> {
             #[serde(flatten)]
             state: &'a drillsim::solvers::StaticState,
         }
-        let text = serde_json::to_string_pretty(&Out { case: &source.name, state: &st })
-            .map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
+        let text = serde_json::to_string_pretty(&Out {
+            case: &source.name,
+            state: &st,
+        })
+        .map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
         println!("{text}");
         return Ok(());
     }
-    println!("Static state of {} (r_h = {})", source.name, op.hook_load_ratio);
+    println!(
+        "Static state of {} (r_h = {})",
+        source.name, op.hook_load_ratio
+    );
     println!("  total weight W          {:>14.6e} N", st.total_weight_n);
     println!("  hook load F_h           {:>14.6e} N", st.hook_load_n);
     println!("  WOB_static              {:>14.6e} N", st.wob_static_n);
-    println!("  bit axial displacement  {:>14.6e} m", st.bit_axial_displacement_m);
-    println!("  top axial displacement  {:>14.6e} m", st.top_axial_displacement_m);
+    println!(
+        "  bit axial displacement  {:>14.6e} m",
+        st.bit_axial_displacement_m
+    );
+    println!(
+        "  top axial displacement  {:>14.6e} m",
+        st.top_axial_displacement_m
+    );
     match st.neutral_point_depth_m {
         Some(d) => println!("  neutral point depth     {d:>14.3} m"),
         None => println!("  neutral point depth     none (no tension-to-compression change)"),

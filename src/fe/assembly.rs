@@ -71,10 +71,20 @@ pub fn assemble(case: &Case, mesh: &Mesh, stabilizers: &[PlacedStabilizer]) -> G
         m.add_block(&torsion, &torsion_mass(p, l));
         k.add_block(&torsion, &torsion_stiffness(p, l));
         if p.lateral {
-            let vy = [a.dof(Dof::V), a.dof(Dof::ThetaW), b.dof(Dof::V), b.dof(Dof::ThetaW)];
+            let vy = [
+                a.dof(Dof::V),
+                a.dof(Dof::ThetaW),
+                b.dof(Dof::V),
+                b.dof(Dof::ThetaW),
+            ];
             m.add_block(&vy, &bending_mass_vy(p, l));
             k.add_block(&vy, &bending_stiffness_vy(p, l));
-            let wz = [a.dof(Dof::W), a.dof(Dof::ThetaV), b.dof(Dof::W), b.dof(Dof::ThetaV)];
+            let wz = [
+                a.dof(Dof::W),
+                a.dof(Dof::ThetaV),
+                b.dof(Dof::W),
+                b.dof(Dof::ThetaV),
+            ];
             m.add_block(&wz, &bending_mass_wz(p, l));
             k.add_block(&wz, &bending_stiffness_wz(p, l));
         }
@@ -106,5 +116,11 @@ pub fn assemble(case: &Case, mesh: &Mesh, stabilizers: &[PlacedStabilizer]) -> G
     let stiffness = k.build();
     let (alpha, beta) = (case.damping.alpha_per_s, case.damping.beta_s);
     let damping = mass.linear_combination(alpha, &stiffness, beta);
-    GlobalMatrices { mass, stiffness, damping, alpha, beta }
+    GlobalMatrices {
+        mass,
+        stiffness,
+        damping,
+        alpha,
+        beta,
+    }
 }

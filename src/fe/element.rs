@@ -41,10 +41,22 @@ pub fn bending_stiffness_vy(p: &SectionProperties, l: f64) -> [f64; 16] {
     let k = p.e * p.i / (l * l * l);
     let (l2, l1) = (l * l, l);
     [
-        12.0 * k, 6.0 * l1 * k, -12.0 * k, 6.0 * l1 * k,
-        6.0 * l1 * k, 4.0 * l2 * k, -6.0 * l1 * k, 2.0 * l2 * k,
-        -12.0 * k, -6.0 * l1 * k, 12.0 * k, -6.0 * l1 * k,
-        6.0 * l1 * k, 2.0 * l2 * k, -6.0 * l1 * k, 4.0 * l2 * k,
+        12.0 * k,
+        6.0 * l1 * k,
+        -12.0 * k,
+        6.0 * l1 * k,
+        6.0 * l1 * k,
+        4.0 * l2 * k,
+        -6.0 * l1 * k,
+        2.0 * l2 * k,
+        -12.0 * k,
+        -6.0 * l1 * k,
+        12.0 * k,
+        -6.0 * l1 * k,
+        6.0 * l1 * k,
+        2.0 * l2 * k,
+        -6.0 * l1 * k,
+        4.0 * l2 * k,
     ]
 }
 
@@ -53,10 +65,22 @@ pub fn bending_mass_vy(p: &SectionProperties, l: f64) -> [f64; 16] {
     let m = p.rho * p.area * l / 420.0;
     let (l2, l1) = (l * l, l);
     [
-        156.0 * m, 22.0 * l1 * m, 54.0 * m, -13.0 * l1 * m,
-        22.0 * l1 * m, 4.0 * l2 * m, 13.0 * l1 * m, -3.0 * l2 * m,
-        54.0 * m, 13.0 * l1 * m, 156.0 * m, -22.0 * l1 * m,
-        -13.0 * l1 * m, -3.0 * l2 * m, -22.0 * l1 * m, 4.0 * l2 * m,
+        156.0 * m,
+        22.0 * l1 * m,
+        54.0 * m,
+        -13.0 * l1 * m,
+        22.0 * l1 * m,
+        4.0 * l2 * m,
+        13.0 * l1 * m,
+        -3.0 * l2 * m,
+        54.0 * m,
+        13.0 * l1 * m,
+        156.0 * m,
+        -22.0 * l1 * m,
+        -13.0 * l1 * m,
+        -3.0 * l2 * m,
+        -22.0 * l1 * m,
+        4.0 * l2 * m,
     ]
 }
 
@@ -92,7 +116,10 @@ mod tests {
     /// MODEL.md §3 golden values: L = 0.25 m, solid D = 0.05 m, E = 211 GPa, G = 81.2 GPa,
     /// ρ = 7810 kg/m³.
     fn golden() -> (SectionProperties, f64) {
-        (SectionProperties::tube(0.05, 0.0, 211e9, 81.2e9, 7810.0, true), 0.25)
+        (
+            SectionProperties::tube(0.05, 0.0, 211e9, 81.2e9, 7810.0, true),
+            0.25,
+        )
     }
 
     #[test]
@@ -102,13 +129,22 @@ mod tests {
         assert_relative_eq!(torsion_mass(&p, l)[0], 3.9935e-4, max_relative = 5e-5);
         assert_relative_eq!(axial_stiffness(&p, l)[0], 1.65719e9, max_relative = 5e-6);
         assert_relative_eq!(torsion_stiffness(&p, l)[0], 1.99295e5, max_relative = 5e-6);
-        assert_relative_eq!(bending_stiffness_vy(&p, l)[0], 4.97157e7, max_relative = 5e-6);
+        assert_relative_eq!(
+            bending_stiffness_vy(&p, l)[0],
+            4.97157e7,
+            max_relative = 5e-6
+        );
     }
 
     #[test]
     fn every_block_is_symmetric() {
         let (p, l) = golden();
-        let blocks16 = [bending_stiffness_vy(&p, l), bending_mass_vy(&p, l), bending_stiffness_wz(&p, l), bending_mass_wz(&p, l)];
+        let blocks16 = [
+            bending_stiffness_vy(&p, l),
+            bending_mass_vy(&p, l),
+            bending_stiffness_wz(&p, l),
+            bending_mass_wz(&p, l),
+        ];
         for b in blocks16 {
             for r in 0..4 {
                 for c in 0..4 {
@@ -116,7 +152,12 @@ mod tests {
                 }
             }
         }
-        for b in [axial_stiffness(&p, l), axial_mass(&p, l), torsion_stiffness(&p, l), torsion_mass(&p, l)] {
+        for b in [
+            axial_stiffness(&p, l),
+            axial_mass(&p, l),
+            torsion_stiffness(&p, l),
+            torsion_mass(&p, l),
+        ] {
             assert_eq!(b[1], b[2]);
         }
     }

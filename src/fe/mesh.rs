@@ -27,7 +27,14 @@ pub enum Dof {
 
 impl Dof {
     /// All six kinds in eq.-2 order.
-    pub const ALL: [Dof; 6] = [Dof::U, Dof::V, Dof::W, Dof::ThetaU, Dof::ThetaV, Dof::ThetaW];
+    pub const ALL: [Dof; 6] = [
+        Dof::U,
+        Dof::V,
+        Dof::W,
+        Dof::ThetaU,
+        Dof::ThetaV,
+        Dof::ThetaW,
+    ];
 
     /// Short name used in messages (`u`, `v`, `w`, `θu`, `θv`, `θw`).
     pub fn name(self) -> &'static str {
@@ -135,7 +142,11 @@ impl Mesh {
             .iter()
             .map(|s| section_properties(case, s))
             .collect();
-        let mut nodes = vec![Node { depth: 0.0, lateral: false, dofs: [None; 6] }];
+        let mut nodes = vec![Node {
+            depth: 0.0,
+            lateral: false,
+            dofs: [None; 6],
+        }];
         let mut elements = Vec::new();
         let mut depth = 0.0;
         for (si, s) in case.sections.iter().enumerate() {
@@ -147,9 +158,22 @@ impl Mesh {
             for k in 0..s.elements {
                 let below = nodes.len();
                 // Depth from the section start avoids accumulated rounding.
-                let d = if k + 1 == s.elements { start + s.length_m } else { start + (k + 1) as f64 * l };
-                nodes.push(Node { depth: d, lateral: s.lateral, dofs: [None; 6] });
-                elements.push(MeshElement { section: si, nodes: [below - 1, below], length: l, props: props[si] });
+                let d = if k + 1 == s.elements {
+                    start + s.length_m
+                } else {
+                    start + (k + 1) as f64 * l
+                };
+                nodes.push(Node {
+                    depth: d,
+                    lateral: s.lateral,
+                    dofs: [None; 6],
+                });
+                elements.push(MeshElement {
+                    section: si,
+                    nodes: [below - 1, below],
+                    length: l,
+                    props: props[si],
+                });
             }
             depth = start + s.length_m;
         }
@@ -175,7 +199,12 @@ impl Mesh {
                 n_dofs += 1;
             }
         }
-        Self { nodes, elements, n_dofs, dof_owner }
+        Self {
+            nodes,
+            elements,
+            n_dofs,
+            dof_owner,
+        }
     }
 
     /// Index of the bit node (the last one).
@@ -190,7 +219,9 @@ impl Mesh {
 
     /// The node at `depth` (within `tol` metres), if any.
     pub fn node_at_depth(&self, depth: f64, tol: f64) -> Option<usize> {
-        self.nodes.iter().position(|n| (n.depth - depth).abs() <= tol)
+        self.nodes
+            .iter()
+            .position(|n| (n.depth - depth).abs() <= tol)
     }
 
     /// Total string length [m].
@@ -201,7 +232,12 @@ impl Mesh {
     /// Human-readable label of a global DOF, e.g. `θu at node 30 (depth 1200 m)`.
     pub fn describe_dof(&self, dof: usize) -> String {
         let (node, kind) = self.dof_owner[dof];
-        format!("{} at node {} (depth {} m)", kind.name(), node, self.nodes[node].depth)
+        format!(
+            "{} at node {} (depth {} m)",
+            kind.name(),
+            node,
+            self.nodes[node].depth
+        )
     }
 
     /// Global indices of every free axial DOF, top to bit.

@@ -86,7 +86,9 @@ impl BitLaw {
     #[inline]
     pub fn friction(&self, phi_dot: f64) -> f64 {
         self.mu0
-            * (phi_dot.tanh() + self.alpha1 * phi_dot / (1.0 + self.alpha2 * phi_dot * phi_dot) + self.nu_f * phi_dot)
+            * (phi_dot.tanh()
+                + self.alpha1 * phi_dot / (1.0 + self.alpha2 * phi_dot * phi_dot)
+                + self.nu_f * phi_dot)
     }
 
     /// Rate of penetration `ROP = c₁ F₀ √ω̄ + c₂` (eq. 26) [m/s].

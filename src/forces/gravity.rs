@@ -33,7 +33,10 @@ pub fn gravity_loads(mesh: &Mesh, stabilizers: &[PlacedStabilizer], g: f64) -> G
             vector[d] += w;
         }
     }
-    GravityLoads { vector, total_weight }
+    GravityLoads {
+        vector,
+        total_weight,
+    }
 }
 
 /// Hook load `F_h = r_h W` (eq. 32), acting upward on the top node's `u`.

@@ -14,6 +14,12 @@ pub fn unbalance_force(mass: f64, eccentricity: f64, theta_u: f64, theta_u_dot: 
 /// Friction torque of a stabilizer pressed on the wall by its unbalance:
 /// `T = −μ_w R_w m_s e θ̇u² sign(θ̇u)` [N·m].
 #[inline]
-pub fn wall_friction_torque(friction: f64, radius: f64, mass: f64, eccentricity: f64, theta_u_dot: f64) -> f64 {
+pub fn wall_friction_torque(
+    friction: f64,
+    radius: f64,
+    mass: f64,
+    eccentricity: f64,
+    theta_u_dot: f64,
+) -> f64 {
     -friction * radius * mass * eccentricity * theta_u_dot * theta_u_dot * sign(theta_u_dot)
 }

@@ -5,7 +5,8 @@ use super::CsrMatrix;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
-    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
+    factorize_symbolic_cholesky,
 };
 use faer::{Conj, MatMut, Par, Side};
 
@@ -29,7 +30,9 @@ pub struct SparseCholesky {
 
 impl std::fmt::Debug for SparseCholesky {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SparseCholesky").field("n", &self.symbolic.nrows()).finish()
+        f.debug_struct("SparseCholesky")
+            .field("n", &self.symbolic.nrows())
+            .finish()
     }
 }
 
@@ -45,7 +48,8 @@ impl SparseCholesky {
         )
         .map_err(|e| FactorError::Symbolic(format!("{e:?}")))?;
         let mut values = vec![0.0; symbolic.len_val()];
-        let factor_req = symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default());
+        let factor_req =
+            symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default());
         let mut factor_mem = MemBuffer::new(factor_req);
         symbolic
             .factorize_numeric_llt::<f64>(
@@ -59,7 +63,11 @@ impl SparseCholesky {
             )
             .map_err(|_| FactorError::NotPositiveDefinite)?;
         let workspace = MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq));
-        Ok(Self { symbolic, values, workspace })
+        Ok(Self {
+            symbolic,
+            values,
+            workspace,
+        })
     }
 
     /// Dimension.

@@ -16,7 +16,10 @@ pub struct TripletBuilder {
 impl TripletBuilder {
     /// An empty `n × n` builder.
     pub fn new(n: usize) -> Self {
-        Self { n, entries: Vec::new() }
+        Self {
+            n,
+            entries: Vec::new(),
+        }
     }
 
     /// Adds `value` at `(row, col)`.
@@ -62,7 +65,12 @@ impl TripletBuilder {
         for i in 0..self.n {
             row_ptr[i + 1] += row_ptr[i];
         }
-        CsrMatrix { n: self.n, row_ptr, col_idx, values }
+        CsrMatrix {
+            n: self.n,
+            row_ptr,
+            col_idx,
+            values,
+        }
     }
 }
 
@@ -98,7 +106,8 @@ impl CsrMatrix {
     /// Iterates over the stored `(row, col, value)` entries.
     pub fn entries(&self) -> impl Iterator<Item = (usize, usize, f64)> + '_ {
         (0..self.n).flat_map(move |i| {
-            (self.row_ptr[i]..self.row_ptr[i + 1]).map(move |p| (i, self.col_idx[p], self.values[p]))
+            (self.row_ptr[i]..self.row_ptr[i + 1])
+                .map(move |p| (i, self.col_idx[p], self.values[p]))
         })
     }
 
@@ -170,7 +179,9 @@ impl CsrMatrix {
 
     /// Largest absolute asymmetry `max |A_ij − A_ji|`.
     pub fn max_asymmetry(&self) -> f64 {
-        self.entries().map(|(i, j, v)| (v - self.get(j, i)).abs()).fold(0.0, f64::max)
+        self.entries()
+            .map(|(i, j, v)| (v - self.get(j, i)).abs())
+            .fold(0.0, f64::max)
     }
 
     /// Frobenius norm.
@@ -180,7 +191,10 @@ impl CsrMatrix {
 
     /// As a faer sparse column matrix (the same entries; symmetric, so CSR = CSC).
     pub fn to_faer(&self) -> SparseColMat<usize, f64> {
-        let triplets: Vec<_> = self.entries().map(|(i, j, v)| Triplet::new(i, j, v)).collect();
+        let triplets: Vec<_> = self
+            .entries()
+            .map(|(i, j, v)| Triplet::new(i, j, v))
+            .collect();
         SparseColMat::try_new_from_triplets(self.n, self.n, &triplets)
             .expect("indices are in range by construction")
     }

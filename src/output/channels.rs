@@ -32,7 +32,11 @@ pub struct TimeSeries {
 impl TimeSeries {
     /// Number of rows.
     pub fn rows(&self) -> usize {
-        if self.columns.is_empty() { 0 } else { self.data.len() / self.columns.len() }
+        if self.columns.is_empty() {
+            0
+        } else {
+            self.data.len() / self.columns.len()
+        }
     }
 
     /// Row `r`.
@@ -115,7 +119,9 @@ impl TimeSeriesRecorder {
         if v.step % self.every != 0 {
             return;
         }
-        let (bv, bw) = self.bit_lateral.map_or((0.0, 0.0), |(a, b)| (v.q[a], v.q[b]));
+        let (bv, bw) = self
+            .bit_lateral
+            .map_or((0.0, 0.0), |(a, b)| (v.q[a], v.q[b]));
         let d = &mut self.series.data;
         d.extend_from_slice(&[
             v.time,

@@ -58,7 +58,11 @@ struct Running {
 
 impl Running {
     fn new() -> Self {
-        Self { min: f64::INFINITY, max: f64::NEG_INFINITY, sum: 0.0 }
+        Self {
+            min: f64::INFINITY,
+            max: f64::NEG_INFINITY,
+            sum: 0.0,
+        }
     }
     #[inline]
     fn push(&mut self, x: f64) {
@@ -67,7 +71,11 @@ impl Running {
         self.sum += x;
     }
     fn finish(&self, n: u64) -> MinMaxMean {
-        MinMaxMean { min: self.min, max: self.max, mean: self.sum / n.max(1) as f64 }
+        MinMaxMean {
+            min: self.min,
+            max: self.max,
+            mean: self.sum / n.max(1) as f64,
+        }
     }
 }
 
@@ -143,7 +151,12 @@ impl WindowAccumulator {
             bit_speed,
             ssi,
             stick_slip,
-            period_s: upcrossing_period(&self.speeds, bit_speed.mean, self.first_step_time, self.dt),
+            period_s: upcrossing_period(
+                &self.speeds,
+                bit_speed.mean,
+                self.first_step_time,
+                self.dt,
+            ),
             wob: self.wob.finish(self.steps),
             tob: self.tob.finish(self.steps),
             bit_bounce_fraction: self.bounce as f64 / self.steps.max(1) as f64,
@@ -180,7 +193,9 @@ mod tests {
     #[test]
     fn period_of_a_sampled_sine() {
         let dt = 1e-3;
-        let x: Vec<f64> = (0..20_000).map(|k| (2.0 * std::f64::consts::PI * k as f64 * dt / 3.7).sin()).collect();
+        let x: Vec<f64> = (0..20_000)
+            .map(|k| (2.0 * std::f64::consts::PI * k as f64 * dt / 3.7).sin())
+            .collect();
         let p = upcrossing_period(&x, 0.0, 0.0, dt).unwrap();
         assert!((p - 3.7).abs() < 1e-6, "{p}");
     }
@@ -188,12 +203,21 @@ mod tests {
     #[test]
     fn window_metrics_of_known_samples() {
         let mut w = WindowAccumulator::new(Window { t0: 1.0, t1: 2.0 }, 0.5);
-        for (t, s, wob) in [(0.5, 100.0, 1.0), (1.0, 1.0, 0.0), (1.5, 3.0, 2.0), (2.0, 2.0, 4.0), (2.5, 50.0, 1.0)] {
+        for (t, s, wob) in [
+            (0.5, 100.0, 1.0),
+            (1.0, 1.0, 0.0),
+            (1.5, 3.0, 2.0),
+            (2.0, 2.0, 4.0),
+            (2.5, 50.0, 1.0),
+        ] {
             w.push(t, s, wob, 2.0 * wob, 0.1 * s);
         }
         let m = w.finish(15.0);
         assert_eq!(m.steps, 3);
-        assert_eq!((m.bit_speed.min, m.bit_speed.max, m.bit_speed.mean), (1.0, 3.0, 2.0));
+        assert_eq!(
+            (m.bit_speed.min, m.bit_speed.max, m.bit_speed.mean),
+            (1.0, 3.0, 2.0)
+        );
         assert!((m.ssi - 0.5).abs() < 1e-15);
         assert!(m.stick_slip); // 1.0 < 1.5
         assert!((m.bit_bounce_fraction - 1.0 / 3.0).abs() < 1e-15);

@@ -4,9 +4,84 @@
 //! for the acceleration, two sparse triangular solve pairs and the force evaluation, with every
 //! buffer allocated before the loop.
 
+use crate::forces::top_drive::TopDrive;
 use crate::linalg::{CsrMatrix, SparseCholesky};
 use crate::model::{ForceReport, Model};
 use std::ops::ControlFlow;
+
+/// A second-order system `M q̈ + C q̇ + K q = F(q, q̇, I, t)` driven, optionally, by a DC motor
+/// whose current `I` the integrator advances (MODEL.md §9). The drill-string [`Model`] is one;
+/// tests use single-DOF oscillators through the same integrator and noise code.
+pub trait Dynamics {
+    /// Mass matrix `M`.
+    fn mass(&self) -> &CsrMatrix;
+    /// Stiffness matrix `K`.
+    fn stiffness(&self) -> &CsrMatrix;
+    /// Damping matrix `C`.
+    fn damping(&self) -> &CsrMatrix;
+    /// The motor and the DOF whose rate it feels, if the system has one.
+    fn motor(&self) -> Option<(TopDrive, Option<usize>)>;
+    /// Index of the set point in force at step `step` of size `dt`.
+    fn set_point_at_step(&self, step: u64, dt: f64) -> usize;
+    /// Motor command voltage of set point `index` [V].
+    fn command_voltage(&self, index: usize) -> f64;
+    /// Evaluates `F` into `f` at set point `index` with random bit torque `noise_torque`.
+    fn forces(
+        &self,
+        index: usize,
+        q: &[f64],
+        q_dot: &[f64],
+        current: f64,
+        noise_torque: f64,
+        f: &mut [f64],
+    ) -> ForceReport;
+    /// Human-readable name of a DOF, for divergence messages.
+    fn describe_dof(&self, dof: usize) -> String;
+}
+
+impl Dynamics for Model {
+    fn mass(&self) -> &CsrMatrix {
+        &self.matrices.mass
+    }
+    fn stiffness(&self) -> &CsrMatrix {
+        &self.matrices.stiffness
+    }
+    fn damping(&self) -> &CsrMatrix {
+        &self.matrices.damping
+    }
+    fn motor(&self) -> Option<(TopDrive, Option<usize>)> {
+        Some((self.top_drive, self.dofs.top_theta))
+    }
+    fn set_point_at_step(&self, step: u64, dt: f64) -> usize {
+        self.schedule.index_at_step(step, dt)
+    }
+    fn command_voltage(&self, index: usize) -> f64 {
+        self.schedule.points()[index].command_voltage
+    }
+    #[inline]
+    fn forces(
+        &self,
+        index: usize,
+        q: &[f64],
+        q_dot: &[f64],
+        current: f64,
+        noise_torque: f64,
+        f: &mut [f64],
+    ) -> ForceReport {
+        Model::forces(
+            self,
+            &self.schedule.points()[index],
+            q,
+            q_dot,
+            current,
+            noise_torque,
+            f,
+        )
+    }
+    fn describe_dof(&self, dof: usize) -> String {
+        self.mesh.describe_dof(dof)
+    }
+}
 
 /// Source of the random bit torque `w_i` (MODEL.md §10), one value per step.
 pub trait NoiseSource {
@@ -98,15 +173,18 @@ pub struct RunEnd {
 
 impl PaperScheme {
     /// Forms and factors the scheme's matrices for step `dt`.
-    pub fn new(model: &Model, dt: f64) -> Result<Self, crate::linalg::cholesky::FactorError> {
-        let m = &model.matrices;
-        let a = m.mass.linear_combination(1.0, &m.damping, 0.5 * dt);
-        let b_current = m.mass.linear_combination(2.0, &m.stiffness, -dt * dt);
-        let b_previous = m.damping.linear_combination(0.5 * dt, &m.mass, -1.0);
+    pub fn new(
+        system: &impl Dynamics,
+        dt: f64,
+    ) -> Result<Self, crate::linalg::cholesky::FactorError> {
+        let (m, k, c) = (system.mass(), system.stiffness(), system.damping());
+        let a = m.linear_combination(1.0, c, 0.5 * dt);
+        let b_current = m.linear_combination(2.0, k, -dt * dt);
+        let b_previous = c.linear_combination(0.5 * dt, m, -1.0);
         Ok(Self {
             dt,
             a_factor: SparseCholesky::new(&a)?,
-            m_factor: SparseCholesky::new(&m.mass)?,
+            m_factor: SparseCholesky::new(m)?,
             b_current,
             b_previous,
         })
@@ -119,21 +197,18 @@ impl PaperScheme {
 
     /// Integrates `n_steps` steps from `q(0) = q0`, `q̇(0) = q_dot0`, `I(0) = I(−Δt) = I₀`,
     /// calling `observer` at every step (including step 0).
-    pub fn run(
+    pub fn run<S: Dynamics>(
         &mut self,
-        model: &Model,
+        model: &S,
         q0: &[f64],
         q_dot0: &[f64],
         n_steps: u64,
         noise: &mut impl NoiseSource,
         observer: &mut impl Observer,
     ) -> Result<RunEnd, Divergence> {
-        let n = model.n_dofs();
+        let n = q0.len();
         let dt = self.dt;
-        let m = &model.matrices;
-        let td = &model.top_drive;
-        let top_theta = model.dofs.top_theta;
-        let schedule = model.schedule.points();
+        let motor = model.motor();
 
         let mut q = q0.to_vec();
         let mut q_dot = q_dot0.to_vec();
@@ -143,12 +218,12 @@ impl PaperScheme {
         let mut acc = vec![0.0; n];
 
         // Steps 1–4: F₀, q̈₀ and q₋₁.
-        let mut op_index = model.schedule.index_at_step(0, dt);
-        let mut current = td.initial_current;
+        let mut op_index = model.set_point_at_step(0, dt);
+        let mut current = motor.map_or(0.0, |(td, _)| td.initial_current);
         let mut current_prev = current;
         let mut noise_torque = noise.next_torque();
-        let mut report = model.forces(&schedule[op_index], &q, &q_dot, current, noise_torque, &mut f);
-        self.acceleration(m, &f, &q, &q_dot, &mut acc);
+        let mut report = model.forces(op_index, &q, &q_dot, current, noise_torque, &mut f);
+        self.acceleration(model, &f, &q, &q_dot, &mut acc);
         for i in 0..n {
             q_prev[i] = q[i] - dt * q_dot[i] + 0.5 * dt * dt * acc[i];
         }
@@ -164,7 +239,10 @@ impl PaperScheme {
             noise_torque,
         };
         if observer.observe(&view).is_break() {
-            return Ok(RunEnd { steps: 0, stopped_early: true });
+            return Ok(RunEnd {
+                steps: 0,
+                stopped_early: true,
+            });
         }
 
         let dt2 = dt * dt;
@@ -177,11 +255,14 @@ impl PaperScheme {
             }
             self.a_factor.solve_in_place(&mut q_next);
             // Eq. 51 (leapfrog current) with V_c and φ̇_top at t_i.
-            let top_speed_i = top_theta.map_or(0.0, |d| q_dot[d]);
-            let voltage = schedule[op_index].command_voltage;
-            let current_next = current_prev + 2.0 * dt * td.current_rate(voltage, top_speed_i, current);
-            current_prev = current;
-            current = current_next;
+            if let Some((td, top_theta)) = &motor {
+                let top_speed_i = top_theta.map_or(0.0, |d| q_dot[d]);
+                let voltage = model.command_voltage(op_index);
+                let current_next =
+                    current_prev + 2.0 * dt * td.current_rate(voltage, top_speed_i, current);
+                current_prev = current;
+                current = current_next;
+            }
             // Eq. 48: q̇_{i+1} = q̇_i + Δt q̈_i (in place).
             for (v, a) in q_dot.iter_mut().zip(&acc) {
                 *v += dt * a;
@@ -192,10 +273,10 @@ impl PaperScheme {
             // Steps 10–11 at t_{i+1}.
             let step = i + 1;
             let time = step as f64 * dt;
-            op_index = model.schedule.index_at_step(step, dt);
+            op_index = model.set_point_at_step(step, dt);
             noise_torque = noise.next_torque();
-            report = model.forces(&schedule[op_index], &q, &q_dot, current, noise_torque, &mut f);
-            self.acceleration(m, &f, &q, &q_dot, &mut acc);
+            report = model.forces(op_index, &q, &q_dot, current, noise_torque, &mut f);
+            self.acceleration(model, &f, &q, &q_dot, &mut acc);
             check_finite(model, step, time, &q, current, &report)?;
             let view = StepView {
                 step,
@@ -208,25 +289,31 @@ impl PaperScheme {
                 noise_torque,
             };
             if observer.observe(&view).is_break() {
-                return Ok(RunEnd { steps: step, stopped_early: true });
+                return Ok(RunEnd {
+                    steps: step,
+                    stopped_early: true,
+                });
             }
         }
-        Ok(RunEnd { steps: n_steps, stopped_early: false })
+        Ok(RunEnd {
+            steps: n_steps,
+            stopped_early: false,
+        })
     }
 
     /// `q̈ = M⁻¹ (F − C q̇ − K q)` into `acc`.
     #[inline]
     fn acceleration(
         &mut self,
-        m: &crate::fe::GlobalMatrices,
+        system: &impl Dynamics,
         f: &[f64],
         q: &[f64],
         q_dot: &[f64],
         acc: &mut [f64],
     ) {
         acc.copy_from_slice(f);
-        m.damping.mul_vec_add(-1.0, q_dot, acc);
-        m.stiffness.mul_vec_add(-1.0, q, acc);
+        system.damping().mul_vec_add(-1.0, q_dot, acc);
+        system.stiffness().mul_vec_add(-1.0, q, acc);
         self.m_factor.solve_in_place(acc);
     }
 }
@@ -234,7 +321,7 @@ impl PaperScheme {
 /// Detects NaN/Inf: a sum is finite only if every term is, so the full scan runs only on failure.
 #[inline]
 fn check_finite(
-    model: &Model,
+    model: &impl Dynamics,
     step: u64,
     time: f64,
     q: &[f64],
@@ -246,7 +333,7 @@ fn check_finite(
         return Ok(());
     }
     let what = if let Some(d) = q.iter().position(|x| !x.is_finite()) {
-        model.mesh.describe_dof(d)
+        model.describe_dof(d)
     } else if !current.is_finite() {
         "the motor current".to_string()
     } else if !report.wob.is_finite() {

@@ -6,6 +6,8 @@ pub mod modal;
 pub mod stability;
 pub mod static_state;
 
-pub use central_difference::{Divergence, NoNoise, NoiseSource, Observer, PaperScheme, StepView};
+pub use central_difference::{
+    Divergence, Dynamics, NoNoise, NoiseSource, Observer, PaperScheme, StepView,
+};
 pub use stability::{StabilityLimits, paper_limits};
 pub use static_state::{StaticState, solve_static};

@@ -29,7 +29,9 @@ pub struct Eigen {
 /// `L⁻¹ A L⁻ᵀ` for the Cholesky factor `L` of `m`.
 fn reduce(a: &CsrMatrix, m: &CsrMatrix) -> Result<(Mat<f64>, Mat<f64>), ModalError> {
     let md = m.to_dense();
-    let llt = md.llt(Side::Lower).map_err(|_| ModalError::MassNotPositiveDefinite)?;
+    let llt = md
+        .llt(Side::Lower)
+        .map_err(|_| ModalError::MassNotPositiveDefinite)?;
     let l = llt.L().to_owned();
     let mut x = a.to_dense();
     l.solve_lower_triangular_in_place(x.as_mut()); // L⁻¹ A
@@ -42,19 +44,33 @@ fn reduce(a: &CsrMatrix, m: &CsrMatrix) -> Result<(Mat<f64>, Mat<f64>), ModalErr
 }
 
 /// Solves `A x = λ M x` for symmetric `A` and symmetric positive definite `M`.
-pub fn generalized_eigen(a: &CsrMatrix, m: &CsrMatrix, with_vectors: bool) -> Result<Eigen, ModalError> {
+pub fn generalized_eigen(
+    a: &CsrMatrix,
+    m: &CsrMatrix,
+    with_vectors: bool,
+) -> Result<Eigen, ModalError> {
     let (s, l) = reduce(a, m)?;
     if !with_vectors {
-        let values = s.self_adjoint_eigenvalues(Side::Lower).map_err(|_| ModalError::NoConvergence)?;
-        return Ok(Eigen { values, vectors: None });
+        let values = s
+            .self_adjoint_eigenvalues(Side::Lower)
+            .map_err(|_| ModalError::NoConvergence)?;
+        return Ok(Eigen {
+            values,
+            vectors: None,
+        });
     }
-    let evd = s.self_adjoint_eigen(Side::Lower).map_err(|_| ModalError::NoConvergence)?;
+    let evd = s
+        .self_adjoint_eigen(Side::Lower)
+        .map_err(|_| ModalError::NoConvergence)?;
     let n = s.nrows();
     let values: Vec<f64> = (0..n).map(|i| evd.S()[i]).collect();
     // x = L⁻ᵀ y: solve Lᵀ x = y.
     let mut x = evd.U().to_owned();
     l.transpose().solve_upper_triangular_in_place(x.as_mut());
-    Ok(Eigen { values, vectors: Some(x) })
+    Ok(Eigen {
+        values,
+        vectors: Some(x),
+    })
 }
 
 /// Largest eigenvalue of `M⁻¹ A`.

@@ -48,8 +48,16 @@ pub fn paper_limits(m: &GlobalMatrices) -> Result<StabilityLimits, ModalError> {
     Ok(StabilityLimits {
         omega_max,
         damping_rate_max: lambda_c,
-        dt_displacement: if omega_max > 0.0 { 2.0 / omega_max } else { f64::INFINITY },
-        dt_velocity: if lambda_c > 0.0 { 2.0 / lambda_c } else { f64::INFINITY },
+        dt_displacement: if omega_max > 0.0 {
+            2.0 / omega_max
+        } else {
+            f64::INFINITY
+        },
+        dt_velocity: if lambda_c > 0.0 {
+            2.0 / lambda_c
+        } else {
+            f64::INFINITY
+        },
     })
 }
 

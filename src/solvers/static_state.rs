@@ -69,7 +69,11 @@ pub fn solve_static(model: &Model, op: &OperatingPoint) -> Result<StaticState, S
     let n_nodes = mesh.nodes.len();
     let mut above = vec![0.0; n_nodes];
     let mut below = vec![0.0; n_nodes];
-    above[0] = if model.dofs.top_u.is_some() { op.hook_load } else { f64::NAN };
+    above[0] = if model.dofs.top_u.is_some() {
+        op.hook_load
+    } else {
+        f64::NAN
+    };
     for el in &mesh.elements {
         let [a, b] = el.nodes;
         // Constant strain gives the force at mid-element; the weight per length w makes it linear.
@@ -112,7 +116,11 @@ fn neutral_point(depth: &[f64], above: &[f64], below: &[f64]) -> Option<f64> {
     pts.windows(2).find_map(|w| {
         let ((x0, n0), (x1, n1)) = (w[0], w[1]);
         if n0 > 0.0 && n1 <= 0.0 {
-            Some(if x1 == x0 { x0 } else { x0 + n0 / (n0 - n1) * (x1 - x0) })
+            Some(if x1 == x0 {
+                x0
+            } else {
+                x0 + n0 / (n0 - n1) * (x1 - x0)
+            })
         } else {
             None
         }
