@@ -5,7 +5,8 @@
 //! buffer allocated before the loop.
 
 use crate::forces::top_drive::TopDrive;
-use crate::linalg::{CsrMatrix, SparseCholesky};
+use crate::linalg::banded::NotPositiveDefinite;
+use crate::linalg::{BandedCholesky, BandedMatrix, CsrMatrix, Ordering, PaddedVector};
 use crate::model::{ForceReport, Model};
 use std::ops::ControlFlow;
 
@@ -146,19 +147,29 @@ pub struct Divergence {
 }
 
 /// The paper's scheme, factored for one model and step.
+///
+/// Internally the DOFs are renumbered by reverse Cuthill–McKee so every matrix is banded with a
+/// small half-bandwidth (3 for the paper case); vectors handed to forces and observers stay in the
+/// node-major order of MODEL.md §2.
 pub struct PaperScheme {
     dt: f64,
-    a_factor: SparseCholesky,
-    m_factor: SparseCholesky,
+    ord: Ordering,
+    a_factor: BandedCholesky,
+    m_factor: BandedCholesky,
     /// `2M − Δt² K`.
-    b_current: CsrMatrix,
+    b_current: BandedMatrix,
     /// `Δt/2 C − M`.
-    b_previous: CsrMatrix,
+    b_previous: BandedMatrix,
+    damping: BandedMatrix,
+    stiffness: BandedMatrix,
 }
 
 impl std::fmt::Debug for PaperScheme {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("PaperScheme").field("dt", &self.dt).finish()
+        f.debug_struct("PaperScheme")
+            .field("dt", &self.dt)
+            .field("bandwidth", &self.bandwidth())
+            .finish()
     }
 }
 
@@ -173,26 +184,33 @@ pub struct RunEnd {
 
 impl PaperScheme {
     /// Forms and factors the scheme's matrices for step `dt`.
-    pub fn new(
-        system: &impl Dynamics,
-        dt: f64,
-    ) -> Result<Self, crate::linalg::cholesky::FactorError> {
+    pub fn new(system: &impl Dynamics, dt: f64) -> Result<Self, NotPositiveDefinite> {
         let (m, k, c) = (system.mass(), system.stiffness(), system.damping());
+        let ord = Ordering::reverse_cuthill_mckee(&[m, k, c]);
+        let b = ord.bandwidth(m).max(ord.bandwidth(k)).max(ord.bandwidth(c));
         let a = m.linear_combination(1.0, c, 0.5 * dt);
         let b_current = m.linear_combination(2.0, k, -dt * dt);
         let b_previous = c.linear_combination(0.5 * dt, m, -1.0);
         Ok(Self {
             dt,
-            a_factor: SparseCholesky::new(&a)?,
-            m_factor: SparseCholesky::new(m)?,
-            b_current,
-            b_previous,
+            a_factor: BandedCholesky::new(&a, &ord, b)?,
+            m_factor: BandedCholesky::new(m, &ord, b)?,
+            b_current: BandedMatrix::new(&b_current, &ord, b),
+            b_previous: BandedMatrix::new(&b_previous, &ord, b),
+            damping: BandedMatrix::new(c, &ord, b),
+            stiffness: BandedMatrix::new(k, &ord, b),
+            ord,
         })
     }
 
     /// Time step [s].
     pub fn dt(&self) -> f64 {
         self.dt
+    }
+
+    /// Half-bandwidth of the internal ordering.
+    pub fn bandwidth(&self) -> usize {
+        self.stiffness.bandwidth()
     }
 
     /// Integrates `n_steps` steps from `q(0) = q0`, `q̇(0) = q_dot0`, `I(0) = I(−Δt) = I₀`,
@@ -207,33 +225,57 @@ impl PaperScheme {
         observer: &mut impl Observer,
     ) -> Result<RunEnd, Divergence> {
         let n = q0.len();
+        let b = self.bandwidth();
         let dt = self.dt;
+        let dt2 = dt * dt;
         let motor = model.motor();
+        let top_theta = motor.and_then(|(_, d)| d);
+        let ord = &self.ord;
 
-        let mut q = q0.to_vec();
-        let mut q_dot = q_dot0.to_vec();
-        let mut q_prev = vec![0.0; n];
-        let mut q_next = vec![0.0; n];
+        // Natural-order views for forces and observers.
+        let mut q_nat = q0.to_vec();
+        let mut q_dot_nat = q_dot0.to_vec();
+        let mut f_nat = vec![0.0; n];
+        // Internal (banded) order.
+        let mut q = PaddedVector::zeros(n, b);
+        let mut q_prev = PaddedVector::zeros(n, b);
+        let mut q_dot = PaddedVector::zeros(n, b);
+        let mut q_next = PaddedVector::zeros(n, b);
         let mut f = vec![0.0; n];
-        let mut acc = vec![0.0; n];
+        let mut acc = PaddedVector::zeros(n, b);
+        ord.gather(q0, q.inner_mut());
+        ord.gather(q_dot0, q_dot.inner_mut());
 
         // Steps 1–4: F₀, q̈₀ and q₋₁.
         let mut op_index = model.set_point_at_step(0, dt);
         let mut current = motor.map_or(0.0, |(td, _)| td.initial_current);
         let mut current_prev = current;
         let mut noise_torque = noise.next_torque();
-        let mut report = model.forces(op_index, &q, &q_dot, current, noise_torque, &mut f);
-        self.acceleration(model, &f, &q, &q_dot, &mut acc);
-        for i in 0..n {
-            q_prev[i] = q[i] - dt * q_dot[i] + 0.5 * dt * dt * acc[i];
+        let mut report = model.forces(
+            op_index,
+            &q_nat,
+            &q_dot_nat,
+            current,
+            noise_torque,
+            &mut f_nat,
+        );
+        ord.gather(&f_nat, &mut f);
+        self.acceleration(&f, &q, &q_dot, &mut acc);
+        for ((p, &x), (&v, &a)) in q_prev
+            .inner_mut()
+            .iter_mut()
+            .zip(q.inner())
+            .zip(q_dot.inner().iter().zip(acc.inner()))
+        {
+            *p = x - dt * v + 0.5 * dt2 * a;
         }
-        check_finite(model, 0, 0.0, &q_prev, current, &report)?;
+        check_finite(model, ord, 0, 0.0, q_prev.inner(), current, &report)?;
         let view = StepView {
             step: 0,
             time: 0.0,
             operating_point: op_index,
-            q: &q,
-            q_dot: &q_dot,
+            q: &q_nat,
+            q_dot: &q_dot_nat,
             current,
             forces: report,
             noise_torque,
@@ -245,26 +287,28 @@ impl PaperScheme {
             });
         }
 
-        let dt2 = dt * dt;
         for i in 0..n_steps {
             // Eq. 43: A q_{i+1} = Δt² F_i + (2M − Δt² K) q_i + (Δt/2 C − M) q_{i−1}.
-            self.b_current.mul_vec(&q, &mut q_next);
-            self.b_previous.mul_vec_add(1.0, &q_prev, &mut q_next);
-            for (r, fi) in q_next.iter_mut().zip(&f) {
-                *r += dt2 * fi;
+            {
+                let r = q_next.inner_mut();
+                for (ri, fi) in r.iter_mut().zip(&f) {
+                    *ri = dt2 * fi;
+                }
+                self.b_current.mul_add_padded(1.0, q.padded(), r);
+                self.b_previous.mul_add_padded(1.0, q_prev.padded(), r);
             }
-            self.a_factor.solve_in_place(&mut q_next);
-            // Eq. 51 (leapfrog current) with V_c and φ̇_top at t_i.
-            if let Some((td, top_theta)) = &motor {
-                let top_speed_i = top_theta.map_or(0.0, |d| q_dot[d]);
+            self.a_factor.solve_padded(&mut q_next);
+            // Eq. 51 (leapfrog current) with V_c and φ̇_top at t_i (q̇_i, before eq. 48).
+            if let Some((td, _)) = &motor {
+                let top_speed_i = top_theta.map_or(0.0, |d| q_dot_nat[d]);
                 let voltage = model.command_voltage(op_index);
                 let current_next =
                     current_prev + 2.0 * dt * td.current_rate(voltage, top_speed_i, current);
                 current_prev = current;
                 current = current_next;
             }
-            // Eq. 48: q̇_{i+1} = q̇_i + Δt q̈_i (in place).
-            for (v, a) in q_dot.iter_mut().zip(&acc) {
+            // Eq. 48: q̇_{i+1} = q̇_i + Δt q̈_i.
+            for (v, a) in q_dot.inner_mut().iter_mut().zip(acc.inner()) {
                 *v += dt * a;
             }
             std::mem::swap(&mut q_prev, &mut q);
@@ -273,17 +317,27 @@ impl PaperScheme {
             // Steps 10–11 at t_{i+1}.
             let step = i + 1;
             let time = step as f64 * dt;
+            ord.scatter(q.inner(), &mut q_nat);
+            ord.scatter(q_dot.inner(), &mut q_dot_nat);
             op_index = model.set_point_at_step(step, dt);
             noise_torque = noise.next_torque();
-            report = model.forces(op_index, &q, &q_dot, current, noise_torque, &mut f);
-            self.acceleration(model, &f, &q, &q_dot, &mut acc);
-            check_finite(model, step, time, &q, current, &report)?;
+            report = model.forces(
+                op_index,
+                &q_nat,
+                &q_dot_nat,
+                current,
+                noise_torque,
+                &mut f_nat,
+            );
+            ord.gather(&f_nat, &mut f);
+            self.acceleration(&f, &q, &q_dot, &mut acc);
+            check_finite(model, ord, step, time, q.inner(), current, &report)?;
             let view = StepView {
                 step,
                 time,
                 operating_point: op_index,
-                q: &q,
-                q_dot: &q_dot,
+                q: &q_nat,
+                q_dot: &q_dot_nat,
                 current,
                 forces: report,
                 noise_torque,
@@ -301,20 +355,20 @@ impl PaperScheme {
         })
     }
 
-    /// `q̈ = M⁻¹ (F − C q̇ − K q)` into `acc`.
+    /// `q̈ = M⁻¹ (F − C q̇ − K q)` into `acc` (internal order).
     #[inline]
     fn acceleration(
-        &mut self,
-        system: &impl Dynamics,
+        &self,
         f: &[f64],
-        q: &[f64],
-        q_dot: &[f64],
-        acc: &mut [f64],
+        q: &PaddedVector,
+        q_dot: &PaddedVector,
+        acc: &mut PaddedVector,
     ) {
-        acc.copy_from_slice(f);
-        system.damping().mul_vec_add(-1.0, q_dot, acc);
-        system.stiffness().mul_vec_add(-1.0, q, acc);
-        self.m_factor.solve_in_place(acc);
+        let a = acc.inner_mut();
+        a.copy_from_slice(f);
+        self.damping.mul_add_padded(-1.0, q_dot.padded(), a);
+        self.stiffness.mul_add_padded(-1.0, q.padded(), a);
+        self.m_factor.solve_padded(acc);
     }
 }
 
@@ -322,6 +376,7 @@ impl PaperScheme {
 #[inline]
 fn check_finite(
     model: &impl Dynamics,
+    ord: &Ordering,
     step: u64,
     time: f64,
     q: &[f64],
@@ -333,7 +388,7 @@ fn check_finite(
         return Ok(());
     }
     let what = if let Some(d) = q.iter().position(|x| !x.is_finite()) {
-        model.describe_dof(d)
+        model.describe_dof(ord.old(d))
     } else if !current.is_finite() {
         "the motor current".to_string()
     } else if !report.wob.is_finite() {

@@ -1,0 +1,488 @@
+//! Banded storage for the time-step loop.
+//!
+//! The assembled matrices are sparse with small bandwidth once the DOFs are renumbered by reverse
+//! Cuthill–McKee: in the paper's model the axial, torsional and the two bending fields do not
+//! couple in `M`, `K`, `C`, so RCM puts each field in its own contiguous block and the half-bandwidth
+//! falls to 3 (from 11 in the node-major order of MODEL.md §2). In that order the products and the
+//! Cholesky solves are short dense loops without index indirection. The renumbering is internal: the
+//! public vectors stay in the node-major order.
+
+use super::CsrMatrix;
+
+/// A symmetric renumbering: `new_to_old[k]` is the original index of position `k`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Ordering {
+    new_to_old: Vec<usize>,
+}
+
+impl Ordering {
+    /// The identity ordering of size `n`.
+    pub fn identity(n: usize) -> Self {
+        Self {
+            new_to_old: (0..n).collect(),
+        }
+    }
+
+    /// Reverse Cuthill–McKee ordering of the union of the patterns of `matrices`.
+    pub fn reverse_cuthill_mckee(matrices: &[&CsrMatrix]) -> Self {
+        let n = matrices.first().map_or(0, |m| m.n());
+        let mut adj: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for m in matrices {
+            for (i, j, v) in m.entries() {
+                if i != j && v != 0.0 {
+                    adj[i].push(j);
+                }
+            }
+        }
+        for a in adj.iter_mut() {
+            a.sort_unstable();
+            a.dedup();
+        }
+        let degree: Vec<usize> = adj.iter().map(Vec::len).collect();
+        let mut visited = vec![false; n];
+        let mut order = Vec::with_capacity(n);
+        loop {
+            // Start each component at an unvisited node of minimum degree (lowest index on ties).
+            let Some(start) = (0..n)
+                .filter(|&i| !visited[i])
+                .min_by_key(|&i| (degree[i], i))
+            else {
+                break;
+            };
+            visited[start] = true;
+            let mut head = order.len();
+            order.push(start);
+            while head < order.len() {
+                let node = order[head];
+                head += 1;
+                let mut next: Vec<usize> =
+                    adj[node].iter().copied().filter(|&j| !visited[j]).collect();
+                next.sort_by_key(|&j| (degree[j], j));
+                for j in next {
+                    visited[j] = true;
+                    order.push(j);
+                }
+            }
+        }
+        order.reverse();
+        Self { new_to_old: order }
+    }
+
+    /// Size.
+    pub fn len(&self) -> usize {
+        self.new_to_old.len()
+    }
+
+    /// Whether empty.
+    pub fn is_empty(&self) -> bool {
+        self.new_to_old.is_empty()
+    }
+
+    /// Original index of position `k`.
+    #[inline]
+    pub fn old(&self, k: usize) -> usize {
+        self.new_to_old[k]
+    }
+
+    /// Inverse map: position of original index `i`.
+    pub fn old_to_new(&self) -> Vec<usize> {
+        let mut inv = vec![0; self.len()];
+        for (k, &i) in self.new_to_old.iter().enumerate() {
+            inv[i] = k;
+        }
+        inv
+    }
+
+    /// `out[k] = x[old(k)]`.
+    #[inline]
+    pub fn gather(&self, x: &[f64], out: &mut [f64]) {
+        for (o, &i) in out.iter_mut().zip(&self.new_to_old) {
+            *o = x[i];
+        }
+    }
+
+    /// `out[old(k)] = x[k]`.
+    #[inline]
+    pub fn scatter(&self, x: &[f64], out: &mut [f64]) {
+        for (&v, &i) in x.iter().zip(&self.new_to_old) {
+            out[i] = v;
+        }
+    }
+
+    /// Half-bandwidth of `m` in this ordering.
+    pub fn bandwidth(&self, m: &CsrMatrix) -> usize {
+        let inv = self.old_to_new();
+        m.entries()
+            .filter(|e| e.2 != 0.0)
+            .map(|(i, j, _)| inv[i].abs_diff(inv[j]))
+            .max()
+            .unwrap_or(0)
+    }
+}
+
+/// A square matrix in diagonal-major band storage: `2b + 1` diagonals of length `n`, so a
+/// product is `2b + 1` contiguous, vectorizable multiply-adds over the whole vector.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandedMatrix {
+    n: usize,
+    b: usize,
+    /// Diagonal `k` (0 ..= 2b) holds `A[i, i + k − b]` at `diags[k * n + i]`; out-of-range
+    /// entries are zero.
+    diags: Vec<f64>,
+}
+
+impl BandedMatrix {
+    /// `m` renumbered by `ord`, stored with half-bandwidth `b` (at least the matrix's own).
+    pub fn new(m: &CsrMatrix, ord: &Ordering, b: usize) -> Self {
+        let n = m.n();
+        let inv = ord.old_to_new();
+        let mut diags = vec![0.0; (2 * b + 1) * n];
+        for (i, j, v) in m.entries() {
+            let (r, c) = (inv[i], inv[j]);
+            assert!(r.abs_diff(c) <= b, "entry outside the band");
+            diags[(c + b - r) * n + r] += v;
+        }
+        Self { n, b, diags }
+    }
+
+    /// Dimension.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Half-bandwidth.
+    pub fn bandwidth(&self) -> usize {
+        self.b
+    }
+
+    /// `y += a · A x`, with `x` given padded by `b` zeros at each end (see [`PaddedVector`]).
+    #[inline]
+    pub fn mul_add_padded(&self, a: f64, x_padded: &[f64], y: &mut [f64]) {
+        let n = self.n;
+        debug_assert_eq!(x_padded.len(), n + 2 * self.b);
+        debug_assert_eq!(y.len(), n);
+        for (k, d) in self.diags.chunks_exact(n).enumerate() {
+            // Row i uses x[i + k − b], i.e. padded index i + k.
+            let xs = &x_padded[k..k + n];
+            for ((yi, &di), &xi) in y.iter_mut().zip(d).zip(xs) {
+                *yi += a * di * xi;
+            }
+        }
+    }
+}
+
+/// A vector with `b` zeros of padding at each end, for band products and solves without bounds
+/// branches.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PaddedVector {
+    b: usize,
+    data: Vec<f64>,
+}
+
+impl PaddedVector {
+    /// Zero vector of length `n` with padding `b`.
+    pub fn zeros(n: usize, b: usize) -> Self {
+        Self {
+            b,
+            data: vec![0.0; n + 2 * b],
+        }
+    }
+
+    /// The padded storage.
+    #[inline]
+    pub fn padded(&self) -> &[f64] {
+        &self.data
+    }
+
+    /// The padded storage, mutable; the caller must keep the padding zero.
+    #[inline]
+    pub fn padded_mut(&mut self) -> &mut [f64] {
+        &mut self.data
+    }
+
+    /// The vector itself.
+    #[inline]
+    pub fn inner(&self) -> &[f64] {
+        let n = self.data.len() - 2 * self.b;
+        &self.data[self.b..self.b + n]
+    }
+
+    /// The vector itself, mutable (the padding stays zero).
+    #[inline]
+    pub fn inner_mut(&mut self) -> &mut [f64] {
+        let n = self.data.len() - 2 * self.b;
+        &mut self.data[self.b..self.b + n]
+    }
+}
+
+/// Why a banded factorization failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("matrix is not positive definite (pivot {pivot} is {value:e})")]
+pub struct NotPositiveDefinite {
+    /// Position of the failing pivot.
+    pub pivot: usize,
+    /// Its value.
+    pub value: f64,
+}
+
+/// Banded Cholesky factor `A = L Lᵀ` (`L` lower banded with the same half-bandwidth: no fill
+/// outside the band), stored for substitution with one multiply-add on the critical path per row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandedCholesky {
+    n: usize,
+    b: usize,
+    /// Forward rows: `fwd[i*b + p] = L[i, i−b+p] / L[i,i]` (p = 0..b; zero before row 0).
+    fwd: Vec<f64>,
+    /// Backward rows: `bwd[i*b + p] = L[i+b−p, i] / L[i,i]` (p = 0..b, farthest first; zero
+    /// past row n−1).
+    bwd: Vec<f64>,
+    /// `1 / L[i,i]`.
+    inv_diag: Vec<f64>,
+}
+
+impl BandedCholesky {
+    /// Factors `m` (symmetric positive definite) renumbered by `ord` with half-bandwidth `b`.
+    pub fn new(m: &CsrMatrix, ord: &Ordering, b: usize) -> Result<Self, NotPositiveDefinite> {
+        let n = m.n();
+        let inv = ord.old_to_new();
+        let w = b + 1;
+        // Lower band, row-wise: A[r, c] (c ≤ r) at l[r * w + (c + b − r)].
+        let mut l = vec![0.0; n * w];
+        for (i, j, v) in m.entries() {
+            let (r, c) = (inv[i], inv[j]);
+            if c <= r {
+                assert!(r - c <= b, "entry outside the band");
+                l[r * w + (c + b - r)] += v;
+            }
+        }
+        for j in 0..n {
+            let mut d = l[j * w + b];
+            for k in j.saturating_sub(b)..j {
+                let ljk = l[j * w + (k + b - j)];
+                d -= ljk * ljk;
+            }
+            if !(d > 0.0) || !d.is_finite() {
+                return Err(NotPositiveDefinite { pivot: j, value: d });
+            }
+            let ljj = d.sqrt();
+            l[j * w + b] = ljj;
+            for i in (j + 1)..(j + b + 1).min(n) {
+                let mut s = l[i * w + (j + b - i)];
+                for k in i.saturating_sub(b)..j {
+                    s -= l[i * w + (k + b - i)] * l[j * w + (k + b - j)];
+                }
+                l[i * w + (j + b - i)] = s / ljj;
+            }
+        }
+        let lij = |i: usize, k: usize| l[i * w + (k + b - i)];
+        let inv_diag: Vec<f64> = (0..n).map(|i| 1.0 / lij(i, i)).collect();
+        let mut fwd = vec![0.0; n * b];
+        let mut bwd = vec![0.0; n * b];
+        for i in 0..n {
+            for p in 0..b {
+                // Forward: column k = i − b + p.
+                if i + p >= b {
+                    let k = i + p - b;
+                    fwd[i * b + p] = lij(i, k) * inv_diag[i];
+                }
+                // Backward: row r = i + b − p.
+                let r = i + b - p;
+                if r < n {
+                    bwd[i * b + p] = lij(r, i) * inv_diag[i];
+                }
+            }
+        }
+        Ok(Self {
+            n,
+            b,
+            fwd,
+            bwd,
+            inv_diag,
+        })
+    }
+
+    /// Dimension.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Half-bandwidth.
+    pub fn bandwidth(&self) -> usize {
+        self.b
+    }
+
+    /// Overwrites the vector with `A⁻¹ x`; `x` is padded by exactly `b` zeros at each end.
+    #[inline]
+    pub fn solve_padded(&self, x: &mut PaddedVector) {
+        debug_assert_eq!(x.b, self.b);
+        let data = x.padded_mut();
+        match self.b {
+            0 => {
+                for (v, d) in data.iter_mut().zip(&self.inv_diag) {
+                    *v *= d * d;
+                }
+            }
+            3 => self.solve_b3(data),
+            _ => self.solve_dynamic(data),
+        }
+    }
+
+    /// Substitution for half-bandwidth 3 (the paper's model after renumbering). The three most
+    /// recent unknowns live in scalars, not memory (re-loading a just-stored value as part of a
+    /// vector stalls store forwarding), and each sum runs from the farthest to the nearest
+    /// neighbour so only the last multiply-add waits for the previous row.
+    #[inline]
+    fn solve_b3(&self, x: &mut [f64]) {
+        let n = self.n;
+        let body = &mut x[3..3 + n];
+        let (fwd, bwd, inv) = (&self.fwd[..3 * n], &self.bwd[..3 * n], &self.inv_diag[..n]);
+        let (mut w0, mut w1, mut w2) = (0.0f64, 0.0f64, 0.0f64);
+        for (i, xi) in body.iter_mut().enumerate() {
+            let r = &fwd[3 * i..3 * i + 3];
+            let s = *xi * inv[i] - r[0] * w0 - r[1] * w1 - r[2] * w2;
+            *xi = s;
+            (w0, w1, w2) = (w1, w2, s);
+        }
+        let (mut w0, mut w1, mut w2) = (0.0f64, 0.0f64, 0.0f64);
+        for (i, xi) in body.iter_mut().enumerate().rev() {
+            let r = &bwd[3 * i..3 * i + 3];
+            let s = *xi * inv[i] - r[0] * w0 - r[1] * w1 - r[2] * w2;
+            *xi = s;
+            (w0, w1, w2) = (w1, w2, s);
+        }
+    }
+
+    fn solve_dynamic(&self, x: &mut [f64]) {
+        let (n, b) = (self.n, self.b);
+        for i in 0..n {
+            let row = &self.fwd[i * b..(i + 1) * b];
+            let mut s = x[i + b] * self.inv_diag[i];
+            for p in 0..b {
+                s -= row[p] * x[i + p];
+            }
+            x[i + b] = s;
+        }
+        for i in (0..n).rev() {
+            let row = &self.bwd[i * b..(i + 1) * b];
+            let mut s = x[i + b] * self.inv_diag[i];
+            for p in 0..b {
+                s -= row[p] * x[i + 2 * b - p];
+            }
+            x[i + b] = s;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::linalg::{SparseCholesky, TripletBuilder};
+
+    /// Two decoupled chains interleaved: bandwidth 2 in the natural order, 1 after RCM.
+    fn interleaved() -> CsrMatrix {
+        let n = 10;
+        let mut t = TripletBuilder::new(n);
+        for i in 0..n {
+            t.add(i, i, 4.0 + i as f64);
+            if i + 2 < n {
+                t.add(i, i + 2, -1.0);
+                t.add(i + 2, i, -1.0);
+            }
+        }
+        t.build()
+    }
+
+    #[test]
+    fn rcm_separates_decoupled_chains() {
+        let a = interleaved();
+        let ord = Ordering::reverse_cuthill_mckee(&[&a]);
+        assert_eq!(Ordering::identity(10).bandwidth(&a), 2);
+        assert_eq!(ord.bandwidth(&a), 1);
+        let mut seen = ord.old_to_new();
+        seen.sort();
+        assert_eq!(seen, (0..10).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn banded_product_and_solve_match_sparse() {
+        let a = interleaved();
+        let ord = Ordering::reverse_cuthill_mckee(&[&a]);
+        let b = ord.bandwidth(&a);
+        let x: Vec<f64> = (0..10).map(|i| (i as f64 * 0.7).sin()).collect();
+        let mut y_ref = vec![0.0; 10];
+        a.mul_vec(&x, &mut y_ref);
+
+        let band = BandedMatrix::new(&a, &ord, b);
+        let mut xp = PaddedVector::zeros(10, b);
+        ord.gather(&x, xp.inner_mut());
+        let mut yp = vec![0.0; 10];
+        band.mul_add_padded(1.0, xp.padded(), &mut yp);
+        let mut y = vec![0.0; 10];
+        ord.scatter(&yp, &mut y);
+        for (u, v) in y.iter().zip(&y_ref) {
+            assert!((u - v).abs() < 1e-12);
+        }
+
+        let chol = BandedCholesky::new(&a, &ord, b).unwrap();
+        let mut s = PaddedVector::zeros(10, b);
+        ord.gather(&y_ref, s.inner_mut());
+        chol.solve_padded(&mut s);
+        let mut sol = vec![0.0; 10];
+        ord.scatter(s.inner(), &mut sol);
+        let mut sparse = SparseCholesky::new(&a).unwrap();
+        let mut sol_ref = y_ref.clone();
+        sparse.solve_in_place(&mut sol_ref);
+        for ((u, v), e) in sol.iter().zip(&sol_ref).zip(&x) {
+            assert!((u - v).abs() < 1e-12 && (u - e).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn every_bandwidth_path_solves_a_wide_band_system() {
+        // A dense-ish SPD band matrix of half-bandwidth up to 7 (covers the unrolled paths and
+        // the dynamic fallback).
+        for bw in 0..=7usize {
+            let n = 12;
+            let mut t = TripletBuilder::new(n);
+            for i in 0..n {
+                t.add(i, i, 10.0 + i as f64);
+                for k in 1..=bw {
+                    if i + k < n {
+                        let v = 0.5 / k as f64;
+                        t.add(i, i + k, v);
+                        t.add(i + k, i, v);
+                    }
+                }
+            }
+            let a = t.build();
+            let ord = Ordering::identity(n);
+            let x: Vec<f64> = (0..n).map(|i| 1.0 + i as f64 * 0.25).collect();
+            let mut rhs = vec![0.0; n];
+            a.mul_vec(&x, &mut rhs);
+            let chol = BandedCholesky::new(&a, &ord, bw).unwrap();
+            let mut v = PaddedVector::zeros(n, bw);
+            v.inner_mut().copy_from_slice(&rhs);
+            chol.solve_padded(&mut v);
+            for (u, e) in v.inner().iter().zip(&x) {
+                assert!((u - e).abs() < 1e-12, "bandwidth {bw}: {u} vs {e}");
+            }
+            assert!(
+                v.padded()[..bw]
+                    .iter()
+                    .chain(&v.padded()[bw + n..])
+                    .all(|&p| p == 0.0)
+            );
+        }
+    }
+
+    #[test]
+    fn indefinite_matrix_is_refused() {
+        let mut t = TripletBuilder::new(2);
+        t.add(0, 0, 1.0);
+        t.add(0, 1, 2.0);
+        t.add(1, 0, 2.0);
+        t.add(1, 1, 1.0);
+        let a = t.build();
+        assert!(BandedCholesky::new(&a, &Ordering::identity(2), 1).is_err());
+    }
+}

@@ -1,0 +1,386 @@
+//! The Monte Carlo engine: N noise samples of one system on T threads (MODEL.md §14).
+//!
+//! Every sample starts from the same `q₀`, `q̇₀` (and motor current) and differs only in its noise
+//! stream, which depends on (seed, sample index) alone ([`super::noise`]). Each worker thread of a
+//! rayon pool factors the [`PaperScheme`] once and reuses it for all the samples it runs; a sample
+//! records its channels at the output times into a path buffer (recycled, so steady state
+//! allocates nothing per sample either), and the calling thread merges the finished paths into
+//! [`EnsembleStats`] strictly in sample order. A worker claims a new sample only while it is fewer
+//! than `2 T` samples ahead of the merge, so memory stays at a few paths of `rows × channels`
+//! values whatever N is, and the statistics are bit-identical for any thread count.
+
+use super::noise::WhiteNoise;
+use super::stats::EnsembleStats;
+use crate::solvers::{Divergence, Dynamics, PaperScheme, StepView};
+use std::collections::BTreeMap;
+use std::ops::ControlFlow;
+use std::sync::mpsc;
+use std::sync::{Condvar, Mutex};
+use std::time::Instant;
+
+/// What a sample records at each output time.
+pub trait Probe: Sync {
+    /// Channel names, in the order [`Probe::record`] writes them.
+    fn channels(&self) -> &[&'static str];
+    /// Writes the channels of `view` into `out` (length `channels().len()`).
+    fn record(&self, view: &StepView<'_>, out: &mut [f64]);
+}
+
+/// The ensemble to run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnsembleSpec {
+    /// Number of samples N (≥ 2).
+    pub samples: u64,
+    /// Two-sided noise intensity S₀ [(N·m)²·s] (≥ 0).
+    pub s0: f64,
+    /// Seed of the noise streams.
+    pub seed: u64,
+    /// Worker threads (≥ 1).
+    pub threads: usize,
+    /// Time step [s].
+    pub dt: f64,
+    /// Steps per sample.
+    pub n_steps: u64,
+    /// Steps between output rows (≥ 1); rows are at steps 0, k, 2k, … ≤ `n_steps`.
+    pub output_every: u64,
+    /// How many of the first samples' paths to keep.
+    pub keep_paths: u64,
+}
+
+impl EnsembleSpec {
+    /// Output rows per sample.
+    pub fn rows(&self) -> usize {
+        (self.n_steps / self.output_every.max(1) + 1) as usize
+    }
+
+    /// The output times [s].
+    pub fn times(&self) -> Vec<f64> {
+        (0..self.rows())
+            .map(|r| (r as u64 * self.output_every) as f64 * self.dt)
+            .collect()
+    }
+}
+
+/// Why an ensemble could not run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EnsembleError {
+    /// Fewer than two samples: no standard deviation.
+    #[error("the sample count must be at least 2 (got {0}): a standard deviation needs two samples")]
+    TooFewSamples(u64),
+    /// A negative or non-finite intensity.
+    #[error("the noise intensity S₀ must be a finite number ≥ 0 (got {0})")]
+    BadIntensity(f64),
+    /// No threads.
+    #[error("the thread count must be at least 1")]
+    NoThreads,
+    /// More kept paths than samples.
+    #[error("cannot keep {keep} sample paths of {samples} samples")]
+    TooManyPaths {
+        /// Requested.
+        keep: u64,
+        /// Samples.
+        samples: u64,
+    },
+    /// A non-positive step, no output interval, or mismatched initial vectors.
+    #[error("{0}")]
+    BadSetup(String),
+    /// The scheme's matrices could not be factored.
+    #[error("cannot factor the scheme's matrices: {0}")]
+    Factor(String),
+    /// The thread pool could not be built.
+    #[error("cannot start {threads} worker threads: {message}")]
+    ThreadPool {
+        /// Requested threads.
+        threads: usize,
+        /// The error.
+        message: String,
+    },
+}
+
+impl EnsembleSpec {
+    /// Checks the spec before any work.
+    pub fn check(&self) -> Result<(), EnsembleError> {
+        if self.samples < 2 {
+            return Err(EnsembleError::TooFewSamples(self.samples));
+        }
+        if !(self.s0.is_finite() && self.s0 >= 0.0) {
+            return Err(EnsembleError::BadIntensity(self.s0));
+        }
+        if self.threads == 0 {
+            return Err(EnsembleError::NoThreads);
+        }
+        if self.keep_paths > self.samples {
+            return Err(EnsembleError::TooManyPaths {
+                keep: self.keep_paths,
+                samples: self.samples,
+            });
+        }
+        if !(self.dt.is_finite() && self.dt > 0.0) || self.output_every == 0 {
+            return Err(EnsembleError::BadSetup(format!(
+                "time step {} s and output every {} steps must both be positive",
+                self.dt, self.output_every
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// How an ensemble ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EnsembleStatus {
+    /// All samples completed.
+    Ok,
+    /// Sample `sample` diverged; the statistics hold the samples before it.
+    Diverged {
+        /// The first diverged sample in sample order.
+        sample: u64,
+        /// Where and what.
+        divergence: Divergence,
+    },
+}
+
+/// What an ensemble produced.
+#[derive(Debug, Clone)]
+pub struct EnsembleResult {
+    /// Output times [s].
+    pub times: Vec<f64>,
+    /// Channel names.
+    pub channels: Vec<&'static str>,
+    /// Statistics over the merged samples.
+    pub stats: EnsembleStats,
+    /// Paths of the first `keep_paths` samples (each `rows × channels`, row-major).
+    pub paths: Vec<Vec<f64>>,
+    /// Wall-clock time [s].
+    pub wall_time_s: f64,
+    /// Completion status.
+    pub status: EnsembleStatus,
+}
+
+/// Scheduling state shared by the workers and the merging thread.
+#[derive(Debug)]
+struct Schedule {
+    /// Next sample to hand out.
+    next: u64,
+    /// Samples merged so far (all samples below this index).
+    merged: u64,
+    /// Stop handing out samples.
+    cancelled: bool,
+}
+
+/// A worker's report.
+enum Message {
+    /// Sample finished (path) or diverged.
+    Sample(u64, Result<Vec<f64>, Divergence>),
+    /// The worker could not set up its scheme.
+    SetupFailed(String),
+}
+
+/// Sets `cancelled` if a worker unwinds, so no one waits for a sample that will never come.
+struct CancelOnPanic<'a>(&'a (Mutex<Schedule>, Condvar));
+
+impl Drop for CancelOnPanic<'_> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            let (lock, cond) = self.0;
+            if let Ok(mut s) = lock.lock() {
+                s.cancelled = true;
+            }
+            cond.notify_all();
+        }
+    }
+}
+
+/// Runs one sample into `path` (`rows × channels`, overwritten).
+fn run_sample<S: Dynamics, P: Probe>(
+    scheme: &mut PaperScheme,
+    system: &S,
+    probe: &P,
+    q0: &[f64],
+    q_dot0: &[f64],
+    spec: &EnsembleSpec,
+    sample: u64,
+    path: &mut [f64],
+) -> Result<(), Divergence> {
+    let width = probe.channels().len();
+    let mut noise = WhiteNoise::new(spec.s0, spec.dt, spec.seed, sample);
+    let mut countdown = 0u64;
+    let mut row = 0usize;
+    let mut observer = |v: &StepView<'_>| {
+        if countdown == 0 {
+            probe.record(v, &mut path[row * width..(row + 1) * width]);
+            row += 1;
+            countdown = spec.output_every;
+        }
+        countdown -= 1;
+        ControlFlow::Continue(())
+    };
+    scheme.run(system, q0, q_dot0, spec.n_steps, &mut noise, &mut observer)?;
+    Ok(())
+}
+
+/// Runs the ensemble `spec` of `system` from `q0`, `q_dot0`, recording `probe` at the output
+/// times; `progress(done, total)` is called on the calling thread after each merged sample.
+pub fn run_ensemble<S, P>(
+    system: &S,
+    q0: &[f64],
+    q_dot0: &[f64],
+    spec: &EnsembleSpec,
+    probe: &P,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<EnsembleResult, EnsembleError>
+where
+    S: Dynamics + Sync,
+    P: Probe,
+{
+    spec.check()?;
+    let n = system.mass().n();
+    if q0.len() != n || q_dot0.len() != n {
+        return Err(EnsembleError::BadSetup(format!(
+            "initial vectors have {} and {} entries; the system has {n} DOFs",
+            q0.len(),
+            q_dot0.len()
+        )));
+    }
+    let channels: Vec<&'static str> = probe.channels().to_vec();
+    let rows = spec.rows();
+    let path_len = rows * channels.len();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(spec.threads)
+        .thread_name(|i| format!("drillsim-mc-{i}"))
+        .build()
+        .map_err(|e| EnsembleError::ThreadPool {
+            threads: spec.threads,
+            message: e.to_string(),
+        })?;
+
+    let start = Instant::now();
+    let shared = (
+        Mutex::new(Schedule {
+            next: 0,
+            merged: 0,
+            cancelled: false,
+        }),
+        Condvar::new(),
+    );
+    let ahead = 2 * spec.threads as u64;
+    let recycled: Mutex<Vec<Vec<f64>>> = Mutex::new(Vec::new());
+    let mut stats = EnsembleStats::new(rows, channels.len());
+    let mut paths: Vec<Vec<f64>> = Vec::with_capacity(spec.keep_paths as usize);
+    let mut status = EnsembleStatus::Ok;
+    let mut setup_error: Option<String> = None;
+
+    pool.in_place_scope(|scope| {
+        let (tx, rx) = mpsc::channel::<Message>();
+        for _ in 0..spec.threads {
+            let tx = tx.clone();
+            let (shared, recycled) = (&shared, &recycled);
+            scope.spawn(move |_| {
+                let _guard = CancelOnPanic(shared);
+                let mut scheme = match PaperScheme::new(system, spec.dt) {
+                    Ok(s) => s,
+                    Err(e) => {
+                        let _ = tx.send(Message::SetupFailed(e.to_string()));
+                        return;
+                    }
+                };
+                loop {
+                    let sample = {
+                        let (lock, cond) = shared;
+                        let mut s = lock.lock().expect("scheduler lock poisoned");
+                        while !s.cancelled && s.next < spec.samples && s.next >= s.merged + ahead
+                        {
+                            s = cond.wait(s).expect("scheduler lock poisoned");
+                        }
+                        if s.cancelled || s.next >= spec.samples {
+                            break;
+                        }
+                        s.next += 1;
+                        s.next - 1
+                    };
+                    let mut path = recycled
+                        .lock()
+                        .expect("buffer pool poisoned")
+                        .pop()
+                        .unwrap_or_else(|| vec![0.0; path_len]);
+                    let outcome = run_sample(
+                        &mut scheme,
+                        system,
+                        probe,
+                        q0,
+                        q_dot0,
+                        spec,
+                        sample,
+                        &mut path,
+                    )
+                    .map(|()| path);
+                    if tx.send(Message::Sample(sample, outcome)).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(tx);
+
+        // Merge in sample order on this thread.
+        let mut pending: BTreeMap<u64, Result<Vec<f64>, Divergence>> = BTreeMap::new();
+        let cancel = || {
+            let (lock, cond) = &shared;
+            lock.lock().expect("scheduler lock poisoned").cancelled = true;
+            cond.notify_all();
+        };
+        let mut stopped = false;
+        for message in rx {
+            match message {
+                Message::SetupFailed(e) => {
+                    setup_error.get_or_insert(e);
+                    stopped = true;
+                    cancel();
+                }
+                Message::Sample(k, outcome) => {
+                    pending.insert(k, outcome);
+                }
+            }
+            while !stopped {
+                let next = stats.count();
+                let Some(outcome) = pending.remove(&next) else {
+                    break;
+                };
+                match outcome {
+                    Ok(path) => {
+                        stats.push_path(&path);
+                        if next < spec.keep_paths {
+                            paths.push(path.clone());
+                        }
+                        recycled.lock().expect("buffer pool poisoned").push(path);
+                        let done = next + 1;
+                        {
+                            let (lock, cond) = &shared;
+                            lock.lock().expect("scheduler lock poisoned").merged = done;
+                            cond.notify_all();
+                        }
+                        progress(done, spec.samples);
+                    }
+                    Err(divergence) => {
+                        status = EnsembleStatus::Diverged {
+                            sample: next,
+                            divergence,
+                        };
+                        stopped = true;
+                        cancel();
+                    }
+                }
+            }
+        }
+    });
+    if let Some(e) = setup_error {
+        return Err(EnsembleError::Factor(e));
+    }
+    Ok(EnsembleResult {
+        times: spec.times(),
+        channels,
+        stats,
+        paths,
+        wall_time_s: start.elapsed().as_secs_f64(),
+        status,
+    })
+}

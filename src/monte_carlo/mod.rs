@@ -1,0 +1,281 @@
+//! Monte Carlo under random bit torque (MODEL.md §10, §14; the paper's Figs. 10–18).
+//!
+//! [`noise`] draws the white-noise bit torque, one ChaCha stream per (seed, sample); [`engine`]
+//! runs the samples through the paper's scheme on a thread pool and merges them in sample order
+//! into the streaming statistics of [`stats`]; this module strings them together for the drill
+//! string: checks, static state, initial conditions, the seven channels and the window figures,
+//! and the files of a run ([`files`]).
+
+pub mod engine;
+pub mod files;
+pub mod noise;
+pub mod stats;
+
+pub use engine::{EnsembleError, EnsembleResult, EnsembleSpec, EnsembleStatus, Probe};
+pub use noise::WhiteNoise;
+pub use stats::{CellStats, EnsembleStats};
+
+use crate::model::Model;
+use crate::output::Window;
+use crate::simulation::{RunError, RunRequest, check_request, initial_velocity};
+use crate::solvers::stability::StabilityLimits;
+use crate::solvers::{StaticState, StepView, solve_static};
+use serde::Serialize;
+
+/// The channels of the Monte Carlo statistics, in column order (MODEL.md §13 names).
+pub const MC_CHANNELS: [&str; 7] = [
+    "bit_speed_rad_s",
+    "top_speed_rad_s",
+    "bit_axial_displacement_m",
+    "bit_lateral_v_m",
+    "bit_lateral_w_m",
+    "wob_n",
+    "tob_nm",
+];
+
+/// Records [`MC_CHANNELS`] of the drill-string model: bit and top speed `θ̇u`, bit `u`, `v`, `w`
+/// (0 if the bit node has no lateral DOFs; top speed 0 if the top's twist is clamped), WOB and the
+/// bit–rock torque TOB (the deterministic law of §7, without the random torque).
+#[derive(Debug, Clone, Copy)]
+pub struct DrillStringProbe {
+    top_theta: Option<usize>,
+    bit_u: usize,
+    bit_theta: usize,
+    bit_lateral: Option<(usize, usize)>,
+}
+
+impl DrillStringProbe {
+    /// The probe of `model`'s key DOFs.
+    pub fn new(model: &Model) -> Self {
+        let d = &model.dofs;
+        Self {
+            top_theta: d.top_theta,
+            bit_u: d.bit_u,
+            bit_theta: d.bit_theta,
+            bit_lateral: d.bit_lateral,
+        }
+    }
+}
+
+impl Probe for DrillStringProbe {
+    fn channels(&self) -> &[&'static str] {
+        &MC_CHANNELS
+    }
+
+    #[inline]
+    fn record(&self, v: &StepView<'_>, out: &mut [f64]) {
+        let (bv, bw) = self
+            .bit_lateral
+            .map_or((0.0, 0.0), |(a, b)| (v.q[a], v.q[b]));
+        out.copy_from_slice(&[
+            v.q_dot[self.bit_theta],
+            self.top_theta.map_or(0.0, |t| v.q_dot[t]),
+            v.q[self.bit_u],
+            bv,
+            bw,
+            v.forces.wob,
+            v.forces.tob,
+        ]);
+    }
+}
+
+/// A Monte Carlo run of the drill string.
+#[derive(Debug, Clone, PartialEq)]
+pub struct McRequest {
+    /// Duration, step, output interval and windows (as for a deterministic run).
+    pub run: RunRequest,
+    /// Number of samples N.
+    pub samples: u64,
+    /// Noise intensity S₀ [(N·m)²·s].
+    pub s0: f64,
+    /// Seed of the noise streams.
+    pub seed: u64,
+    /// Worker threads.
+    pub threads: usize,
+    /// Sample paths to keep (the first ones).
+    pub keep_paths: u64,
+}
+
+impl McRequest {
+    /// The engine's view of the request.
+    pub fn spec(&self) -> EnsembleSpec {
+        EnsembleSpec {
+            samples: self.samples,
+            s0: self.s0,
+            seed: self.seed,
+            threads: self.threads,
+            dt: self.run.dt,
+            n_steps: self.run.n_steps(),
+            output_every: self.run.output_every(),
+            keep_paths: self.keep_paths,
+        }
+    }
+}
+
+/// Why a Monte Carlo run could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum McError {
+    /// Step past the stability limit, a window outside the run, or a numerical failure.
+    #[error(transparent)]
+    Run(#[from] RunError),
+    /// Bad sample count, intensity, threads or kept paths.
+    #[error(transparent)]
+    Ensemble(#[from] EnsembleError),
+    /// A window that holds no output time, so no statistics can be averaged over it.
+    #[error(
+        "window {t0}:{t1} contains no output time (outputs every {interval} s); widen it or lower \
+         simulation.output_interval_s"
+    )]
+    WindowWithoutOutput {
+        /// Start [s].
+        t0: f64,
+        /// End [s].
+        t1: f64,
+        /// Output interval [s].
+        interval: f64,
+    },
+}
+
+/// Window figures of MODEL.md §14: time averages over the window's output times of the ensemble
+/// mean and standard deviation curves. The `se_*` values are averages of the per-time standard
+/// errors: a conservative bound on the standard error of the window average (correlated estimates
+/// average to no more than their mean standard error), exact for the mean and, for the standard
+/// deviation, under the Gaussian assumption of `σ/√(2(N − 1))`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct McWindow {
+    /// Start [s].
+    pub t0: f64,
+    /// End [s].
+    pub t1: f64,
+    /// Output times averaged.
+    pub rows: usize,
+    /// Mean bit speed [rad/s].
+    pub mean_bit_speed: f64,
+    /// Standard deviation of bit speed [rad/s].
+    pub std_bit_speed: f64,
+    /// Standard deviation of top speed [rad/s].
+    pub std_top_speed: f64,
+    /// Standard deviation of the bit's axial displacement [m].
+    pub std_bit_axial_m: f64,
+    /// Standard deviation of the bit's lateral `v` (y) [m].
+    pub std_bit_y_m: f64,
+    /// Standard deviation of the bit's lateral `w` (z) [m].
+    pub std_bit_z_m: f64,
+    /// Standard deviation of WOB [N].
+    pub std_wob_n: f64,
+    /// Standard deviation of TOB [N·m].
+    pub std_tob_nm: f64,
+    /// Standard error bound of `mean_bit_speed` [rad/s].
+    pub se_mean_bit_speed: f64,
+    /// Standard error bound of `std_bit_speed` [rad/s].
+    pub se_std_bit_speed: f64,
+    /// Standard error bound of `std_bit_axial_m` [m].
+    pub se_std_bit_axial_m: f64,
+    /// Standard error bound of `std_bit_y_m` [m].
+    pub se_std_bit_y_m: f64,
+    /// Standard error bound of `std_bit_z_m` [m].
+    pub se_std_bit_z_m: f64,
+}
+
+/// Output rows whose time lies in `w` (a thousandth of a step of tolerance at the ends).
+pub fn rows_in_window(times: &[f64], w: &Window, dt: f64) -> std::ops::Range<usize> {
+    let eps = 1e-3 * dt;
+    let first = times.partition_point(|&t| t < w.t0 - eps);
+    let end = times.partition_point(|&t| t <= w.t1 + eps);
+    first..end.max(first)
+}
+
+/// The window figures of `stats` (channels in [`MC_CHANNELS`] order) over `w`.
+pub fn window_figures(stats: &EnsembleStats, times: &[f64], w: &Window, dt: f64) -> McWindow {
+    let rows = rows_in_window(times, w, dt);
+    let k = rows.len().max(1) as f64;
+    let avg = |ch: usize, f: fn(&CellStats) -> f64| {
+        rows.clone().map(|r| f(&stats.cell(r, ch))).sum::<f64>() / k
+    };
+    let std = |ch: usize| avg(ch, |c| c.std);
+    let se_std = |ch: usize| avg(ch, |c| c.se_std);
+    McWindow {
+        t0: w.t0,
+        t1: w.t1,
+        rows: rows.len(),
+        mean_bit_speed: avg(0, |c| c.mean),
+        std_bit_speed: std(0),
+        std_top_speed: std(1),
+        std_bit_axial_m: std(2),
+        std_bit_y_m: std(3),
+        std_bit_z_m: std(4),
+        std_wob_n: std(5),
+        std_tob_nm: std(6),
+        se_mean_bit_speed: avg(0, |c| c.se_mean),
+        se_std_bit_speed: se_std(0),
+        se_std_bit_axial_m: se_std(2),
+        se_std_bit_y_m: se_std(3),
+        se_std_bit_z_m: se_std(4),
+    }
+}
+
+/// Everything a Monte Carlo run of the drill string produces.
+#[derive(Debug, Clone)]
+pub struct McResult {
+    /// The shared static state.
+    pub static_state: StaticState,
+    /// The scheme's stability limits.
+    pub limits: StabilityLimits,
+    /// Times, statistics and kept paths.
+    pub ensemble: EnsembleResult,
+    /// Window figures (over the merged samples; all N unless a sample diverged).
+    pub windows: Vec<McWindow>,
+}
+
+/// Checks a request before any work: sample count, intensity, threads, kept paths, windows inside
+/// the run and each holding an output time, and the step below the stability limit.
+pub fn check_mc_request(model: &Model, req: &McRequest) -> Result<StabilityLimits, McError> {
+    let spec = req.spec();
+    spec.check()?;
+    let limits = check_request(model, &req.run)?;
+    let times = spec.times();
+    for w in &req.run.windows {
+        if rows_in_window(&times, w, req.run.dt).is_empty() {
+            return Err(McError::WindowWithoutOutput {
+                t0: w.t0,
+                t1: w.t1,
+                interval: req.run.output_every() as f64 * req.run.dt,
+            });
+        }
+    }
+    Ok(limits)
+}
+
+/// Runs the Monte Carlo of `model`: all samples from the static state `q₀` with `q̇₀` and `I₀` of
+/// MODEL.md §11, differing only in their noise. `progress(done, total)` reports merged samples.
+pub fn run_monte_carlo(
+    model: &Model,
+    req: &McRequest,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<McResult, McError> {
+    let limits = check_mc_request(model, req)?;
+    let static_state = solve_static(model, model.schedule.initial())
+        .map_err(|e| RunError::Numerical(e.to_string()))?;
+    let q_dot0 = initial_velocity(model);
+    let probe = DrillStringProbe::new(model);
+    let ensemble = engine::run_ensemble(
+        model,
+        &static_state.q0,
+        &q_dot0,
+        &req.spec(),
+        &probe,
+        progress,
+    )?;
+    let windows = req
+        .run
+        .windows
+        .iter()
+        .map(|w| window_figures(&ensemble.stats, &ensemble.times, w, req.run.dt))
+        .collect();
+    Ok(McResult {
+        static_state,
+        limits,
+        ensemble,
+        windows,
+    })
+}
