@@ -95,7 +95,8 @@ impl Schedule {
     /// Index of the operating point in force at step `i` of step `dt`: a change at `t_s` applies
     /// from the first step with `t_i = i Δt ≥ t_s` (MODEL.md §12.1).
     pub fn index_at_step(&self, step: u64, dt: f64) -> usize {
-        let t = step as f64 * dt;
+        // A millionth of a step absorbs the rounding of `i Δt` (e.g. 200000 · 2e-4 vs 40).
+        let t = step as f64 * dt + 1e-6 * dt;
         self.points
             .partition_point(|p| p.start_time <= t)
             .saturating_sub(1)

@@ -136,7 +136,7 @@ impl<F: FnMut(&StepView<'_>) -> ControlFlow<()>> Observer for F {
 
 /// A run produced a non-finite value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("the solution diverged at t = {time} s (step {step}): {what} is not finite")]
+#[error("the solution diverged at t = {time:.6} s (step {step}): {what} is not finite")]
 pub struct Divergence {
     /// Step at which it was detected.
     pub step: u64,
