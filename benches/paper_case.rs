@@ -1,0 +1,49 @@
+//! Speed of the deterministic paper case (issue 2): 106 DOFs, Δt = 2e-4 s, 80 s = 400,000 steps
+//! of the paper's central-difference scheme on one core. Run with `cargo bench --bench paper_case`.
+//!
+//! Reports the integration wall time (`RunResult::wall_time_s`: the step loop with recording and
+//! window metrics) and the whole `simulate` call (adds the static solve, the stability limits and
+//! the factorizations), best and median of several runs.
+
+use drillsim::case::{BUILTIN_CASE_NAME, BUILTIN_CASE_TOML, parse_case};
+use drillsim::model::Model;
+use drillsim::simulation::{RunRequest, simulate};
+use std::time::Instant;
+
+fn main() {
+    let runs: usize = std::env::var("DRILLSIM_BENCH_RUNS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(7);
+    let (case, _) = parse_case(BUILTIN_CASE_NAME, BUILTIN_CASE_TOML).expect("built-in case parses");
+    let model = Model::new(&case).expect("model builds");
+    let req = RunRequest::from_model(&model);
+    let mut loop_times = Vec::new();
+    let mut total_times = Vec::new();
+    for _ in 0..runs {
+        let start = Instant::now();
+        let r = simulate(&model, &req).expect("run");
+        total_times.push(start.elapsed().as_secs_f64());
+        loop_times.push(r.wall_time_s);
+        assert_eq!(r.steps, 400_000);
+    }
+    let stats = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        (v[0], v[v.len() / 2])
+    };
+    let (best_loop, med_loop) = stats(&mut loop_times);
+    let (best_total, med_total) = stats(&mut total_times);
+    let steps = req.n_steps() as f64;
+    println!(
+        "paper case ({} DOFs, dt = {} s, {} s, {} steps), {runs} runs, one thread:",
+        model.n_dofs(),
+        req.dt,
+        req.duration,
+        steps
+    );
+    println!(
+        "  integration: best {best_loop:.3} s, median {med_loop:.3} s ({:.2} µs/step)",
+        1e6 * best_loop / steps
+    );
+    println!("  simulate():  best {best_total:.3} s, median {med_total:.3} s");
+}
