@@ -191,19 +191,40 @@ impl Model {
         noise_torque: f64,
         f: &mut [f64],
     ) -> ForceReport {
+        self.forces_except_bit_and_motor(op, q, q_dot, noise_torque, f);
+        let d = &self.dofs;
+        let bit = self.bit_rock(op, q, q_dot[d.bit_u], q_dot[d.bit_theta]);
+        f[d.bit_u] += bit.force_u;
+        f[d.bit_theta] += bit.torque;
+        let motor_torque = self.top_drive.torque(current);
+        if let Some(top) = d.top_theta {
+            f[top] += motor_torque;
+        }
+        ForceReport {
+            wob: bit.wob,
+            tob: bit.tob,
+            motor_torque,
+        }
+    }
+
+    /// Every force of eq. 16 except the bit–rock interaction and the top-drive torque: gravity and
+    /// hook load (§6), stabilizer unbalance and friction (§5), wall contact (§8) and the random bit
+    /// torque (§10), into `f`.
+    #[inline]
+    pub fn forces_except_bit_and_motor(
+        &self,
+        op: &OperatingPoint,
+        q: &[f64],
+        q_dot: &[f64],
+        noise_torque: f64,
+        f: &mut [f64],
+    ) {
         f.copy_from_slice(&self.gravity.vector);
         let d = &self.dofs;
         if let Some(top_u) = d.top_u {
             f[top_u] -= op.hook_load;
         }
-        // Bit–rock (§7).
-        let (phi, phi_dot) = (q[d.bit_theta], q_dot[d.bit_theta]);
-        let wob = self
-            .rock
-            .weight_on_bit(q[d.bit_u], q_dot[d.bit_u], phi, phi_dot);
-        let tob = self.bit.torque_on_bit(wob, phi_dot, op.cutting_term);
-        f[d.bit_u] -= wob;
-        f[d.bit_theta] += noise_torque - tob;
+        f[d.bit_theta] += noise_torque;
         // Stabilizer unbalance and its wall friction (§5).
         for s in &self.unbalances {
             let (theta, theta_dot) = (q[s.dofs.theta], q_dot[s.dofs.theta]);
@@ -227,15 +248,55 @@ impl Model {
             f[n.w] += c.f_w;
             f[n.theta] += c.torque;
         }
-        // Top drive (§9).
-        let motor_torque = self.top_drive.torque(current);
-        if let Some(top) = d.top_theta {
-            f[top] += motor_torque;
-        }
-        ForceReport {
+    }
+
+    /// Bit–rock interaction (§7) at the bit's displacement and twist in `q` and the given axial
+    /// and twist rates, with the derivatives of the two generalized forces with respect to those
+    /// rates (for implicit integrators).
+    #[inline]
+    pub fn bit_rock(
+        &self,
+        op: &OperatingPoint,
+        q: &[f64],
+        x_dot: f64,
+        phi_dot: f64,
+    ) -> BitRockForces {
+        let d = &self.dofs;
+        let (x, phi) = (q[d.bit_u], q[d.bit_theta]);
+        let wob = self.rock.weight_on_bit(x, x_dot, phi, phi_dot);
+        let tob = self.bit.torque_on_bit(wob, phi_dot, op.cutting_term);
+        let (dwob_dx_dot, dwob_dphi_dot) = self
+            .rock
+            .weight_on_bit_rate_derivatives(x, x_dot, phi, phi_dot);
+        let friction = self.bit.friction(phi_dot) + op.cutting_term;
+        let r = self.bit.radius;
+        BitRockForces {
             wob,
             tob,
-            motor_torque,
+            force_u: -wob,
+            torque: -tob,
+            dforce_u: [-dwob_dx_dot, -dwob_dphi_dot],
+            dtorque: [
+                -r * friction * dwob_dx_dot,
+                -(r * friction * dwob_dphi_dot + wob * r * self.bit.friction_slope(phi_dot)),
+            ],
         }
     }
+}
+
+/// Bit–rock forces and their rate derivatives.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BitRockForces {
+    /// Weight on bit [N].
+    pub wob: f64,
+    /// Torque on bit [N·m].
+    pub tob: f64,
+    /// Force on the bit's `u`: `−WOB` [N].
+    pub force_u: f64,
+    /// Torque on the bit's `θu`: `−TOB` [N·m].
+    pub torque: f64,
+    /// `∂(−WOB)/∂(ẋ, φ̇)`.
+    pub dforce_u: [f64; 2],
+    /// `∂(−TOB)/∂(ẋ, φ̇)`.
+    pub dtorque: [f64; 2],
 }

@@ -2,11 +2,12 @@
 //! integrator with its stability check (§12), and the outputs of §13 — one pipeline, called by
 //! the CLI and usable from other programs.
 
+use crate::case::{IntegratorKind, StepSize};
 use crate::model::Model;
 use crate::output::{TimeSeries, TimeSeriesRecorder, Window, WindowAccumulator, WindowMetrics};
 use crate::solvers::stability::StabilityLimits;
 use crate::solvers::{
-    Divergence, NoNoise, NoiseSource, PaperScheme, StaticState, paper_limits, solve_static,
+    CentralScheme, Divergence, NoNoise, NoiseSource, PaperScheme, StaticState, limits, solve_static,
 };
 use std::ops::ControlFlow;
 use std::time::Instant;
@@ -16,23 +17,42 @@ use std::time::Instant;
 pub struct RunRequest {
     /// Simulated time [s].
     pub duration: f64,
-    /// Time step [s].
+    /// Time step [s] (for `dopri45`, the sampling step of outputs and metrics).
     pub dt: f64,
     /// Output interval [s] (rounded to a whole number of steps, at least one).
     pub output_interval: f64,
     /// Windows for the metrics.
     pub windows: Vec<Window>,
+    /// Integrator.
+    pub integrator: IntegratorKind,
+    /// Tolerances of the adaptive integrator.
+    pub rtol: f64,
+    /// Absolute tolerance of the adaptive integrator.
+    pub atol: f64,
 }
 
+/// Default relative tolerance of `dopri45`.
+pub const DEFAULT_RTOL: f64 = 1e-6;
+/// Default absolute tolerance of `dopri45`.
+pub const DEFAULT_ATOL: f64 = 1e-9;
+
 impl RunRequest {
-    /// The request a case describes, with one window over the last quarter of the run.
+    /// The request a case describes, with one window over the last quarter of the run. A step of
+    /// `"auto"` is resolved to the integrator's suggested safe step (see [`resolve_auto_step`]).
     pub fn from_model(model: &Model) -> Self {
         let s = &model.case.simulation;
+        let dt = match s.dt_s {
+            StepSize::Seconds(dt) => dt,
+            StepSize::Auto => resolve_auto_step(model, s.integrator).unwrap_or(f64::NAN),
+        };
         Self {
             duration: s.duration_s,
-            dt: s.dt_s,
+            dt,
             output_interval: s.output_interval_s,
             windows: vec![default_window(s.duration_s)],
+            integrator: s.integrator,
+            rtol: s.rtol.unwrap_or(DEFAULT_RTOL),
+            atol: s.atol.unwrap_or(DEFAULT_ATOL),
         }
     }
 
@@ -45,6 +65,15 @@ impl RunRequest {
     pub fn output_every(&self) -> u64 {
         ((self.output_interval / self.dt).round() as u64).max(1)
     }
+}
+
+/// The safe step of `dt_s = "auto"`: the largest step not above the integrator's suggested step
+/// (90 % of its stability limit) that divides the output interval into whole steps.
+pub fn resolve_auto_step(model: &Model, integrator: IntegratorKind) -> Result<f64, RunError> {
+    let l = limits(model, integrator).map_err(|e| RunError::Numerical(e.to_string()))?;
+    let interval = model.case.simulation.output_interval_s;
+    let per_output = (interval / l.suggested_dt()).ceil().max(1.0);
+    Ok(interval / per_output)
 }
 
 /// The window over the last quarter of a run of length `duration`.
@@ -60,10 +89,10 @@ pub fn default_window(duration: f64) -> Window {
 pub enum RunError {
     /// The step is beyond the integrator's stability limit.
     #[error(
-        "time step {dt} s exceeds the stability limit {limit:.4e} s of the paper scheme \
-         (2/ω_max = {disp:.4e} s with ω_max = {omega:.4} rad/s; 2/λ_max(M⁻¹C) = {vel:.4e} s); use dt_s ≤ {suggested:e} s"
-    , limit = limits.dt_max(), disp = limits.dt_displacement, omega = limits.omega_max,
-      vel = limits.dt_velocity, suggested = limits.suggested_dt())]
+        "time step {dt} s exceeds the stability limit {limit:.4e} s of the {name} integrator ({why}); \
+         a safe step is {suggested:e} s"
+    , limit = limits.dt_max(), name = limits.integrator.name(), why = limits.binding(),
+      suggested = limits.suggested_dt())]
     UnstableStep {
         /// Requested step.
         dt: f64,
@@ -129,7 +158,7 @@ pub fn check_request(model: &Model, req: &RunRequest) -> Result<StabilityLimits,
             });
         }
     }
-    let limits = paper_limits(&model.matrices).map_err(|e| RunError::Numerical(e.to_string()))?;
+    let limits = limits(model, req.integrator).map_err(|e| RunError::Numerical(e.to_string()))?;
     if !(req.dt > 0.0) || req.dt >= limits.dt_max() {
         return Err(RunError::UnstableStep { dt: req.dt, limits });
     }
@@ -162,8 +191,6 @@ pub fn simulate_with_noise(
     let limits = check_request(model, req)?;
     let static_state = solve_static(model, model.schedule.initial())
         .map_err(|e| RunError::Numerical(e.to_string()))?;
-    let mut scheme =
-        PaperScheme::new(model, req.dt).map_err(|e| RunError::Numerical(e.to_string()))?;
     let n_steps = req.n_steps();
     let mut recorder = TimeSeriesRecorder::new(model, req.output_every(), n_steps);
     let mut accs: Vec<WindowAccumulator> = req
@@ -189,14 +216,31 @@ pub fn simulate_with_noise(
         }
         ControlFlow::Continue(())
     };
-    let outcome = scheme.run(
-        model,
-        &static_state.q0,
-        &q_dot0,
-        n_steps,
-        noise,
-        &mut observer,
-    );
+    let numerical =
+        |e: crate::linalg::banded::NotPositiveDefinite| RunError::Numerical(e.to_string());
+    let outcome = match req.integrator {
+        IntegratorKind::Paper => PaperScheme::new(model, req.dt).map_err(numerical)?.run(
+            model,
+            &static_state.q0,
+            &q_dot0,
+            n_steps,
+            noise,
+            &mut observer,
+        ),
+        IntegratorKind::Central => CentralScheme::new(model, req.dt).map_err(numerical)?.run(
+            model,
+            &static_state.q0,
+            &q_dot0,
+            n_steps,
+            noise,
+            &mut observer,
+        ),
+        IntegratorKind::Dopri45 => {
+            return Err(RunError::Numerical(
+                "the dopri45 integrator is not wired into runs yet".into(),
+            ));
+        }
+    };
     let wall_time_s = start.elapsed().as_secs_f64();
     let (status, steps) = match outcome {
         Ok(end) => (RunStatus::Ok, end.steps),

@@ -166,14 +166,29 @@ fn unknown_table() {
 
 #[test]
 fn wrong_type_string_for_number() {
+    let (text, line) = replace_key("[simulation]", 0, "duration_s", "duration_s = \"long\"");
+    assert_refused(
+        &text,
+        "simulation.duration_s",
+        "\"long\"",
+        "invalid type: string",
+        line,
+    );
+}
+
+#[test]
+fn a_time_step_is_seconds_or_auto() {
     let (text, line) = replace_key("[simulation]", 0, "dt_s", "dt_s = \"fast\"");
     assert_refused(
         &text,
         "simulation.dt_s",
         "\"fast\"",
-        "invalid type: string",
+        "expected a time step in seconds or \"auto\"",
         line,
     );
+    let (text, _) = replace_key("[simulation]", 0, "dt_s", "dt_s = \"auto\"");
+    let (case, _) = drillsim::case::parse_case("auto.toml", &text).expect("auto is a valid step");
+    assert_eq!(case.simulation.dt_s, drillsim::case::StepSize::Auto);
 }
 
 #[test]

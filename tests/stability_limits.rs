@@ -8,7 +8,7 @@ use drillsim::solvers::paper_limits;
 #[test]
 fn paper_case_limits_match_model_section_12_1() {
     let model = common::example_model("stick-slip-15.toml");
-    let l = paper_limits(&model.matrices).unwrap();
+    let l = paper_limits(&model).unwrap();
     // For Rayleigh damping λ_max(M⁻¹C) = α + β ω_max² (computed independently here).
     let (a, b) = (model.matrices.alpha, model.matrices.beta);
     assert_relative_eq!(

@@ -266,12 +266,18 @@ pub struct Noise {
     pub intensity: f64,
 }
 
-/// Time-integration scheme.
+/// Time-integration scheme (MODEL.md §12).
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub enum IntegratorKind {
-    /// The paper's central-difference scheme, MODEL.md §12.1.
+    /// The paper's central-difference scheme, MODEL.md §12.1, step for step.
     Paper,
+    /// Central difference with the consistent central velocity `(q_{i+1} − q_{i−1})/(2Δt)`; the
+    /// velocity-dependent bit forces and the motor current are solved implicitly at each step
+    /// (MODEL.md §12.2, the default for new cases).
+    Central,
+    /// Adaptive Dormand–Prince 5(4) with error control on the first-order form (reference).
+    Dopri45,
 }
 
 impl IntegratorKind {
@@ -279,7 +285,72 @@ impl IntegratorKind {
     pub fn name(self) -> &'static str {
         match self {
             IntegratorKind::Paper => "paper",
+            IntegratorKind::Central => "central",
+            IntegratorKind::Dopri45 => "dopri45",
         }
+    }
+}
+
+impl Default for IntegratorKind {
+    fn default() -> Self {
+        IntegratorKind::Central
+    }
+}
+
+/// A time step: seconds, or `"auto"` (a safe step from the integrator's stability limits).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StepSize {
+    /// Fixed step [s].
+    Seconds(f64),
+    /// Chosen from the stability limits of the case's integrator.
+    Auto,
+}
+
+impl StepSize {
+    /// The step in seconds, if fixed.
+    pub fn seconds(self) -> Option<f64> {
+        match self {
+            StepSize::Seconds(s) => Some(s),
+            StepSize::Auto => None,
+        }
+    }
+}
+
+impl Serialize for StepSize {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            StepSize::Seconds(v) => s.serialize_f64(*v),
+            StepSize::Auto => s.serialize_str("auto"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for StepSize {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = StepSize;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a time step in seconds or \"auto\"")
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<StepSize, E> {
+                Ok(StepSize::Seconds(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<StepSize, E> {
+                Ok(StepSize::Seconds(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<StepSize, E> {
+                Ok(StepSize::Seconds(v as f64))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<StepSize, E> {
+                if v == "auto" {
+                    Ok(StepSize::Auto)
+                } else {
+                    Err(E::invalid_value(serde::de::Unexpected::Str(v), &self))
+                }
+            }
+        }
+        d.deserialize_any(V)
     }
 }
 
@@ -289,10 +360,18 @@ impl IntegratorKind {
 pub struct Simulation {
     /// Simulated time [s].
     pub duration_s: f64,
-    /// Time step Δt [s].
-    pub dt_s: f64,
-    /// Integrator.
+    /// Time step Δt [s], or `"auto"`. For `dopri45` it is the sampling step of outputs and
+    /// window metrics (the integrator chooses its own steps).
+    pub dt_s: StepSize,
+    /// Integrator; `central` when absent.
+    #[serde(default)]
     pub integrator: IntegratorKind,
     /// Interval between rows of the time-series output [s] (rounded to a whole number of steps).
     pub output_interval_s: f64,
+    /// Relative error tolerance of the adaptive integrator (dimensionless); default 1e-6.
+    #[serde(default)]
+    pub rtol: Option<f64>,
+    /// Absolute error tolerance of the adaptive integrator (in each state's units); default 1e-9.
+    #[serde(default)]
+    pub atol: Option<f64>,
 }

@@ -6,7 +6,7 @@
 //! bit–rock law (§7), wall contact (§8), top drive (§9), noise (§10), set points (§11) and time
 //! integration (§12). Every number must also be finite.
 
-use super::{Case, Section};
+use super::{Case, Section, StepSize};
 use std::f64::consts::PI;
 use std::fmt;
 
@@ -510,25 +510,36 @@ pub fn validate(case: &Case) -> Vec<Violation> {
     let sim = vec![PathSeg::key("simulation")];
     let s = &case.simulation;
     let duration_ok = c.positive(at(&sim, "duration_s"), s.duration_s);
-    if c.positive(at(&sim, "dt_s"), s.dt_s) {
-        if duration_ok && s.dt_s >= s.duration_s {
-            c.push(
-                at(&sim, "dt_s"),
-                fmt_num(s.dt_s),
-                format!("must be less than duration_s = {}", fmt_num(s.duration_s)),
-            );
+    match s.dt_s {
+        StepSize::Seconds(dt) if c.positive(at(&sim, "dt_s"), dt) => {
+            if duration_ok && dt >= s.duration_s {
+                c.push(
+                    at(&sim, "dt_s"),
+                    fmt_num(dt),
+                    format!("must be less than duration_s = {}", fmt_num(s.duration_s)),
+                );
+            }
+            if c.finite(at(&sim, "output_interval_s"), s.output_interval_s)
+                && s.output_interval_s < dt
+            {
+                c.push(
+                    at(&sim, "output_interval_s"),
+                    fmt_num(s.output_interval_s),
+                    format!("must be ≥ dt_s = {}", fmt_num(dt)),
+                );
+            }
         }
-        if c.finite(at(&sim, "output_interval_s"), s.output_interval_s)
-            && s.output_interval_s < s.dt_s
-        {
-            c.push(
-                at(&sim, "output_interval_s"),
-                fmt_num(s.output_interval_s),
-                format!("must be ≥ dt_s = {}", fmt_num(s.dt_s)),
-            );
+        _ => {
+            c.positive(at(&sim, "output_interval_s"), s.output_interval_s);
         }
-    } else {
-        c.positive(at(&sim, "output_interval_s"), s.output_interval_s);
+    }
+    if let Some(rtol) = s.rtol {
+        if c.positive(at(&sim, "rtol"), rtol) && rtol >= 1.0 {
+            c.push(at(&sim, "rtol"), fmt_num(rtol), "must be < 1".to_string());
+        }
+    }
+    if let Some(atol) = s.atol {
+        c.positive(at(&sim, "atol"), atol);
     }
 
     // Operation: set points and their changes (MODEL.md §11).

@@ -3,14 +3,16 @@
 use super::{CliError, dt_path, input_error, load_case, parse_window};
 use clap::Args;
 use drillsim::case::validate::fmt_num;
+use drillsim::case::{IntegratorKind, StepSize};
 use drillsim::model::Model;
 use drillsim::output::Window;
 use drillsim::output::files::{
     DivergenceSummary, LimitsSummary, RunSummary, StaticSummary, write_json, write_timeseries_csv,
 };
 use drillsim::simulation::{
-    RunError, RunRequest, RunStatus, check_request, default_window, simulate,
+    RunError, RunRequest, RunStatus, check_request, default_window, resolve_auto_step, simulate,
 };
+use drillsim::solvers::limits;
 use std::path::PathBuf;
 
 /// Arguments of `drillsim run`.
@@ -27,9 +29,48 @@ pub struct RunArgs {
     /// Override the simulated time [s].
     #[arg(long)]
     pub duration: Option<f64>,
-    /// Override the time step [s].
+    /// Override the time step: seconds, or `auto` for a safe step from the stability limits.
+    #[arg(long, value_parser = parse_step)]
+    pub dt: Option<StepSize>,
+    /// Override the integrator: `paper` (MODEL.md §12.1), `central` (default for new cases) or
+    /// `dopri45` (adaptive reference; `--dt` is then its sampling step).
+    #[arg(long, value_parser = parse_integrator)]
+    pub integrator: Option<IntegratorKind>,
+    /// Relative tolerance of `dopri45` (default 1e-6).
     #[arg(long)]
-    pub dt: Option<f64>,
+    pub rtol: Option<f64>,
+    /// Absolute tolerance of `dopri45` (default 1e-9).
+    #[arg(long)]
+    pub atol: Option<f64>,
+    /// Print every integrator's stability limits for the case and check the step, without running.
+    #[arg(long)]
+    pub check: bool,
+}
+
+fn parse_step(s: &str) -> Result<StepSize, String> {
+    if s == "auto" {
+        return Ok(StepSize::Auto);
+    }
+    let v: f64 = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number of seconds or `auto`"))?;
+    if !(v > 0.0) || !v.is_finite() {
+        return Err(format!(
+            "--dt = {s}: must be a finite number > 0 (seconds) or `auto`"
+        ));
+    }
+    Ok(StepSize::Seconds(v))
+}
+
+fn parse_integrator(s: &str) -> Result<IntegratorKind, String> {
+    match s {
+        "paper" => Ok(IntegratorKind::Paper),
+        "central" => Ok(IntegratorKind::Central),
+        "dopri45" => Ok(IntegratorKind::Dopri45),
+        _ => Err(format!(
+            "unknown integrator `{s}`: use paper, central or dopri45"
+        )),
+    }
 }
 
 /// Runs `drillsim run`.
@@ -52,13 +93,31 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         }
         req.duration = d;
     }
-    if let Some(dt) = args.dt {
-        if !(dt > 0.0) || !dt.is_finite() {
+    if let Some(kind) = args.integrator {
+        req.integrator = kind;
+    }
+    let step = args.dt.unwrap_or(case.simulation.dt_s);
+    req.dt = match step {
+        StepSize::Seconds(dt) => dt,
+        StepSize::Auto => resolve_auto_step(&model, req.integrator)
+            .map_err(|e| CliError::Failure(miette::miette!("{e}")))?,
+    };
+    if let Some(r) = args.rtol {
+        if !(r > 0.0 && r < 1.0) {
+            return Err(input_error(format!("--rtol = {r}: must be in (0, 1)")));
+        }
+        req.rtol = r;
+    }
+    if let Some(a) = args.atol {
+        if !(a > 0.0) || !a.is_finite() {
             return Err(input_error(format!(
-                "--dt = {dt}: must be a finite number > 0 (seconds)"
+                "--atol = {a}: must be a finite number > 0"
             )));
         }
-        req.dt = dt;
+        req.atol = a;
+    }
+    if args.check {
+        return check(&model, &req, &source.name);
     }
     if req.dt >= req.duration {
         return Err(input_error(format!(
@@ -78,15 +137,18 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         Ok(_) => {}
         Err(RunError::UnstableStep { dt, limits }) => {
             let rule = format!(
-                "must be below the paper scheme's stability limit {:.4e} s (2/ω_max = {:.4e} s, ω_max = {:.2} rad/s; \
-                 2/λ_max(M⁻¹C) = {:.4e} s); a safe step is {:e} s",
+                "must be below the {} integrator's stability limit {:.4e} s, set by {} (2/ω_max = {:.4e} s, \
+                 ω_max = {:.2} rad/s; 2/λ_max(M⁻¹C) = {:.4e} s; with contacts 2/ω_max = {:.4e} s); a safe step is {} s",
+                limits.integrator.name(),
                 limits.dt_max(),
+                limits.binding(),
                 limits.dt_displacement,
                 limits.omega_max,
                 limits.dt_velocity,
-                limits.suggested_dt()
+                limits.dt_contact,
+                fmt_num(limits.suggested_dt())
             );
-            return Err(if args.dt.is_some() {
+            return Err(if args.dt.is_some() || args.integrator.is_some() {
                 input_error(format!("--dt = {}: {rule}", fmt_num(dt)))
             } else {
                 CliError::Input(miette::Report::new(source.error_at(
@@ -125,7 +187,7 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         fmt_num(req.dt),
         fmt_num(req.duration),
         req.n_steps(),
-        case.simulation.integrator.name()
+        req.integrator.name()
     );
     let result = simulate(&model, &req).map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
     let io_err = |e: std::io::Error| {
@@ -152,7 +214,7 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         dofs: model.n_dofs(),
         dt: req.dt,
         duration_s: req.duration,
-        integrator: case.simulation.integrator.name().to_string(),
+        integrator: req.integrator.name().to_string(),
         steps: result.steps,
         wall_time_s: result.wall_time_s,
         status: status.to_string(),
@@ -211,4 +273,67 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         );
     }
     Ok(())
+}
+
+/// `drillsim run --check`: every integrator's stability limits, and whether the run's step is safe.
+fn check(model: &Model, req: &RunRequest, name: &str) -> Result<(), CliError> {
+    let failure =
+        |e: drillsim::solvers::modal::ModalError| CliError::Failure(miette::miette!("{e}"));
+    let base = limits(model, req.integrator).map_err(failure)?;
+    println!("Stability limits of {name} ({} DOFs):", model.n_dofs());
+    println!(
+        "  ω_max = {:.4} rad/s (2/ω_max = {:.4e} s)",
+        base.omega_max, base.dt_displacement
+    );
+    println!(
+        "  λ_max(M⁻¹C) = {:.4} 1/s (2/λ = {:.4e} s)",
+        base.damping_rate_max, base.dt_velocity
+    );
+    println!(
+        "  with the rock and wall springs engaged: ω_max = {:.4} rad/s (2/ω_max = {:.4e} s); with rock damping λ_max(M⁻¹C) = {:.4} 1/s",
+        base.omega_max_contact, base.dt_contact, base.damping_rate_max_contact
+    );
+    println!();
+    println!("  integrator   largest stable step   suggested step   set by");
+    for kind in [
+        IntegratorKind::Paper,
+        IntegratorKind::Central,
+        IntegratorKind::Dopri45,
+    ] {
+        let l = base.for_integrator(kind);
+        let limit = if l.dt_max().is_finite() {
+            format!("{:.4e} s", l.dt_max())
+        } else {
+            "adaptive".to_string()
+        };
+        let marker = if kind == req.integrator { "*" } else { " " };
+        println!(
+            "{marker} {:<10} {limit:>20}   {:>12} s   {}",
+            kind.name(),
+            fmt_num(l.suggested_dt()),
+            l.binding()
+        );
+    }
+    println!();
+    let stable = req.dt > 0.0 && req.dt < base.dt_max();
+    println!(
+        "This run: integrator {}, dt = {} s: {}",
+        req.integrator.name(),
+        fmt_num(req.dt),
+        if stable {
+            "stable"
+        } else {
+            "BEYOND the stability limit"
+        }
+    );
+    if stable {
+        Ok(())
+    } else {
+        Err(input_error(format!(
+            "dt = {} s is beyond the {} limit {:.4e} s",
+            fmt_num(req.dt),
+            req.integrator.name(),
+            base.dt_max()
+        )))
+    }
 }

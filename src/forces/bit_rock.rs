@@ -44,6 +44,28 @@ impl RockContact {
         let s_dot = self.surface_amplitude * self.lobes * cos * phi_dot;
         (self.stiffness * (x - s) + self.damping * (x_dot - s_dot)).max(0.0)
     }
+
+    /// `(∂WOB/∂ẋ, ∂WOB/∂φ̇)` of [`Self::weight_on_bit`] at fixed `x`, `φ`: `(c, −c s₀ n_b cos(n_b φ))`
+    /// in contact, zero off the rock.
+    #[inline]
+    pub fn weight_on_bit_rate_derivatives(
+        &self,
+        x: f64,
+        x_dot: f64,
+        phi: f64,
+        phi_dot: f64,
+    ) -> (f64, f64) {
+        let (sin, cos) = (self.lobes * phi).sin_cos();
+        let s = self.surface_amplitude * sin;
+        let s_dot = self.surface_amplitude * self.lobes * cos * phi_dot;
+        if x < s || self.stiffness * (x - s) + self.damping * (x_dot - s_dot) <= 0.0 {
+            return (0.0, 0.0);
+        }
+        (
+            self.damping,
+            -self.damping * self.surface_amplitude * self.lobes * cos,
+        )
+    }
 }
 
 /// The bit's torque law (eqs. 24–27).
@@ -91,6 +113,17 @@ impl BitLaw {
                 + self.nu_f * phi_dot)
     }
 
+    /// `dμ/dφ̇ = μ₀ (sech² φ̇ + α₁ (1 − α₂ φ̇²) / (1 + α₂ φ̇²)² + ν_f)`.
+    #[inline]
+    pub fn friction_slope(&self, phi_dot: f64) -> f64 {
+        let sech = 1.0 / phi_dot.cosh();
+        let den = 1.0 + self.alpha2 * phi_dot * phi_dot;
+        self.mu0
+            * (sech * sech
+                + self.alpha1 * (1.0 - self.alpha2 * phi_dot * phi_dot) / (den * den)
+                + self.nu_f)
+    }
+
     /// Rate of penetration `ROP = c₁ F₀ √ω̄ + c₂` (eq. 26) [m/s].
     pub fn rate_of_penetration(&self, static_wob: f64, mean_speed: f64) -> f64 {
         self.c1 * static_wob * mean_speed.sqrt() + self.c2
@@ -110,5 +143,61 @@ impl BitLaw {
     #[inline]
     pub fn torque_on_bit(&self, wob: f64, phi_dot: f64, cutting_term: f64) -> f64 {
         wob * self.radius * (self.friction(phi_dot) + cutting_term)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper() -> (RockContact, BitLaw) {
+        let rock = RockContact {
+            shear_modulus: 1.6e10,
+            stiffness: 4.2667e9,
+            damping: 1.0511e6,
+            surface_amplitude: 1e-3,
+            lobes: 1.0,
+        };
+        let bit = BitLaw {
+            radius: 0.22,
+            mu0: 0.06,
+            alpha1: 2.0,
+            alpha2: 1.0,
+            nu_f: 0.01,
+            xi0: 1.0,
+            c1: 1.35e-8,
+            c2: -1.9e-4,
+        };
+        (rock, bit)
+    }
+
+    #[test]
+    fn analytic_rate_derivatives_match_central_differences() {
+        let (rock, bit) = paper();
+        for &(x, xd, phi, phid) in &[
+            (1e-4, 0.01, 0.3, 2.0),
+            (9e-5, -0.02, 2.0, 0.1),
+            (1.2e-4, 0.0, 5.0, -0.5),
+        ] {
+            let h = 1e-6;
+            let (dx, dp) = rock.weight_on_bit_rate_derivatives(x, xd, phi, phid);
+            let fx = (rock.weight_on_bit(x, xd + h, phi, phid)
+                - rock.weight_on_bit(x, xd - h, phi, phid))
+                / (2.0 * h);
+            let fp = (rock.weight_on_bit(x, xd, phi, phid + h)
+                - rock.weight_on_bit(x, xd, phi, phid - h))
+                / (2.0 * h);
+            assert!((dx - fx).abs() <= 1e-6 * dx.abs().max(1.0), "{dx} vs {fx}");
+            assert!((dp - fp).abs() <= 1e-6 * dp.abs().max(1.0), "{dp} vs {fp}");
+            let s = bit.friction_slope(phid);
+            let fs = (bit.friction(phid + h) - bit.friction(phid - h)) / (2.0 * h);
+            assert!((s - fs).abs() < 1e-7, "{s} vs {fs}");
+        }
+        // Off the rock the force and its derivatives vanish.
+        assert_eq!(rock.weight_on_bit(-1e-3, 0.0, 0.0, 0.0), 0.0);
+        assert_eq!(
+            rock.weight_on_bit_rate_derivatives(-1e-3, 0.0, 0.0, 0.0),
+            (0.0, 0.0)
+        );
     }
 }

@@ -38,6 +38,42 @@ pub trait Dynamics {
     ) -> ForceReport;
     /// Human-readable name of a DOF, for divergence messages.
     fn describe_dof(&self, dof: usize) -> String;
+
+    /// DOFs whose forces depend stiffly on their rates and are solved implicitly by the `central`
+    /// scheme (for the drill string: the bit's `u` and `θu`). Default: none.
+    fn implicit_dofs(&self) -> Vec<usize> {
+        Vec::new()
+    }
+
+    /// Every force except the implicit ones of [`Self::implicit_forces`] and the motor torque.
+    /// The default, [`Self::forces`] at zero current, is right for systems without implicit DOFs
+    /// whose motor torque is proportional to the current.
+    fn explicit_forces(
+        &self,
+        index: usize,
+        q: &[f64],
+        q_dot: &[f64],
+        noise_torque: f64,
+        f: &mut [f64],
+    ) {
+        self.forces(index, q, q_dot, 0.0, noise_torque, f);
+    }
+
+    /// The implicit forces on [`Self::implicit_dofs`] for displacements `q` and the rates `v` of
+    /// those DOFs, into `f` (one per implicit DOF) and `∂f/∂v` into `dfdv` (row-major).
+    fn implicit_forces(
+        &self,
+        index: usize,
+        q: &[f64],
+        v: &[f64],
+        f: &mut [f64],
+        dfdv: &mut [f64],
+    ) -> ForceReport {
+        let _ = (index, q, v);
+        f.fill(0.0);
+        dfdv.fill(0.0);
+        ForceReport::default()
+    }
 }
 
 impl Dynamics for Model {
@@ -81,6 +117,40 @@ impl Dynamics for Model {
     }
     fn describe_dof(&self, dof: usize) -> String {
         self.mesh.describe_dof(dof)
+    }
+    fn implicit_dofs(&self) -> Vec<usize> {
+        vec![self.dofs.bit_u, self.dofs.bit_theta]
+    }
+    #[inline]
+    fn explicit_forces(
+        &self,
+        index: usize,
+        q: &[f64],
+        q_dot: &[f64],
+        noise_torque: f64,
+        f: &mut [f64],
+    ) {
+        self.forces_except_bit_and_motor(&self.schedule.points()[index], q, q_dot, noise_torque, f);
+    }
+    #[inline]
+    fn implicit_forces(
+        &self,
+        index: usize,
+        q: &[f64],
+        v: &[f64],
+        f: &mut [f64],
+        dfdv: &mut [f64],
+    ) -> ForceReport {
+        let b = self.bit_rock(&self.schedule.points()[index], q, v[0], v[1]);
+        f[0] = b.force_u;
+        f[1] = b.torque;
+        dfdv[..2].copy_from_slice(&b.dforce_u);
+        dfdv[2..4].copy_from_slice(&b.dtorque);
+        ForceReport {
+            wob: b.wob,
+            tob: b.tob,
+            motor_torque: 0.0,
+        }
     }
 }
 
@@ -374,7 +444,7 @@ impl PaperScheme {
 
 /// Detects NaN/Inf: a sum is finite only if every term is, so the full scan runs only on failure.
 #[inline]
-fn check_finite(
+pub(crate) fn check_finite(
     model: &impl Dynamics,
     ord: &Ordering,
     step: u64,

@@ -1,32 +1,77 @@
-//! Stability limits of the paper's scheme (MODEL.md §12.1), from the case's `M`, `K`, `C` (rock
-//! and wall contact excluded).
+//! Stability limits of the fixed-step integrators (MODEL.md §12), from the case's `M`, `K`, `C`
+//! and the stiffest contacts: the rock spring and damping on the bit's axial DOF (§7) and the wall
+//! spring on every lateral translation (§8).
+//!
+//! - `paper` (§12.1): `Δt < 2/ω_max` (displacement recursion) and `Δt < 2/λ_max(M⁻¹C)`
+//!   (forward-Euler velocity), with contacts excluded as MODEL.md prescribes.
+//! - `central`: damping and the velocity-dependent bit forces are central and implicit, so only
+//!   the explicit stiffness counts, contacts included: `Δt < 2/ω_max,contact`.
+//! - `dopri45` is adaptive: its step is chosen by error control (and limited by it), so no fixed
+//!   limit applies; `dt_s` is its sampling step.
 
 use super::modal::{ModalError, largest_eigenvalue};
-use crate::fe::GlobalMatrices;
+use crate::case::IntegratorKind;
+use crate::model::Model;
 use serde::Serialize;
 
-/// Largest stable steps of an integrator and what sets them.
+/// Largest stable steps and what sets them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct StabilityLimits {
+    /// The integrator these limits are for.
+    pub integrator: IntegratorKind,
     /// Highest natural frequency ω_max = √λ_max(M⁻¹K) [rad/s].
     pub omega_max: f64,
     /// λ_max(M⁻¹C) [1/s].
     pub damping_rate_max: f64,
-    /// Displacement recursion limit `2/ω_max` [s].
+    /// √λ_max(M⁻¹(K + K_contact)) with the rock and wall springs engaged [rad/s].
+    pub omega_max_contact: f64,
+    /// λ_max(M⁻¹(C + C_rock)) [1/s].
+    pub damping_rate_max_contact: f64,
+    /// `2/ω_max` [s].
     pub dt_displacement: f64,
-    /// Forward-Euler velocity limit `2/λ_max(M⁻¹C)` [s].
+    /// `2/λ_max(M⁻¹C)` [s].
     pub dt_velocity: f64,
+    /// `2/ω_max,contact` [s].
+    pub dt_contact: f64,
 }
 
 impl StabilityLimits {
-    /// The binding limit [s].
+    /// The binding limit of the integrator [s] (infinite for the adaptive one).
     pub fn dt_max(&self) -> f64 {
-        self.dt_displacement.min(self.dt_velocity)
+        match self.integrator {
+            IntegratorKind::Paper => self.dt_displacement.min(self.dt_velocity),
+            IntegratorKind::Central => self.dt_contact,
+            IntegratorKind::Dopri45 => f64::INFINITY,
+        }
     }
 
-    /// A safe step to suggest: 90 % of the limit, rounded down to two significant digits.
+    /// What sets the binding limit, in words.
+    pub fn binding(&self) -> &'static str {
+        match self.integrator {
+            IntegratorKind::Paper if self.dt_velocity <= self.dt_displacement => {
+                "2/λ_max(M⁻¹C), forward-Euler velocity"
+            }
+            IntegratorKind::Paper => "2/ω_max, displacement recursion",
+            IntegratorKind::Central => "2/ω_max with the rock and wall springs engaged",
+            IntegratorKind::Dopri45 => "none (adaptive step under error control)",
+        }
+    }
+
+    /// A safe step to suggest: 90 % of the limit, rounded down to two significant digits. For the
+    /// adaptive integrator, the paper's sampling step of 2e-4 s.
     pub fn suggested_dt(&self) -> f64 {
-        round_down_2sig(0.9 * self.dt_max())
+        let limit = self.dt_max();
+        if limit.is_finite() {
+            round_down_2sig(0.9 * limit)
+        } else {
+            2e-4
+        }
+    }
+
+    /// The limits with another integrator's binding rule.
+    pub fn for_integrator(mut self, integrator: IntegratorKind) -> Self {
+        self.integrator = integrator;
+        self
     }
 }
 
@@ -35,30 +80,46 @@ pub fn round_down_2sig(x: f64) -> f64 {
     if !(x > 0.0) || !x.is_finite() {
         return x;
     }
-    let e = x.log10().floor() - 1.0;
-    let scale = 10f64.powf(e);
-    (x / scale).floor() * scale
+    let e = x.log10().floor() as i32 - 1;
+    let mantissa = (x / 10f64.powi(e)).floor() as i64;
+    // Through decimal text, so the result is the double nearest to the two-digit number.
+    format!("{mantissa}e{e}").parse().unwrap_or(x)
 }
 
-/// Limits of the paper's central-difference scheme: `Δt < 2/ω_max` and `Δt < 2/λ_max(M⁻¹C)`.
-pub fn paper_limits(m: &GlobalMatrices) -> Result<StabilityLimits, ModalError> {
+/// The stability limits of `integrator` for `model`.
+pub fn limits(model: &Model, integrator: IntegratorKind) -> Result<StabilityLimits, ModalError> {
+    let m = &model.matrices;
     let lambda_k = largest_eigenvalue(&m.stiffness, &m.mass)?.max(0.0);
     let lambda_c = largest_eigenvalue(&m.damping, &m.mass)?.max(0.0);
-    let omega_max = lambda_k.sqrt();
+    // Stiffest contacts: rock spring on the bit's u, wall spring on every lateral translation.
+    let mut k_contact = m
+        .stiffness
+        .with_diagonal_added(model.dofs.bit_u, model.rock.stiffness);
+    for node in &model.lateral_nodes {
+        k_contact = k_contact.with_diagonal_added(node.v, model.wall.stiffness);
+        k_contact = k_contact.with_diagonal_added(node.w, model.wall.stiffness);
+    }
+    let lambda_kc = largest_eigenvalue(&k_contact, &m.mass)?.max(0.0);
+    let c_contact = m
+        .damping
+        .with_diagonal_added(model.dofs.bit_u, model.rock.damping);
+    let lambda_cc = largest_eigenvalue(&c_contact, &m.mass)?.max(0.0);
+    let two_over = |x: f64| if x > 0.0 { 2.0 / x } else { f64::INFINITY };
     Ok(StabilityLimits {
-        omega_max,
+        integrator,
+        omega_max: lambda_k.sqrt(),
         damping_rate_max: lambda_c,
-        dt_displacement: if omega_max > 0.0 {
-            2.0 / omega_max
-        } else {
-            f64::INFINITY
-        },
-        dt_velocity: if lambda_c > 0.0 {
-            2.0 / lambda_c
-        } else {
-            f64::INFINITY
-        },
+        omega_max_contact: lambda_kc.sqrt(),
+        damping_rate_max_contact: lambda_cc,
+        dt_displacement: two_over(lambda_k.sqrt()),
+        dt_velocity: two_over(lambda_c),
+        dt_contact: two_over(lambda_kc.sqrt()),
     })
+}
+
+/// Limits of the paper's central-difference scheme (MODEL.md §12.1).
+pub fn paper_limits(model: &Model) -> Result<StabilityLimits, ModalError> {
+    limits(model, IntegratorKind::Paper)
 }
 
 #[cfg(test)]
@@ -67,7 +128,8 @@ mod tests {
 
     #[test]
     fn rounding_keeps_two_digits() {
-        assert!((round_down_2sig(2.3301e-4) - 2.3e-4).abs() < 1e-18);
-        assert!((round_down_2sig(0.0999) - 0.099).abs() < 1e-15);
+        assert_eq!(round_down_2sig(2.3301e-4), 2.3e-4);
+        assert_eq!(round_down_2sig(0.0999), 0.099);
+        assert_eq!(round_down_2sig(8.27e-4), 8.2e-4);
     }
 }

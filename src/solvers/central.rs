@@ -1,0 +1,385 @@
+//! Central difference with the consistent velocity (`central`, the default integrator;
+//! MODEL.md §12.2).
+//!
+//! Displacements follow the paper's eq. 43, `A q_{i+1} = Δt² F_i + (2M − Δt² K) q_i + (Δt/2 C − M) q_{i−1}`
+//! with `A = M + Δt/2 C`, but the velocity is the central one of eq. 40,
+//! `q̇_i = (q_{i+1} − q_{i−1}) / (2Δt)`, instead of the paper's decoupled forward-Euler recursion
+//! (eq. 48). The forces that depend stiffly on velocity — the bit–rock law (WOB through the rock
+//! damping, TOB through μ(φ̇)) and the top-drive torque, whose current is integrated with the
+//! trapezoidal rule (A-stable, unlike the paper's leapfrog eq. 51) — are therefore implicit in
+//! `q_{i+1}`. Because `A` is constant, `q_{i+1} = q_lin + Δt² G f` with `G = A⁻¹ E` precomputed for
+//! the few implicit DOFs `E`, and Newton's method runs on those few unknowns only (three for the
+//! drill string: bit `u`, bit `θu`, top `θu`). The remaining velocity-dependent forces (stabilizer
+//! unbalance and wall friction) use the second-order BDF2 extrapolation
+//! `(3q_i − 4q_{i−1} + q_{i−2}) / (2Δt)`.
+//!
+//! The scheme is second order. Damping and the implicit forces put no limit on the step; the
+//! explicit stiffness does, contacts included: `Δt < 2/ω_max` with the rock and wall springs engaged
+//! (see [`super::stability`]).
+
+use super::central_difference::{
+    Divergence, Dynamics, NoiseSource, Observer, RunEnd, StepView, check_finite,
+};
+use crate::linalg::banded::NotPositiveDefinite;
+use crate::linalg::{BandedCholesky, BandedMatrix, Ordering, PaddedVector};
+use crate::model::ForceReport;
+
+/// Newton tolerance on the implicit forces, relative to `1 + |f|`.
+const NEWTON_TOL: f64 = 1e-11;
+/// Newton iteration cap.
+const NEWTON_MAX_ITER: usize = 30;
+
+/// The `central` scheme, factored for one system and step.
+pub struct CentralScheme {
+    dt: f64,
+    ord: Ordering,
+    a_factor: BandedCholesky,
+    m_factor: BandedCholesky,
+    b_current: BandedMatrix,
+    b_previous: BandedMatrix,
+    damping: BandedMatrix,
+    stiffness: BandedMatrix,
+    /// Implicit unknowns (natural DOF indices): the system's implicit DOFs, then the motor's DOF.
+    unknowns: Vec<usize>,
+    /// Internal positions of the unknowns.
+    positions: Vec<usize>,
+    /// Number of the system's own implicit DOFs (the motor's DOF follows, if any).
+    n_system: usize,
+    /// `G = A⁻¹ E`, column-major in internal order (`k` columns of length `n`).
+    g: Vec<f64>,
+    /// `G` restricted to the unknowns' rows, `k × k` row-major.
+    g_uu: Vec<f64>,
+}
+
+impl std::fmt::Debug for CentralScheme {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CentralScheme")
+            .field("dt", &self.dt)
+            .field("unknowns", &self.unknowns)
+            .finish()
+    }
+}
+
+impl CentralScheme {
+    /// Forms and factors the scheme's matrices for step `dt`.
+    pub fn new(system: &impl Dynamics, dt: f64) -> Result<Self, NotPositiveDefinite> {
+        let (m, k, c) = (system.mass(), system.stiffness(), system.damping());
+        let n = m.n();
+        let ord = Ordering::reverse_cuthill_mckee(&[m, k, c]);
+        let b = ord.bandwidth(m).max(ord.bandwidth(k)).max(ord.bandwidth(c));
+        let a = m.linear_combination(1.0, c, 0.5 * dt);
+        let a_factor = BandedCholesky::new(&a, &ord, b)?;
+        let mut unknowns = system.implicit_dofs();
+        let n_system = unknowns.len();
+        if let Some((_, Some(top))) = system.motor() {
+            assert!(
+                !unknowns.contains(&top),
+                "the motor's DOF must not be an implicit DOF of the system"
+            );
+            unknowns.push(top);
+        }
+        let inv = ord.old_to_new();
+        let positions: Vec<usize> = unknowns.iter().map(|&d| inv[d]).collect();
+        let kk = unknowns.len();
+        let mut g = vec![0.0; n * kk];
+        let mut col = PaddedVector::zeros(n, b);
+        for (j, &p) in positions.iter().enumerate() {
+            col.inner_mut().fill(0.0);
+            col.inner_mut()[p] = 1.0;
+            a_factor.solve_padded(&mut col);
+            g[j * n..(j + 1) * n].copy_from_slice(col.inner());
+        }
+        let mut g_uu = vec![0.0; kk * kk];
+        for (r, &p) in positions.iter().enumerate() {
+            for j in 0..kk {
+                g_uu[r * kk + j] = g[j * n + p];
+            }
+        }
+        Ok(Self {
+            dt,
+            a_factor,
+            m_factor: BandedCholesky::new(m, &ord, b)?,
+            b_current: BandedMatrix::new(&m.linear_combination(2.0, k, -dt * dt), &ord, b),
+            b_previous: BandedMatrix::new(&c.linear_combination(0.5 * dt, m, -1.0), &ord, b),
+            damping: BandedMatrix::new(c, &ord, b),
+            stiffness: BandedMatrix::new(k, &ord, b),
+            ord,
+            unknowns,
+            positions,
+            n_system,
+            g,
+            g_uu,
+        })
+    }
+
+    /// Time step [s].
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Integrates `n_steps` steps from `q(0) = q0`, `q̇(0) = q_dot0`, `I(0) = I₀`, calling
+    /// `observer` at every step 0…N with the central velocity.
+    pub fn run<S: Dynamics>(
+        &mut self,
+        system: &S,
+        q0: &[f64],
+        q_dot0: &[f64],
+        n_steps: u64,
+        noise: &mut impl NoiseSource,
+        observer: &mut impl Observer,
+    ) -> Result<RunEnd, Divergence> {
+        let n = q0.len();
+        let b = self.b_current.bandwidth();
+        let (h, h2) = (self.dt, self.dt * self.dt);
+        let kk = self.unknowns.len();
+        let ns = self.n_system;
+        let motor = system.motor();
+        let ord = &self.ord;
+
+        // Natural-order views for forces and observers.
+        let mut q_nat = q0.to_vec();
+        let mut v_nat = vec![0.0; n];
+        let mut f_nat = vec![0.0; n];
+        // Internal order.
+        let mut q = PaddedVector::zeros(n, b);
+        let mut q_prev = PaddedVector::zeros(n, b);
+        let mut q_prev2 = PaddedVector::zeros(n, b);
+        let mut q_next = PaddedVector::zeros(n, b);
+        let mut work = PaddedVector::zeros(n, b);
+        let mut f = vec![0.0; n];
+        // Newton workspace.
+        let mut fu = vec![0.0; kk];
+        let mut v0 = vec![0.0; kk];
+        let mut vu = vec![0.0; kk];
+        let mut gsys = vec![0.0; ns];
+        let mut dsys = vec![0.0; ns * ns];
+        let mut jac = vec![0.0; kk * kk];
+        let mut res = vec![0.0; kk];
+
+        // Start: q̈₀ from the full forces at t = 0, then q₋₁, q₋₂ by Taylor expansion.
+        ord.gather(q0, q.inner_mut());
+        ord.gather(q_dot0, work.inner_mut());
+        let current0 = motor.map_or(0.0, |(td, _)| td.initial_current);
+        let op0 = system.set_point_at_step(0, h);
+        system.forces(op0, q0, q_dot0, current0, 0.0, &mut f_nat);
+        {
+            let mut acc = PaddedVector::zeros(n, b);
+            ord.gather(&f_nat, acc.inner_mut());
+            self.damping
+                .mul_add_padded(-1.0, work.padded(), acc.inner_mut());
+            self.stiffness
+                .mul_add_padded(-1.0, q.padded(), acc.inner_mut());
+            self.m_factor.solve_padded(&mut acc);
+            let (qi, vi, ai) = (q.inner(), work.inner(), acc.inner());
+            for r in 0..n {
+                q_prev.inner_mut()[r] = qi[r] - h * vi[r] + 0.5 * h2 * ai[r];
+                q_prev2.inner_mut()[r] = qi[r] - 2.0 * h * vi[r] + 2.0 * h2 * ai[r];
+            }
+        }
+
+        let mut current_prev = current0;
+        let mut top_speed_prev = motor.and_then(|(_, d)| d).map_or(0.0, |d| q_dot0[d]);
+        let mut voltage_prev = system.command_voltage(op0);
+        for step in 0..=n_steps {
+            let time = step as f64 * h;
+            let op = system.set_point_at_step(step, h);
+            // Explicit forces at (q_i, BDF2 velocity).
+            {
+                let (qi, qp, qpp) = (q.inner(), q_prev.inner(), q_prev2.inner());
+                let vp = work.inner_mut();
+                for r in 0..n {
+                    vp[r] = (3.0 * qi[r] - 4.0 * qp[r] + qpp[r]) / (2.0 * h);
+                }
+            }
+            ord.scatter(work.inner(), &mut v_nat);
+            let noise_torque = noise.next_torque();
+            system.explicit_forces(op, &q_nat, &v_nat, noise_torque, &mut f_nat);
+            ord.gather(&f_nat, &mut f);
+            // Linear part of eq. 43.
+            {
+                let r = q_next.inner_mut();
+                for (ri, fi) in r.iter_mut().zip(&f) {
+                    *ri = h2 * fi;
+                }
+                self.b_current.mul_add_padded(1.0, q.padded(), r);
+                self.b_previous.mul_add_padded(1.0, q_prev.padded(), r);
+            }
+            self.a_factor.solve_padded(&mut q_next);
+
+            // Newton on the implicit forces f_u: v_u = v0 + (Δt/2) G_uu f_u.
+            for (j, &p) in self.positions.iter().enumerate() {
+                v0[j] = (q_next.inner()[p] - q_prev.inner()[p]) / (2.0 * h);
+            }
+            let voltage = system.command_voltage(op);
+            let mut report = ForceReport::default();
+            let mut current = current0;
+            let mut converged = kk == 0;
+            for _ in 0..NEWTON_MAX_ITER {
+                for j in 0..kk {
+                    let mut s = v0[j];
+                    for l in 0..kk {
+                        s += 0.5 * h * self.g_uu[j * kk + l] * fu[l];
+                    }
+                    vu[j] = s;
+                }
+                // g(v) and ∂g/∂v (block diagonal: the system's block, then the motor).
+                report = system.implicit_forces(op, &q_nat, &vu[..ns], &mut gsys, &mut dsys);
+                let mut dmotor = 0.0;
+                let mut gmotor = 0.0;
+                if let Some((td, Some(_))) = &motor {
+                    let km = td.torque_constant();
+                    let damp = h * td.resistance / (2.0 * td.inductance);
+                    if step == 0 {
+                        current = current0;
+                    } else {
+                        current = (current_prev * (1.0 - damp)
+                            + h / (2.0 * td.inductance)
+                                * (voltage_prev + voltage - km * (top_speed_prev + vu[ns])))
+                            / (1.0 + damp);
+                        dmotor = -km * km * h / (2.0 * td.inductance * (1.0 + damp));
+                    }
+                    gmotor = km * current;
+                }
+                // Residual and Jacobian J = I − (Δt/2) D G_uu.
+                for j in 0..kk {
+                    let gj = if j < ns { gsys[j] } else { gmotor };
+                    res[j] = fu[j] - gj;
+                    for l in 0..kk {
+                        let mut dg = 0.0;
+                        if j < ns {
+                            for m in 0..ns {
+                                dg += dsys[j * ns + m] * self.g_uu[m * kk + l];
+                            }
+                        } else {
+                            dg = dmotor * self.g_uu[ns * kk + l];
+                        }
+                        jac[j * kk + l] = if j == l { 1.0 } else { 0.0 } - 0.5 * h * dg;
+                    }
+                }
+                if !solve_dense_in_place(&mut jac, &mut res, kk) {
+                    break;
+                }
+                let mut small = true;
+                for j in 0..kk {
+                    fu[j] -= res[j];
+                    if !(res[j].abs() <= NEWTON_TOL * (1.0 + fu[j].abs())) {
+                        small = false;
+                    }
+                }
+                if small {
+                    converged = true;
+                    break;
+                }
+            }
+            if !converged {
+                return Err(Divergence {
+                    step,
+                    time,
+                    what: "the implicit bit and motor forces (Newton did not converge)".to_string(),
+                });
+            }
+            // Final implicit state: the last iteration's report and current go with the converged f_u
+            // to within the Newton tolerance.
+            {
+                let qn = q_next.inner_mut();
+                for (j, fj) in fu.iter().enumerate() {
+                    let col = &self.g[j * n..(j + 1) * n];
+                    for (x, g) in qn.iter_mut().zip(col) {
+                        *x += h2 * fj * g;
+                    }
+                }
+            }
+            // Central velocity q̇_i.
+            {
+                let (qn, qp) = (q_next.inner(), q_prev.inner());
+                let v = work.inner_mut();
+                for r in 0..n {
+                    v[r] = (qn[r] - qp[r]) / (2.0 * h);
+                }
+            }
+            ord.scatter(work.inner(), &mut v_nat);
+            report.motor_torque = motor.map_or(0.0, |(td, _)| td.torque(current));
+            check_finite(system, ord, step, time, q_next.inner(), current, &report)?;
+            let view = StepView {
+                step,
+                time,
+                operating_point: op,
+                q: &q_nat,
+                q_dot: &v_nat,
+                current,
+                forces: report,
+                noise_torque,
+            };
+            if observer.observe(&view).is_break() {
+                return Ok(RunEnd {
+                    steps: step,
+                    stopped_early: true,
+                });
+            }
+            // Advance.
+            current_prev = current;
+            top_speed_prev = motor.and_then(|(_, d)| d).map_or(0.0, |d| v_nat[d]);
+            voltage_prev = voltage;
+            std::mem::swap(&mut q_prev2, &mut q_prev);
+            std::mem::swap(&mut q_prev, &mut q);
+            std::mem::swap(&mut q, &mut q_next);
+            ord.scatter(q.inner(), &mut q_nat);
+        }
+        Ok(RunEnd {
+            steps: n_steps,
+            stopped_early: false,
+        })
+    }
+}
+
+/// Solves the small dense system `a x = b` (row-major `k × k`) in place by Gaussian elimination
+/// with partial pivoting; `b` becomes `x`. Returns false if `a` is singular.
+fn solve_dense_in_place(a: &mut [f64], b: &mut [f64], k: usize) -> bool {
+    for c in 0..k {
+        let p = (c..k)
+            .max_by(|&i, &j| a[i * k + c].abs().total_cmp(&a[j * k + c].abs()))
+            .unwrap_or(c);
+        if a[p * k + c] == 0.0 || !a[p * k + c].is_finite() {
+            return false;
+        }
+        if p != c {
+            for j in 0..k {
+                a.swap(p * k + j, c * k + j);
+            }
+            b.swap(p, c);
+        }
+        for r in c + 1..k {
+            let factor = a[r * k + c] / a[c * k + c];
+            for j in c..k {
+                a[r * k + j] -= factor * a[c * k + j];
+            }
+            b[r] -= factor * b[c];
+        }
+    }
+    for c in (0..k).rev() {
+        let mut s = b[c];
+        for j in c + 1..k {
+            s -= a[c * k + j] * b[j];
+        }
+        b[c] = s / a[c * k + c];
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::solve_dense_in_place;
+
+    #[test]
+    fn dense_solve_with_pivoting() {
+        let mut a = vec![0.0, 2.0, 1.0, 1.0, 1.0, 0.0, 3.0, 0.0, 1.0];
+        let x = [1.0, -2.0, 0.5];
+        let mut b: Vec<f64> = (0..3)
+            .map(|r| (0..3).map(|c| a[r * 3 + c] * x[c]).sum())
+            .collect();
+        assert!(solve_dense_in_place(&mut a, &mut b, 3));
+        for (u, v) in b.iter().zip(x) {
+            assert!((u - v).abs() < 1e-14);
+        }
+    }
+}
