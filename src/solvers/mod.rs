@@ -1,13 +1,15 @@
 //! Solvers: the static state (MODEL.md §6), generalized eigenproblems (modal analysis and
 //! stability limits, §12.1) and the time integrators (§12).
 
+pub mod central;
 pub mod central_difference;
 pub mod modal;
 pub mod stability;
 pub mod static_state;
 
+pub use central::CentralScheme;
 pub use central_difference::{
-    Divergence, Dynamics, NoNoise, NoiseSource, Observer, PaperScheme, StepView,
+    Divergence, Dynamics, NoNoise, NoiseSource, Observer, PaperScheme, RunEnd, StepView,
 };
-pub use stability::{StabilityLimits, paper_limits};
+pub use stability::{StabilityLimits, limits, paper_limits};
 pub use static_state::{StaticState, solve_static};
