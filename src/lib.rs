@@ -9,6 +9,7 @@ pub mod fe;
 pub mod forces;
 pub mod linalg;
 pub mod model;
+pub mod monte_carlo;
 pub mod operation;
 pub mod output;
 pub mod simulation;

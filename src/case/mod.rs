@@ -53,6 +53,9 @@ pub struct Case {
     /// Random bit torque (MODEL.md §10). Absent means deterministic (`S₀ = 0`).
     #[serde(default)]
     pub noise: Noise,
+    /// Monte Carlo settings for `drillsim mc` (MODEL.md §14); ignored by deterministic runs.
+    #[serde(default)]
+    pub monte_carlo: MonteCarlo,
     /// Simulation settings.
     pub simulation: Simulation,
 }
@@ -264,6 +267,18 @@ pub struct Noise {
     /// Two-sided spectral intensity S₀ of the white-noise bit torque [(N·m)²·s].
     #[serde(default)]
     pub intensity: f64,
+}
+
+/// Monte Carlo settings (MODEL.md §14); the command line overrides each.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MonteCarlo {
+    /// Number of samples N (≥ 2); absent means 100, the paper's count.
+    #[serde(default)]
+    pub samples: Option<u64>,
+    /// Seed of the noise streams; absent means 0.
+    #[serde(default)]
+    pub seed: Option<u64>,
 }
 
 /// Time-integration scheme (MODEL.md §12).

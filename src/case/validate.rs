@@ -506,6 +506,17 @@ pub fn validate(case: &Case) -> Vec<Violation> {
         case.noise.intensity,
     );
 
+    // Monte Carlo (MODEL.md §14): a standard deviation needs two samples.
+    if let Some(n) = case.monte_carlo.samples
+        && n < 2
+    {
+        c.push(
+            vec![PathSeg::key("monte_carlo"), PathSeg::key("samples")],
+            n.to_string(),
+            "must be ≥ 2 (a standard deviation needs two samples)",
+        );
+    }
+
     // Simulation (MODEL.md §12).
     let sim = vec![PathSeg::key("simulation")];
     let s = &case.simulation;

@@ -1,5 +1,7 @@
 //! The `drillsim` command line: a thin layer over the library.
 
+pub mod mc;
+pub mod modes;
 pub mod run;
 pub mod static_cmd;
 
@@ -26,6 +28,10 @@ pub enum Command {
     Run(run::RunArgs),
     /// Print the static (hanging, weight-on-bit) state of a case.
     Static(static_cmd::StaticArgs),
+    /// Monte Carlo under random bit torque: write `stats.csv` and `summary.json`.
+    Mc(mc::McArgs),
+    /// List the natural frequencies and mode kinds of a case, and ω_max.
+    Modes(modes::ModesArgs),
 }
 
 /// A failure, split by exit status: 2 for bad input, 1 for a failed run.
@@ -94,5 +100,7 @@ pub fn main_with(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Run(args) => run::run(args),
         Command::Static(args) => static_cmd::run(args),
+        Command::Mc(args) => mc::run(args),
+        Command::Modes(args) => modes::run(args),
     }
 }

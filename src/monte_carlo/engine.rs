@@ -65,7 +65,9 @@ impl EnsembleSpec {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EnsembleError {
     /// Fewer than two samples: no standard deviation.
-    #[error("the sample count must be at least 2 (got {0}): a standard deviation needs two samples")]
+    #[error(
+        "the sample count must be at least 2 (got {0}): a standard deviation needs two samples"
+    )]
     TooFewSamples(u64),
     /// A negative or non-finite intensity.
     #[error("the noise intensity S₀ must be a finite number ≥ 0 (got {0})")]
@@ -190,32 +192,47 @@ impl Drop for CancelOnPanic<'_> {
     }
 }
 
-/// Runs one sample into `path` (`rows × channels`, overwritten).
-fn run_sample<S: Dynamics, P: Probe>(
-    scheme: &mut PaperScheme,
-    system: &S,
-    probe: &P,
-    q0: &[f64],
-    q_dot0: &[f64],
-    spec: &EnsembleSpec,
-    sample: u64,
-    path: &mut [f64],
-) -> Result<(), Divergence> {
-    let width = probe.channels().len();
-    let mut noise = WhiteNoise::new(spec.s0, spec.dt, spec.seed, sample);
-    let mut countdown = 0u64;
-    let mut row = 0usize;
-    let mut observer = |v: &StepView<'_>| {
-        if countdown == 0 {
-            probe.record(v, &mut path[row * width..(row + 1) * width]);
-            row += 1;
-            countdown = spec.output_every;
-        }
-        countdown -= 1;
-        ControlFlow::Continue(())
-    };
-    scheme.run(system, q0, q_dot0, spec.n_steps, &mut noise, &mut observer)?;
-    Ok(())
+/// What every sample of an ensemble shares.
+struct Job<'a, S, P> {
+    system: &'a S,
+    probe: &'a P,
+    q0: &'a [f64],
+    q_dot0: &'a [f64],
+    spec: &'a EnsembleSpec,
+}
+
+impl<S: Dynamics, P: Probe> Job<'_, S, P> {
+    /// Runs sample `sample` on `scheme` into `path` (`rows × channels`, overwritten).
+    fn run_sample(
+        &self,
+        scheme: &mut PaperScheme,
+        sample: u64,
+        path: &mut [f64],
+    ) -> Result<(), Divergence> {
+        let (spec, probe) = (self.spec, self.probe);
+        let width = probe.channels().len();
+        let mut noise = WhiteNoise::new(spec.s0, spec.dt, spec.seed, sample);
+        let mut countdown = 0u64;
+        let mut row = 0usize;
+        let mut observer = |v: &StepView<'_>| {
+            if countdown == 0 {
+                probe.record(v, &mut path[row * width..(row + 1) * width]);
+                row += 1;
+                countdown = spec.output_every;
+            }
+            countdown -= 1;
+            ControlFlow::Continue(())
+        };
+        scheme.run(
+            self.system,
+            self.q0,
+            self.q_dot0,
+            spec.n_steps,
+            &mut noise,
+            &mut observer,
+        )?;
+        Ok(())
+    }
 }
 
 /// Runs the ensemble `spec` of `system` from `q0`, `q_dot0`, recording `probe` at the output
@@ -268,12 +285,19 @@ where
     let mut paths: Vec<Vec<f64>> = Vec::with_capacity(spec.keep_paths as usize);
     let mut status = EnsembleStatus::Ok;
     let mut setup_error: Option<String> = None;
+    let job = Job {
+        system,
+        probe,
+        q0,
+        q_dot0,
+        spec,
+    };
 
     pool.in_place_scope(|scope| {
         let (tx, rx) = mpsc::channel::<Message>();
         for _ in 0..spec.threads {
             let tx = tx.clone();
-            let (shared, recycled) = (&shared, &recycled);
+            let (shared, recycled, job) = (&shared, &recycled, &job);
             scope.spawn(move |_| {
                 let _guard = CancelOnPanic(shared);
                 let mut scheme = match PaperScheme::new(system, spec.dt) {
@@ -287,8 +311,7 @@ where
                     let sample = {
                         let (lock, cond) = shared;
                         let mut s = lock.lock().expect("scheduler lock poisoned");
-                        while !s.cancelled && s.next < spec.samples && s.next >= s.merged + ahead
-                        {
+                        while !s.cancelled && s.next < spec.samples && s.next >= s.merged + ahead {
                             s = cond.wait(s).expect("scheduler lock poisoned");
                         }
                         if s.cancelled || s.next >= spec.samples {
@@ -302,17 +325,9 @@ where
                         .expect("buffer pool poisoned")
                         .pop()
                         .unwrap_or_else(|| vec![0.0; path_len]);
-                    let outcome = run_sample(
-                        &mut scheme,
-                        system,
-                        probe,
-                        q0,
-                        q_dot0,
-                        spec,
-                        sample,
-                        &mut path,
-                    )
-                    .map(|()| path);
+                    let outcome = job
+                        .run_sample(&mut scheme, sample, &mut path)
+                        .map(|()| path);
                     if tx.send(Message::Sample(sample, outcome)).is_err() {
                         break;
                     }

@@ -125,7 +125,9 @@ mod tests {
 
     #[test]
     fn stays_accurate_with_a_large_offset() {
-        // Welford keeps the variance of values around 1e9 to rounding of the deviations.
+        // Welford keeps the variance of values around 1e9 to the rounding of the running mean
+        // (ulp(1e9) ≈ 1.2e-7 against deviations of a few units); the textbook Σx² − N x̄² would
+        // cancel 1e21 against 1e21 and keep nothing.
         let mut st = EnsembleStats::new(1, 1);
         for k in 0..1000 {
             st.push_path(&[1e9 + (k % 10) as f64]);
@@ -135,6 +137,6 @@ mod tests {
             let m = xs.iter().sum::<f64>() / 1000.0;
             xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / 999.0
         };
-        assert!((st.variance(0, 0) / var_exact - 1.0).abs() < 1e-9);
+        assert!((st.variance(0, 0) / var_exact - 1.0).abs() < 1e-6);
     }
 }
