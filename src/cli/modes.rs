@@ -1,0 +1,155 @@
+//! `drillsim modes`: natural frequencies of a case (issue 3, point 1).
+
+use super::{CliError, load_case};
+use clap::{Args, ValueEnum};
+use drillsim::case::TopBoundary;
+use drillsim::model::Model;
+use drillsim::solvers::modal::{BitSupport, ModalAnalysis, Mode, modes};
+use std::path::PathBuf;
+
+/// Top boundary for the modal analysis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TopArg {
+    /// Every DOF of the top node free (axial, torsional and lateral).
+    Free,
+    /// Every DOF of the top node clamped.
+    Fixed,
+}
+
+/// Bit condition for the modal analysis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BitArg {
+    /// The rock spring k_c acts on the bit's axial DOF.
+    OnBottom,
+    /// No rock spring: the bit is lifted off the rock.
+    OffBottom,
+}
+
+/// Arguments of `drillsim modes`.
+#[derive(Debug, Args)]
+#[command(after_help = "\
+The eigenproblem is K x = ω² M x with the case's M and K (element matrices, stabilizer masses and \
+springs, top-drive inertia); Rayleigh damping and the wall contact are left out, the rock spring k_c \
+is included with --bit on-bottom (the default). Each mode's kind is the DOF group with the largest \
+share of its kinetic energy xᵀ M x: axial (u), torsional (θu) or lateral (v, w, θv, θw). Rigid-body \
+modes (e.g. the free top's twist) are listed with ω = 0. ω_max is the highest frequency of all modes, \
+not only of those listed.")]
+pub struct ModesArgs {
+    /// Case file (TOML); the built-in paper case when omitted.
+    pub case: Option<PathBuf>,
+    /// Number of modes to list, lowest first.
+    #[arg(long, default_value_t = 10, value_parser = parse_count)]
+    pub count: usize,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Top boundary: `free` frees and `fixed` clamps every DOF of the top node. When omitted, the
+    /// case's own [top] table (fix_axial, fix_torsion, fix_lateral) applies; in the paper case all
+    /// of them are free.
+    #[arg(long, value_enum)]
+    pub top: Option<TopArg>,
+    /// Bit condition: `on-bottom` adds the rock spring k_c on the bit's axial DOF, `off-bottom`
+    /// leaves the bit axially free.
+    #[arg(long, value_enum, default_value = "on-bottom")]
+    pub bit: BitArg,
+}
+
+/// Runs `drillsim modes`.
+pub fn run(args: ModesArgs) -> Result<(), CliError> {
+    let (mut case, source) = load_case(args.case.as_ref())?;
+    match args.top {
+        Some(TopArg::Fixed) => case.top = TopBoundary::fixed(),
+        Some(TopArg::Free) => case.top = TopBoundary::default(),
+        None => {}
+    }
+    let top = &case.top;
+    let top_desc = match (top.fix_axial, top.fix_torsion, top.fix_lateral) {
+        (true, true, true) => "fixed".to_owned(),
+        (false, false, false) => "free".to_owned(),
+        (a, t, l) => {
+            let names: Vec<&str> = [(a, "axial"), (t, "torsion"), (l, "lateral")]
+                .iter()
+                .filter(|(f, _)| *f)
+                .map(|(_, n)| *n)
+                .collect();
+            format!("{} fixed", names.join(", "))
+        }
+    };
+    let model =
+        Model::new(&case).map_err(|e| super::input_error(format!("{}: {e}", source.name)))?;
+    let (bit, bit_desc) = match args.bit {
+        BitArg::OnBottom => (BitSupport::OnBottom, "on-bottom"),
+        BitArg::OffBottom => (BitSupport::OffBottom, "off-bottom"),
+    };
+    let result = modes(&model, bit, Some(args.count))
+        .map_err(|e| CliError::Failure(miette::miette!("{}: {e}", source.name)))?;
+    if args.json {
+        #[derive(serde::Serialize)]
+        struct Out<'a> {
+            case: &'a str,
+            top: &'a str,
+            bit: &'a str,
+            dofs: usize,
+            #[serde(flatten)]
+            result: &'a ModalAnalysis,
+        }
+        let text = serde_json::to_string_pretty(&Out {
+            case: &source.name,
+            top: &top_desc,
+            bit: bit_desc,
+            dofs: model.n_dofs(),
+            result: &result,
+        })
+        .map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
+        println!("{text}");
+        return Ok(());
+    }
+    print_table(&source.name, &top_desc, bit_desc, model.n_dofs(), &result);
+    Ok(())
+}
+
+/// `--count`: a whole number ≥ 1.
+fn parse_count(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(0) => Err("the number of modes must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(_) => Err(format!("`{s}` is not a whole number ≥ 1")),
+    }
+}
+
+fn print_table(case: &str, top: &str, bit: &str, dofs: usize, r: &ModalAnalysis) {
+    println!("Natural modes of {case} (top {top}, bit {bit}, {dofs} DOFs)");
+    println!();
+    println!(
+        "  {:>5}  {:>14}  {:>14}  {:<9}  {:>7} {:>7} {:>7}",
+        "mode", "ω [rad/s]", "f [Hz]", "kind", "axial", "tors.", "lat."
+    );
+    for m in &r.modes {
+        println!("{}", row(m));
+    }
+    println!();
+    println!(
+        "  ω_max = {:.6e} rad/s ({:.6e} Hz) over all {dofs} modes",
+        r.omega_max,
+        r.omega_max / (2.0 * std::f64::consts::PI)
+    );
+}
+
+fn row(m: &Mode) -> String {
+    let s = &m.shares;
+    format!(
+        "  {:>5}  {:>14.6e}  {:>14.6e}  {:<9}  {:>7.4} {:>7.4} {:>7.4}",
+        m.index,
+        m.omega_rad_s,
+        m.frequency_hz,
+        m.kind.name(),
+        clean(s.axial),
+        clean(s.torsional),
+        clean(s.lateral)
+    )
+}
+
+/// A share for display: rounding residue below the printed precision shows as 0 (not −0.0000).
+fn clean(v: f64) -> f64 {
+    if v.abs() < 5e-5 { 0.0 } else { v }
+}
