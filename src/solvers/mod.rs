@@ -3,6 +3,7 @@
 
 pub mod central;
 pub mod central_difference;
+pub mod dormand_prince;
 pub mod modal;
 pub mod stability;
 pub mod static_state;
