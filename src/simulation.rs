@@ -5,9 +5,11 @@
 use crate::case::{IntegratorKind, StepSize};
 use crate::model::Model;
 use crate::output::{TimeSeries, TimeSeriesRecorder, Window, WindowAccumulator, WindowMetrics};
+use crate::solvers::dormand_prince::{Dopri45, Tolerances};
 use crate::solvers::stability::StabilityLimits;
 use crate::solvers::{
-    CentralScheme, Divergence, NoNoise, NoiseSource, PaperScheme, StaticState, limits, solve_static,
+    CentralScheme, Divergence, NoNoise, NoiseSource, PaperScheme, RunEnd, StaticState, limits,
+    solve_static,
 };
 use std::ops::ControlFlow;
 use std::time::Instant;
@@ -236,9 +238,32 @@ pub fn simulate_with_noise(
             &mut observer,
         ),
         IntegratorKind::Dopri45 => {
-            return Err(RunError::Numerical(
-                "the dopri45 integrator is not wired into runs yet".into(),
-            ));
+            if !noise.is_deterministic() {
+                return Err(RunError::Numerical(
+                    "dopri45 is a deterministic reference: it does not take a random bit torque"
+                        .into(),
+                ));
+            }
+            let tol = Tolerances {
+                rtol: req.rtol,
+                atol: req.atol,
+            };
+            tol.validate().map_err(RunError::Numerical)?;
+            Dopri45::new(model)
+                .map_err(numerical)?
+                .run(
+                    model,
+                    &static_state.q0,
+                    &q_dot0,
+                    req.dt,
+                    n_steps,
+                    tol,
+                    &mut observer,
+                )
+                .map(|stats| RunEnd {
+                    steps: n_steps,
+                    stopped_early: stats.stopped_early,
+                })
         }
     };
     let wall_time_s = start.elapsed().as_secs_f64();

@@ -158,6 +158,11 @@ impl Dynamics for Model {
 pub trait NoiseSource {
     /// The bit torque of the next step [N·m].
     fn next_torque(&mut self) -> f64;
+
+    /// Whether the source is identically zero (deterministic runs). Default: false.
+    fn is_deterministic(&self) -> bool {
+        false
+    }
 }
 
 /// Deterministic runs: no noise.
@@ -168,6 +173,10 @@ impl NoiseSource for NoNoise {
     #[inline]
     fn next_torque(&mut self) -> f64 {
         0.0
+    }
+
+    fn is_deterministic(&self) -> bool {
+        true
     }
 }
 
