@@ -292,3 +292,77 @@ fn the_paper_leapfrog_current_is_weakly_unstable_and_the_central_one_is_not() {
         "the trapezoidal current must stay smooth: {central}"
     );
 }
+
+/// The paper's own verification (issue 3): the paper scheme, the default `central` scheme at its
+/// automatic step and the adaptive `dopri45` reference agree on the two paper cases — window
+/// metrics within 1 %, and the bit speed over the first 10 s within 1 % of its range at every
+/// output time.
+#[test]
+fn paper_central_and_reference_agree_on_the_paper_cases() {
+    for name in ["stick-slip-15.toml", "steady-30.toml"] {
+        let model = common::example_model(name);
+        let run = |kind: IntegratorKind, dt: f64| {
+            let mut req = RunRequest::from_model(&model);
+            req.integrator = kind;
+            req.dt = dt;
+            req.output_interval = 0.01;
+            req.windows = vec![Window { t0: 40.0, t1: 80.0 }, Window { t0: 60.0, t1: 80.0 }];
+            let r = simulate(&model, &req).unwrap();
+            assert_eq!(r.status, RunStatus::Ok, "{kind:?}");
+            r
+        };
+        let auto =
+            drillsim::simulation::resolve_auto_step(&model, IntegratorKind::Central).unwrap();
+        let reference = run(IntegratorKind::Dopri45, 2e-4);
+        for (kind, dt) in [
+            (IntegratorKind::Paper, 2e-4),
+            (IntegratorKind::Central, auto),
+        ] {
+            let r = run(kind, dt);
+            for (a, b) in reference.windows.iter().zip(&r.windows) {
+                let change = metric_change(a, b);
+                println!(
+                    "{name} {kind:?} (dt {dt:.3e}) vs dopri45, window {}–{}: {:.3} %",
+                    a.t0,
+                    a.t1,
+                    100.0 * change
+                );
+                assert!(change < 0.01, "{name} {kind:?}: {change}\n{a:?}\n{b:?}");
+                assert_eq!(a.stick_slip, b.stick_slip);
+            }
+            let (sa, sb) = (&reference.series, &r.series);
+            let (ta, va) = (
+                sa.column("time_s").unwrap(),
+                sa.column("bit_speed_rad_s").unwrap(),
+            );
+            let (tb, vb) = (
+                sb.column("time_s").unwrap(),
+                sb.column("bit_speed_rad_s").unwrap(),
+            );
+            let first: Vec<usize> = (0..ta.len()).filter(|&k| ta[k] <= 10.0 + 1e-9).collect();
+            let range = first
+                .iter()
+                .map(|&k| va[k])
+                .fold(f64::NEG_INFINITY, f64::max)
+                - first.iter().map(|&k| va[k]).fold(f64::INFINITY, f64::min);
+            let mut worst: f64 = 0.0;
+            for &k in &first {
+                assert!(
+                    (ta[k] - tb[k]).abs() < 1e-9,
+                    "output times differ: {} vs {}",
+                    ta[k],
+                    tb[k]
+                );
+                worst = worst.max((va[k] - vb[k]).abs());
+            }
+            println!(
+                "{name} {kind:?}: bit speed over 0–10 s within {:.3} % of its range ({range:.2} rad/s)",
+                100.0 * worst / range
+            );
+            assert!(
+                worst < 0.01 * range,
+                "{name} {kind:?}: {worst} vs range {range}"
+            );
+        }
+    }
+}
