@@ -12,7 +12,7 @@ use drillsim::monte_carlo::{
 use drillsim::output::Window;
 use drillsim::output::files::{LimitsSummary, StaticSummary, write_json};
 use drillsim::simulation::{RunError, RunRequest, default_window};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{ProgressBar, ProgressState, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -73,9 +73,12 @@ impl Progress {
         let bar = std::io::stderr().is_terminal().then(|| {
             let bar = ProgressBar::new(total);
             let style = ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:40}] {pos}/{len} samples, {per_sec}, {eta} left",
+                "{elapsed_precise} [{bar:40}] {pos}/{len} samples, {rate}, {eta} left",
             )
             .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .with_key("rate", |s: &ProgressState, w: &mut dyn std::fmt::Write| {
+                let _ = write!(w, "{:.2} samples/s", s.per_sec());
+            })
             .progress_chars("=> ");
             bar.set_style(style);
             bar
