@@ -12,5 +12,7 @@ pub mod model;
 pub mod monte_carlo;
 pub mod operation;
 pub mod output;
+pub mod plot;
+pub mod report;
 pub mod simulation;
 pub mod solvers;

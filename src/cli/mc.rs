@@ -57,6 +57,9 @@ pub struct McArgs {
     /// Override the time step [s].
     #[arg(long)]
     pub dt: Option<f64>,
+    /// Also draw the figures into `OUT/plots/` (as `drillsim plot OUT` does).
+    #[arg(long)]
+    pub plots: bool,
 }
 
 /// Reports merged samples: a bar on a terminal, a plain line every few seconds otherwise.
@@ -367,6 +370,9 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
             w.std_wob_n,
             w.std_tob_nm
         );
+    }
+    if args.plots {
+        super::plot::write_plots(&args.out, &drillsim::plot::PlotOptions::default())?;
     }
     Ok(())
 }

@@ -2,6 +2,8 @@
 
 pub mod mc;
 pub mod modes;
+pub mod plot;
+pub mod report;
 pub mod run;
 pub mod static_cmd;
 
@@ -32,6 +34,10 @@ pub enum Command {
     Mc(mc::McArgs),
     /// List the natural frequencies and mode kinds of a case, and ω_max.
     Modes(modes::ModesArgs),
+    /// Draw the figures of a finished output folder into `DIR/plots/` (PNG and SVG).
+    Plot(plot::PlotArgs),
+    /// Write `DIR/report.html`: case, static state, window metrics, verdict and every figure.
+    Report(report::ReportArgs),
 }
 
 /// A failure, split by exit status: 2 for bad input, 1 for a failed run.
@@ -102,5 +108,7 @@ pub fn main_with(cli: Cli) -> Result<(), CliError> {
         Command::Static(args) => static_cmd::run(args),
         Command::Mc(args) => mc::run(args),
         Command::Modes(args) => modes::run(args),
+        Command::Plot(args) => plot::run(args),
+        Command::Report(args) => report::run(args),
     }
 }

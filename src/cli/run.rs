@@ -45,6 +45,9 @@ pub struct RunArgs {
     /// Print every integrator's stability limits for the case and check the step, without running.
     #[arg(long)]
     pub check: bool,
+    /// Also draw the figures into `OUT/plots/` (as `drillsim plot OUT` does).
+    #[arg(long)]
+    pub plots: bool,
 }
 
 fn parse_step(s: &str) -> Result<StepSize, String> {
@@ -271,6 +274,9 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             100.0 * w.bit_bounce_fraction,
             w.max_lateral_m
         );
+    }
+    if args.plots {
+        super::plot::write_plots(&args.out, &drillsim::plot::PlotOptions::default())?;
     }
     Ok(())
 }

@@ -1,0 +1,717 @@
+//! `report.html`: one self-contained page for a finished output folder — the case, the static
+//! state, the window metrics, the verdict (stick-slip or not, with SSI) and every figure, embedded
+//! as base64 PNG data URIs, so the single file can be mailed or archived.
+//!
+//! The page needs no network and no other file. A small inline script marks `<body>` with
+//! `data-images-loaded="N/M"` (images decoded / images in the page) once the page has loaded, for
+//! automated checks in a browser.
+
+use crate::case::Case;
+use crate::plot::data::{McOutput, Output, RunOutput};
+use crate::plot::draw::{fmt_secs, fmt_sig, index_range, si_scale};
+use crate::plot::{PlotError, PlotOptions, WrittenFigure, plot_output, read_output};
+use base64::Engine;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The case a report describes: the parsed case and its TOML text.
+#[derive(Debug, Clone, Copy)]
+pub struct CaseInfo<'a> {
+    /// The parsed case.
+    pub case: &'a Case,
+    /// Its TOML text.
+    pub text: &'a str,
+}
+
+/// Desired table speed ω_d in force at `t` under the case's schedule [rad/s] (changes at or before
+/// `t` applied in order).
+pub fn desired_speed_at(case: &Case, t: f64) -> f64 {
+    let mut w = case.operation.desired_speed_rad_s;
+    for c in &case.operation.changes {
+        if c.time_s <= t {
+            if let Some(v) = c.desired_speed_rad_s {
+                w = v;
+            }
+        }
+    }
+    w
+}
+
+/// Writes `dir/report.html` (drawing the figures into `dir/plots/` first); returns its path.
+/// `progress(done, total, name)` is called after each figure.
+pub fn write_report(
+    dir: &Path,
+    opts: &PlotOptions,
+    case: Option<CaseInfo<'_>>,
+    progress: &mut dyn FnMut(usize, usize, &str),
+) -> Result<PathBuf, PlotError> {
+    let output = read_output(dir)?;
+    let figures = plot_output(&output, opts, progress)?;
+    let html = render_html(&output, &figures, case)?;
+    let path = dir.join("report.html");
+    let tmp = dir.join("report.html.partial");
+    std::fs::write(&tmp, html).map_err(|e| PlotError::io(&tmp, e))?;
+    std::fs::rename(&tmp, &path).map_err(|e| PlotError::io(&path, e))?;
+    Ok(path)
+}
+
+/// Escapes text for HTML.
+pub fn esc(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            _ => out.push(c),
+        }
+    }
+    out
+}
+
+/// `v` in `unit` with an SI prefix and four significant digits, e.g. `401.8 kN`.
+pub fn si(v: f64, unit: &str) -> String {
+    if !v.is_finite() {
+        return format!("{v} {unit}");
+    }
+    if v == 0.0 {
+        return format!("0 {unit}");
+    }
+    let prefixes: [(f64, &str); 7] = [
+        (1e9, "G"),
+        (1e6, "M"),
+        (1e3, "k"),
+        (1.0, ""),
+        (1e-3, "m"),
+        (1e-6, "µ"),
+        (1e-9, "n"),
+    ];
+    let (p, name) = prefixes
+        .iter()
+        .find(|(p, _)| v.abs() >= *p)
+        .copied()
+        .unwrap_or((1e-9, "n"));
+    format!("{} {name}{unit}", fmt_sig(v / p, 4))
+}
+
+fn num(v: f64, digits: i32) -> String {
+    if v.is_finite() && v != 0.0 && (v.abs() >= 1e5 || v.abs() < 1e-3) {
+        format!("{:.*e}", (digits - 1).max(0) as usize, v)
+    } else {
+        fmt_sig(v, digits)
+    }
+}
+
+const STYLE: &str = r#"
+body { font-family: "DejaVu Sans", Verdana, Arial, sans-serif; margin: 0 auto; max-width: 1240px;
+       padding: 16px 24px 40px; color: #1a1a1a; background: #fff; line-height: 1.4; }
+h1 { font-size: 1.6em; margin: 0.4em 0 0.1em; }
+h2 { font-size: 1.25em; margin: 1.4em 0 0.5em; border-bottom: 1px solid #ccc; padding-bottom: 3px; }
+p.sub { color: #555; margin: 0 0 1em; }
+table { border-collapse: collapse; margin: 0.3em 0 0.8em; font-size: 0.92em; }
+th, td { border: 1px solid #ccc; padding: 4px 9px; text-align: right; }
+td { white-space: nowrap; }
+th { background: #f1f3f6; }
+td.k, th.k { text-align: left; }
+table.kv td { text-align: left; }
+.verdict { border-radius: 6px; padding: 12px 18px; margin: 1em 0; font-size: 1.1em; }
+.verdict.stick { background: #fdecea; border: 2px solid #c62828; }
+.verdict.smooth { background: #e8f5e9; border: 2px solid #2e7d32; }
+.verdict.unknown { background: #fff8e1; border: 2px solid #f9a825; }
+.verdict strong { font-size: 1.15em; }
+.bad { color: #b71c1c; font-weight: bold; }
+figure { margin: 1.2em 0 2em; }
+figure img { max-width: 100%; height: auto; border: 1px solid #ddd; display: block; }
+figcaption { color: #333; margin-top: 0.4em; }
+details pre { background: #f7f7f7; padding: 10px; overflow-x: auto; font-size: 0.85em; }
+footer { color: #777; font-size: 0.85em; margin-top: 3em; }
+"#;
+
+const SCRIPT: &str = r#"
+window.addEventListener('load', function () {
+  var imgs = document.images, ok = 0;
+  for (var i = 0; i < imgs.length; i++) {
+    if (imgs[i].complete && imgs[i].naturalWidth > 0) { ok++; }
+  }
+  document.body.setAttribute('data-images-loaded', ok + '/' + imgs.length);
+});
+"#;
+
+fn table(out: &mut String, head: &[&str], rows: &[Vec<String>]) {
+    table_with_class(out, "grid", head, rows);
+}
+
+fn table_with_class(out: &mut String, class: &str, head: &[&str], rows: &[Vec<String>]) {
+    let _ = write!(out, "<table class=\"{class}\"><thead><tr>");
+    for (i, h) in head.iter().enumerate() {
+        let class = if i == 0 { " class=\"k\"" } else { "" };
+        let _ = write!(out, "<th{class}>{}</th>", esc(h));
+    }
+    out.push_str("</tr></thead><tbody>");
+    for r in rows {
+        out.push_str("<tr>");
+        for (i, c) in r.iter().enumerate() {
+            let class = if i == 0 { " class=\"k\"" } else { "" };
+            // Cells are pre-escaped (they may hold markup).
+            let _ = write!(out, "<td{class}>{c}</td>");
+        }
+        out.push_str("</tr>");
+    }
+    out.push_str("</tbody></table>\n");
+}
+
+fn kv(out: &mut String, rows: &[(&str, String)]) {
+    let rows: Vec<Vec<String>> = rows.iter().map(|(k, v)| vec![esc(k), v.clone()]).collect();
+    table_with_class(out, "kv", &["quantity", "value"], &rows);
+}
+
+fn static_section(out: &mut String, s: &crate::plot::data::StaticInfo) {
+    out.push_str("<h2>Static state</h2>\n");
+    kv(
+        out,
+        &[
+            ("total weight W", esc(&si(s.total_weight_n, "N"))),
+            ("hook load", esc(&si(s.hook_load_n, "N"))),
+            (
+                "static weight on bit WOB_static",
+                esc(&si(s.wob_static_n, "N")),
+            ),
+            (
+                "bit axial displacement",
+                esc(&si(s.bit_axial_displacement_m, "m")),
+            ),
+            (
+                "top axial displacement",
+                esc(&si(s.top_axial_displacement_m, "m")),
+            ),
+            (
+                "neutral-point depth",
+                s.neutral_point_depth_m
+                    .map_or("—".to_string(), |d| esc(&format!("{} m", fmt_sig(d, 5)))),
+            ),
+        ],
+    );
+}
+
+fn stability_section(out: &mut String, s: &crate::plot::data::StabilityInfo, dt: f64) {
+    out.push_str("<h2>Time step and stability limits</h2>\n");
+    kv(
+        out,
+        &[
+            ("time step Δt", esc(&format!("{} s", num(dt, 4)))),
+            (
+                "ω_max",
+                esc(&format!("{} rad/s", fmt_sig(s.omega_max_rad_s, 5))),
+            ),
+            (
+                "2/ω_max",
+                esc(&format!("{} s", num(s.dt_displacement_s, 4))),
+            ),
+            (
+                "2/λ_max(M⁻¹C)",
+                esc(&format!("{} s", num(s.dt_velocity_s, 4))),
+            ),
+            ("binding limit", esc(&format!("{} s", num(s.dt_max_s, 4)))),
+        ],
+    );
+}
+
+fn case_section(out: &mut String, name: &str, title: &str, case: Option<CaseInfo<'_>>) {
+    out.push_str("<h2>Case</h2>\n");
+    let Some(c) = case else {
+        let _ = writeln!(
+            out,
+            "<p>Case <code>{}</code> — {}. (The case file was not found, so only the summary's \
+             values are shown.)</p>",
+            esc(name),
+            esc(title)
+        );
+        return;
+    };
+    let case = c.case;
+    let _ = writeln!(
+        out,
+        "<p>Case <code>{}</code> — {}.</p>",
+        esc(name),
+        esc(title)
+    );
+    let rows: Vec<Vec<String>> = case
+        .sections
+        .iter()
+        .map(|s| {
+            vec![
+                esc(&s.name),
+                format!("{} m", fmt_sig(s.length_m, 5)),
+                format!("{} mm", fmt_sig(1e3 * s.outer_diameter_m, 4)),
+                format!("{} mm", fmt_sig(1e3 * s.inner_diameter_m, 4)),
+                s.elements.to_string(),
+                if s.lateral { "yes" } else { "no" }.to_string(),
+            ]
+        })
+        .collect();
+    table(
+        out,
+        &[
+            "section (top to bottom)",
+            "length",
+            "outer diameter",
+            "inner diameter",
+            "elements",
+            "lateral DOFs",
+        ],
+        &rows,
+    );
+    let op = &case.operation;
+    let mut sched = format!(
+        "ω_d = {} rad/s, r_h = {} from t = 0",
+        fmt_sig(op.desired_speed_rad_s, 4),
+        fmt_sig(op.hook_load_ratio, 3)
+    );
+    for ch in &op.changes {
+        let mut parts = Vec::new();
+        if let Some(w) = ch.desired_speed_rad_s {
+            parts.push(format!("ω_d → {} rad/s", fmt_sig(w, 4)));
+        }
+        if let Some(r) = ch.hook_load_ratio {
+            parts.push(format!("r_h → {}", fmt_sig(r, 3)));
+        }
+        let _ = write!(
+            sched,
+            "; at {} s: {}",
+            fmt_secs(ch.time_s),
+            parts.join(", ")
+        );
+    }
+    kv(
+        out,
+        &[
+            ("set points", esc(&sched)),
+            (
+                "stabilizers",
+                esc(&format!("{} (depths {})", case.stabilizers.len(), {
+                    let d: Vec<String> = case
+                        .stabilizers
+                        .iter()
+                        .map(|s| format!("{} m", fmt_sig(s.depth_m, 5)))
+                        .collect();
+                    d.join(", ")
+                })),
+            ),
+            (
+                "borehole clearance",
+                esc(&format!(
+                    "{} mm",
+                    fmt_sig(1e3 * case.borehole.clearance_m, 4)
+                )),
+            ),
+        ],
+    );
+    let _ = writeln!(
+        out,
+        "<details><summary>Case file (TOML)</summary><pre>{}</pre></details>",
+        esc(c.text)
+    );
+}
+
+fn figures_section(out: &mut String, figures: &[WrittenFigure]) -> Result<(), PlotError> {
+    out.push_str("<h2>Figures</h2>\n");
+    for (k, f) in figures.iter().enumerate() {
+        let bytes = std::fs::read(&f.png).map_err(|e| PlotError::io(&f.png, e))?;
+        let b64 = base64::engine::general_purpose::STANDARD.encode(bytes);
+        let _ = writeln!(
+            out,
+            "<figure id=\"fig-{name}\"><img src=\"data:image/png;base64,{b64}\" width=\"{w}\" \
+             height=\"{h}\" alt=\"{alt}\"><figcaption><b>Figure {n}.</b> {cap} \
+             <span style=\"color:#777\">(plots/{name}.png, plots/{name}.svg)</span></figcaption></figure>",
+            name = esc(&f.name),
+            w = f.width,
+            h = f.height,
+            alt = esc(&f.caption),
+            n = k + 1,
+            cap = esc(&f.caption),
+        );
+    }
+    Ok(())
+}
+
+fn status_line(status: &str, d: Option<&crate::plot::data::DivergenceInfo>) -> String {
+    if status == "ok" {
+        return "ok".to_string();
+    }
+    let mut s = format!("<span class=\"bad\">{}</span>", esc(status));
+    if let Some(d) = d {
+        let sample = d.sample.map_or(String::new(), |k| format!("sample {k}, "));
+        let _ = write!(
+            s,
+            " ({sample}t = {} s, step {}, {})",
+            fmt_secs(d.time_s),
+            d.step,
+            esc(&d.quantity)
+        );
+    }
+    s
+}
+
+fn run_body(out: &mut String, run: &RunOutput, case: Option<CaseInfo<'_>>) {
+    let s = &run.summary;
+    // Verdict.
+    match s.windows.last() {
+        Some(w) => {
+            let class = if w.stick_slip { "stick" } else { "smooth" };
+            let head = if w.stick_slip {
+                "Stick-slip"
+            } else {
+                "No stick-slip"
+            };
+            let period = w
+                .period_s
+                .map_or(String::new(), |p| format!(", period {} s", fmt_sig(p, 3)));
+            let _ = writeln!(
+                out,
+                "<div class=\"verdict {class}\" id=\"verdict\"><strong>{head}</strong> in the window \
+                 {}–{} s: SSI = (max − min)/(2 mean) = <strong>{:.3}</strong>; bit speed {}…{} rad/s \
+                 (mean {}){}. Stick-slip means the bit speed fell below 0.1 ω_d in the window.</div>",
+                fmt_secs(w.t0),
+                fmt_secs(w.t1),
+                w.ssi,
+                fmt_sig(w.bit_speed.min, 3),
+                fmt_sig(w.bit_speed.max, 3),
+                fmt_sig(w.bit_speed.mean, 3),
+                esc(&period)
+            );
+        }
+        None => {
+            let _ = writeln!(
+                out,
+                "<div class=\"verdict unknown\" id=\"verdict\"><strong>No verdict</strong>: the run \
+                 has no window metrics (status {}).</div>",
+                status_line(&s.status, s.divergence.as_ref())
+            );
+        }
+    }
+    case_section(out, &s.case, &s.title, case);
+    out.push_str("<h2>Run</h2>\n");
+    kv(
+        out,
+        &[
+            ("kind", "deterministic run (drillsim run)".to_string()),
+            ("status", status_line(&s.status, s.divergence.as_ref())),
+            ("free DOFs", s.dofs.to_string()),
+            ("integrator", esc(&s.integrator)),
+            ("duration", esc(&format!("{} s", fmt_secs(s.duration_s)))),
+            ("steps", s.steps.to_string()),
+            (
+                "wall time of the integration",
+                esc(&format!("{} s", fmt_sig(s.wall_time_s, 3))),
+            ),
+        ],
+    );
+    static_section(out, &s.static_state);
+    stability_section(out, &s.stability, s.dt);
+    out.push_str("<h2>Window metrics</h2>\n");
+    let rows: Vec<Vec<String>> = s
+        .windows
+        .iter()
+        .map(|w| {
+            vec![
+                format!("{}–{} s", fmt_secs(w.t0), fmt_secs(w.t1)),
+                fmt_sig(w.bit_speed.min, 4),
+                fmt_sig(w.bit_speed.max, 4),
+                fmt_sig(w.bit_speed.mean, 4),
+                format!("{:.3}", w.ssi),
+                if w.stick_slip {
+                    "<span class=\"bad\">yes</span>".to_string()
+                } else {
+                    "no".to_string()
+                },
+                w.period_s.map_or("—".to_string(), |p| fmt_sig(p, 3)),
+                esc(&si(w.wob.min, "N")),
+                esc(&si(w.wob.mean, "N")),
+                esc(&si(w.wob.max, "N")),
+                esc(&si(w.tob.mean, "N·m")),
+                format!("{:.1} %", 100.0 * w.bit_bounce_fraction),
+                esc(&si(w.max_lateral_m, "m")),
+            ]
+        })
+        .collect();
+    table(
+        out,
+        &[
+            "window",
+            "bit speed min [rad/s]",
+            "max [rad/s]",
+            "mean [rad/s]",
+            "SSI",
+            "stick-slip",
+            "period [s]",
+            "WOB min",
+            "WOB mean",
+            "WOB max",
+            "TOB mean",
+            "bit bounce",
+            "max lateral",
+        ],
+        &rows,
+    );
+}
+
+/// Stick-slip verdict of a Monte Carlo window from the ensemble-mean bit speed and the kept paths.
+struct McVerdict {
+    t0: f64,
+    t1: f64,
+    min: f64,
+    max: f64,
+    mean: f64,
+    ssi: f64,
+    omega_d: Option<f64>,
+    mean_sticks: Option<bool>,
+    paths_sticking: Option<(usize, usize)>,
+}
+
+fn mc_verdict(mc: &McOutput, t0: f64, t1: f64, case: Option<CaseInfo<'_>>) -> Option<McVerdict> {
+    let t = mc.stats.col("time_s").ok()?;
+    let mean_curve = mc.stats.col("bit_speed_rad_s_mean").ok()?;
+    let r = index_range(t, t0 - 1e-9, t1 + 1e-9);
+    if r.is_empty() {
+        return None;
+    }
+    let v = &mean_curve[r.clone()];
+    let min = v.iter().copied().fold(f64::INFINITY, f64::min);
+    let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    let omega_d = case.map(|c| desired_speed_at(c.case, t1));
+    let mean_sticks = omega_d.map(|w| min < 0.1 * w);
+    let paths_sticking = omega_d.and_then(|w| {
+        if mc.paths.is_empty() {
+            return None;
+        }
+        let mut n = 0;
+        for (_, p) in &mc.paths {
+            let (tp, sp) = (p.col("time_s").ok()?, p.col("bit_speed_rad_s").ok()?);
+            let r = index_range(tp, t0 - 1e-9, t1 + 1e-9);
+            if sp[r].iter().any(|&s| s < 0.1 * w) {
+                n += 1;
+            }
+        }
+        Some((n, mc.paths.len()))
+    });
+    Some(McVerdict {
+        t0,
+        t1,
+        min,
+        max,
+        mean,
+        ssi: (max - min) / (2.0 * mean),
+        omega_d,
+        mean_sticks,
+        paths_sticking,
+    })
+}
+
+fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>) {
+    let s = &mc.summary;
+    let verdicts: Vec<McVerdict> = s
+        .windows
+        .iter()
+        .filter_map(|w| mc_verdict(mc, w.t0, w.t1, case))
+        .collect();
+    match verdicts.last() {
+        Some(v) => {
+            let (class, head) = match v.mean_sticks {
+                Some(true) => ("stick", "Stick-slip"),
+                Some(false) => ("smooth", "No stick-slip"),
+                None => ("unknown", "Stick-slip not judged"),
+            };
+            let omega = v.omega_d.map_or(
+                " (ω_d unknown: the case file was not found)".to_string(),
+                |w| format!(" against 0.1 ω_d = {} rad/s", fmt_sig(0.1 * w, 3)),
+            );
+            let paths = v.paths_sticking.map_or(String::new(), |(n, m)| {
+                format!(" {n} of the {m} kept sample paths fall below 0.1 ω_d in the window.")
+            });
+            let _ = writeln!(
+                out,
+                "<div class=\"verdict {class}\" id=\"verdict\"><strong>{head}</strong> in the \
+                 ensemble-mean bit speed over {}–{} s{}: SSI of the mean curve = <strong>{:.3}</strong>; \
+                 mean bit speed {}…{} rad/s (time average {}).{}</div>",
+                fmt_secs(v.t0),
+                fmt_secs(v.t1),
+                esc(&omega),
+                v.ssi,
+                fmt_sig(v.min, 3),
+                fmt_sig(v.max, 3),
+                fmt_sig(v.mean, 4),
+                esc(&paths)
+            );
+        }
+        None => {
+            let _ = writeln!(
+                out,
+                "<div class=\"verdict unknown\" id=\"verdict\"><strong>No verdict</strong>: no \
+                 window holds output times (status {}).</div>",
+                status_line(&s.status, s.divergence.as_ref())
+            );
+        }
+    }
+    case_section(out, &s.case, &s.title, case);
+    out.push_str("<h2>Monte Carlo run</h2>\n");
+    kv(
+        out,
+        &[
+            (
+                "kind",
+                "Monte Carlo under random bit torque (drillsim mc)".to_string(),
+            ),
+            ("status", status_line(&s.status, s.divergence.as_ref())),
+            (
+                "samples",
+                format!("{} of {} requested", s.samples_completed, s.samples),
+            ),
+            ("noise intensity S₀", esc(&format!("{} (N·m)²·s", s.s0))),
+            ("seed", s.seed.to_string()),
+            ("noise generator", esc(&s.generator)),
+            ("free DOFs", s.dofs.to_string()),
+            ("integrator", esc(&s.integrator)),
+            (
+                "duration per sample",
+                esc(&format!("{} s", fmt_secs(s.duration_s))),
+            ),
+            ("steps per sample", s.steps_per_sample.to_string()),
+            (
+                "output interval",
+                esc(&format!("{} s", num(s.output_interval_s, 3))),
+            ),
+            ("kept sample paths", mc.paths.len().to_string()),
+            ("threads", s.threads.to_string()),
+            (
+                "wall time",
+                esc(&format!("{} s", fmt_sig(s.wall_time_s, 3))),
+            ),
+        ],
+    );
+    static_section(out, &s.static_state);
+    stability_section(out, &s.stability, s.dt);
+    out.push_str(
+        "<h2>Window metrics</h2>\n<p>Time averages over the window of the ensemble mean and \
+         standard-deviation curves (MODEL.md §14), ± the average standard error.</p>\n",
+    );
+    let pm = |v: f64, se: f64, unit: &str| {
+        let (f, u) = si_scale(v.abs().max(se.abs()), unit);
+        esc(&format!(
+            "{} ± {} {u}",
+            fmt_sig(v * f, 4),
+            fmt_sig(se * f, 2)
+        ))
+    };
+    let rows: Vec<Vec<String>> = s
+        .windows
+        .iter()
+        .map(|w| {
+            vec![
+                format!("{}–{} s", fmt_secs(w.t0), fmt_secs(w.t1)),
+                w.rows.to_string(),
+                pm(w.mean_bit_speed, w.se_mean_bit_speed, "rad/s"),
+                pm(w.std_bit_speed, w.se_std_bit_speed, "rad/s"),
+                pm(w.std_bit_axial_m, w.se_std_bit_axial_m, "m"),
+                pm(w.std_bit_y_m, w.se_std_bit_y_m, "m"),
+                pm(w.std_bit_z_m, w.se_std_bit_z_m, "m"),
+                esc(&si(w.std_top_speed, "rad/s")),
+                esc(&si(w.std_wob_n, "N")),
+                esc(&si(w.std_tob_nm, "N·m")),
+            ]
+        })
+        .collect();
+    table(
+        out,
+        &[
+            "window",
+            "output times",
+            "mean bit speed",
+            "σ bit speed",
+            "σ bit axial",
+            "σ bit y",
+            "σ bit z",
+            "σ top speed",
+            "σ WOB",
+            "σ TOB",
+        ],
+        &rows,
+    );
+    if !verdicts.is_empty() {
+        out.push_str("<p>Stick-slip check of the ensemble-mean bit speed per window:</p>\n");
+        let rows: Vec<Vec<String>> = verdicts
+            .iter()
+            .map(|v| {
+                vec![
+                    format!("{}–{} s", fmt_secs(v.t0), fmt_secs(v.t1)),
+                    fmt_sig(v.min, 4),
+                    fmt_sig(v.max, 4),
+                    fmt_sig(v.mean, 4),
+                    format!("{:.3}", v.ssi),
+                    v.omega_d.map_or("—".to_string(), |w| fmt_sig(w, 4)),
+                    match v.mean_sticks {
+                        Some(true) => "<span class=\"bad\">yes</span>".to_string(),
+                        Some(false) => "no".to_string(),
+                        None => "—".to_string(),
+                    },
+                    v.paths_sticking
+                        .map_or("—".to_string(), |(n, m)| format!("{n} of {m}")),
+                ]
+            })
+            .collect();
+        table(
+            out,
+            &[
+                "window",
+                "mean-curve min [rad/s]",
+                "max [rad/s]",
+                "mean [rad/s]",
+                "SSI",
+                "ω_d [rad/s]",
+                "stick-slip",
+                "kept paths below 0.1 ω_d",
+            ],
+            &rows,
+        );
+    }
+}
+
+/// The page for `output` with its `figures`.
+pub fn render_html(
+    output: &Output,
+    figures: &[WrittenFigure],
+    case: Option<CaseInfo<'_>>,
+) -> Result<String, PlotError> {
+    let (title, kind) = match output {
+        Output::Run(r) => (r.summary.title.clone(), "deterministic run"),
+        Output::MonteCarlo(m) => (m.summary.title.clone(), "Monte Carlo run"),
+    };
+    let mut out = String::with_capacity(1 << 20);
+    let _ = write!(
+        out,
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
+         <meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n\
+         <title>drillsim report — {}</title>\n<style>{STYLE}</style>\n</head>\n\
+         <body data-images-loaded=\"pending\">\n<h1>{}</h1>\n<p class=\"sub\">drillsim {} report of a \
+         {kind} · output folder <code>{}</code></p>\n",
+        esc(&title),
+        esc(&title),
+        env!("CARGO_PKG_VERSION"),
+        esc(&output.dir().display().to_string()),
+    );
+    match output {
+        Output::Run(r) => run_body(&mut out, r, case),
+        Output::MonteCarlo(m) => mc_body(&mut out, m, case),
+    }
+    figures_section(&mut out, figures)?;
+    let _ = write!(
+        out,
+        "<footer>Written by drillsim {} (Qiu &amp; Yang 2013 model, MODEL.md). Figures are embedded; \
+         the same figures are in <code>plots/</code> as PNG and SVG.</footer>\n\
+         <script>{SCRIPT}</script>\n</body>\n</html>\n",
+        env!("CARGO_PKG_VERSION")
+    );
+    Ok(out)
+}

@@ -1,0 +1,247 @@
+//! Figures of `drillsim run --plots`, `drillsim mc --plots` and `drillsim plot DIR`: each file
+//! exists, decodes as an image of the expected size, and is not blank.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn drillsim(args: &[&str]) -> Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_drillsim"))
+        .args(args)
+        .output()
+        .expect("drillsim starts");
+    assert!(
+        out.status.success(),
+        "drillsim {args:?} failed ({}):\n{}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn example(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("examples/qiu-yang-2013")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+/// Luminance variance and the share of clearly coloured pixels of a PNG, with its size.
+struct PixelStats {
+    width: u32,
+    height: u32,
+    variance: f64,
+    coloured: f64,
+}
+
+fn pixel_stats(path: &Path) -> PixelStats {
+    let img = image::open(path)
+        .unwrap_or_else(|e| panic!("{} does not decode as an image: {e}", path.display()))
+        .to_rgb8();
+    let (width, height) = img.dimensions();
+    let n = (width as f64) * (height as f64);
+    let (mut sum, mut sum2, mut coloured) = (0.0, 0.0, 0usize);
+    for p in img.pixels() {
+        let [r, g, b] = p.0;
+        let y = 0.299 * r as f64 + 0.587 * g as f64 + 0.114 * b as f64;
+        sum += y;
+        sum2 += y * y;
+        let (hi, lo) = (r.max(g).max(b), r.min(g).min(b));
+        if hi - lo > 60 {
+            coloured += 1;
+        }
+    }
+    let mean = sum / n;
+    PixelStats {
+        width,
+        height,
+        variance: sum2 / n - mean * mean,
+        coloured: coloured as f64 / n,
+    }
+}
+
+/// Checks `dir/plots/NAME.{png,svg}` for every `(NAME, width, height)`.
+fn check_figures(dir: &Path, expected: &[(&str, u32, u32)]) {
+    let plots = dir.join("plots");
+    for &(name, w, h) in expected {
+        let png = plots.join(format!("{name}.png"));
+        assert!(png.is_file(), "{} is missing", png.display());
+        let s = pixel_stats(&png);
+        assert_eq!(
+            (s.width, s.height),
+            (w, h),
+            "{} has the wrong size",
+            png.display()
+        );
+        assert!(
+            s.variance > 200.0,
+            "{} looks blank: luminance variance {:.1}",
+            png.display(),
+            s.variance
+        );
+        assert!(
+            s.coloured > 0.004,
+            "{} has almost no data drawn: {:.4} % coloured pixels",
+            png.display(),
+            100.0 * s.coloured
+        );
+
+        let svg = plots.join(format!("{name}.svg"));
+        let text = std::fs::read_to_string(&svg)
+            .unwrap_or_else(|e| panic!("{} is missing: {e}", svg.display()));
+        assert!(
+            text.trim_start().starts_with("<svg") || text.trim_start().starts_with("<?xml"),
+            "{} is not an SVG document",
+            svg.display()
+        );
+        assert!(
+            text.contains(&format!("width=\"{w}\"")) && text.contains(&format!("height=\"{h}\"")),
+            "{} does not declare {w}×{h}",
+            svg.display()
+        );
+        assert!(
+            text.contains("<polyline") || text.contains("<rect"),
+            "{} draws nothing",
+            svg.display()
+        );
+        assert!(
+            text.trim_end().ends_with("</svg>"),
+            "{} is cut short",
+            svg.display()
+        );
+        // No partial files left behind.
+        assert!(!plots.join(format!("{name}.partial.png")).exists());
+        assert!(!plots.join(format!("{name}.partial.svg")).exists());
+    }
+}
+
+const RUN_FIGURES: [(&str, u32, u32); 3] = [
+    ("time_response", 1600, 1300),
+    ("stress_heatmap", 1500, 820),
+    ("bit_trajectory", 1000, 1060),
+];
+
+const MC_FIGURES: [(&str, u32, u32); 5] = [
+    ("mc_paths", 1600, 1300),
+    ("mc_bit_speed", 1600, 900),
+    ("mc_axial", 1600, 900),
+    ("mc_lateral_y", 1600, 900),
+    ("mc_lateral_z", 1600, 900),
+];
+
+fn s(p: &Path) -> String {
+    p.display().to_string()
+}
+
+#[test]
+fn run_with_plots_then_plot_dir_draws_every_run_figure() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir: PathBuf = tmp.path().join("run");
+    let out = drillsim(&["run", "--duration", "4", "--out", &s(&dir), "--plots"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("3 figures"),
+        "run --plots should say what it drew:\n{stdout}"
+    );
+    check_figures(&dir, &RUN_FIGURES);
+
+    // `drillsim plot DIR` redraws them from the folder alone.
+    for (name, _, _) in RUN_FIGURES {
+        std::fs::remove_file(dir.join("plots").join(format!("{name}.png"))).unwrap();
+    }
+    let out = drillsim(&["plot", &s(&dir)]);
+    assert!(
+        out.stderr.is_empty(),
+        "plot must stay quiet when stderr is not a terminal, got:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    check_figures(&dir, &RUN_FIGURES);
+}
+
+#[test]
+fn mc_with_plots_and_plot_dir_with_reference_draw_every_mc_figure() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mc = tmp.path().join("mc");
+    let reference = tmp.path().join("ref");
+    drillsim(&[
+        "mc",
+        "--samples",
+        "4",
+        "--duration",
+        "2",
+        "--keep-paths",
+        "3",
+        "--threads",
+        "2",
+        "--out",
+        &s(&mc),
+        "--plots",
+    ]);
+    check_figures(&mc, &MC_FIGURES);
+
+    // The deterministic run of the same case, drawn under the paths.
+    drillsim(&[
+        "run",
+        &example("mc-s0-200.toml"),
+        "--duration",
+        "2",
+        "--out",
+        &s(&reference),
+    ]);
+    let out = drillsim(&["plot", &s(&mc), "--reference", &s(&reference)]);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("5 figures"));
+    check_figures(&mc, &MC_FIGURES);
+}
+
+#[test]
+fn mc_without_kept_paths_skips_only_the_path_figure() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mc = tmp.path().join("mc");
+    drillsim(&[
+        "mc",
+        "--samples",
+        "3",
+        "--duration",
+        "1",
+        "--threads",
+        "1",
+        "--out",
+        &s(&mc),
+    ]);
+    drillsim(&["plot", &s(&mc)]);
+    check_figures(&mc, &MC_FIGURES[1..]);
+    assert!(!mc.join("plots/mc_paths.png").exists());
+}
+
+#[test]
+fn plot_refuses_a_folder_that_is_not_an_output() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_drillsim"))
+        .args(["plot", &s(tmp.path())])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("summary.json"),
+        "message should name the file: {err}"
+    );
+}
+
+#[test]
+fn bundled_font_is_used_without_system_fonts() {
+    // The library registers the embedded DejaVu Sans; drawing text into a buffer must not need
+    // any font installed on the machine.
+    use plotters::prelude::*;
+    drillsim::plot::draw::register_font();
+    let mut buf = vec![255u8; 200 * 60 * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (200, 60)).into_drawing_area();
+        root.draw_text("ω = 15 rad/s", &drillsim::plot::draw::text(24.0), (5, 15))
+            .unwrap();
+        root.present().unwrap();
+    }
+    let dark = buf.chunks(3).filter(|p| p[0] < 128).count();
+    assert!(dark > 100, "text was not rasterised ({dark} dark pixels)");
+}
