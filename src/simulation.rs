@@ -190,6 +190,17 @@ pub fn simulate_with_noise(
     req: &RunRequest,
     noise: &mut impl NoiseSource,
 ) -> Result<RunResult, RunError> {
+    simulate_with_progress(model, req, noise, |_| {})
+}
+
+/// Runs a simulation, calling `progress` with the simulated time about every 1 % of the run
+/// (for progress bars; it is not called in the time-step loop otherwise).
+pub fn simulate_with_progress(
+    model: &Model,
+    req: &RunRequest,
+    noise: &mut impl NoiseSource,
+    mut progress: impl FnMut(f64),
+) -> Result<RunResult, RunError> {
     let limits = check_request(model, req)?;
     let static_state = solve_static(model, model.schedule.initial())
         .map_err(|e| RunError::Numerical(e.to_string()))?;
@@ -204,7 +215,11 @@ pub fn simulate_with_noise(
     let (bit_theta, bit_lateral) = (model.dofs.bit_theta, model.dofs.bit_lateral);
     let q_dot0 = initial_velocity(model);
     let start = Instant::now();
+    let progress_every = (n_steps / 100).max(1);
     let mut observer = |v: &crate::solvers::StepView<'_>| {
+        if v.step % progress_every == 0 {
+            progress(v.time);
+        }
         recorder.observe(v, kn);
         let lateral = bit_lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b]));
         for acc in accs.iter_mut() {

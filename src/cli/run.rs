@@ -10,9 +10,11 @@ use drillsim::output::files::{
     DivergenceSummary, LimitsSummary, RunSummary, StaticSummary, write_json, write_timeseries_csv,
 };
 use drillsim::simulation::{
-    RunError, RunRequest, RunStatus, check_request, default_window, resolve_auto_step, simulate,
+    RunError, RunRequest, RunStatus, check_request, default_window, resolve_auto_step,
+    simulate_with_progress,
 };
-use drillsim::solvers::limits;
+use drillsim::solvers::{NoNoise, limits};
+use std::io::IsTerminal;
 use std::path::PathBuf;
 
 /// Arguments of `drillsim run`.
@@ -192,7 +194,28 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         req.n_steps(),
         req.integrator.name()
     );
-    let result = simulate(&model, &req).map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
+    // Progress over simulated time on a terminal only; quiet in pipes and CI.
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let bar = indicatif::ProgressBar::new((req.duration * 1000.0).round() as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} simulated {msg} [{bar:40}] {percent}% ({elapsed} elapsed, {eta} left)",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        bar
+    });
+    let result = simulate_with_progress(&model, &req, &mut NoNoise, |t| {
+        if let Some(b) = &bar {
+            b.set_position((t * 1000.0).round() as u64);
+            b.set_message(format!("{t:.1} s of {} s", fmt_num(req.duration)));
+        }
+    })
+    .map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
     let io_err = |e: std::io::Error| {
         CliError::Failure(miette::miette!(
             "cannot write output in {}: {e}",
