@@ -238,6 +238,64 @@ pub struct BandedCholesky {
     bwd: Vec<f64>,
     /// `1 / L[i,i]`.
     inv_diag: Vec<f64>,
+    /// Substitution lanes for half-bandwidth 3 (see [`Lanes`]).
+    lanes: Option<Lanes>,
+}
+
+/// Independent diagonal blocks of a factor (the decoupled fields of the model after RCM) grouped
+/// into `LANES` lanes that are swept side by side, so the substitution's dependency chains overlap
+/// instead of running one after the other. `rows[k * LANES + l]` is the `k`-th row of lane `l`;
+/// shorter lanes are padded with the dummy row `n`, whose coefficients are zero.
+#[derive(Debug, Clone, PartialEq)]
+struct Lanes {
+    len: usize,
+    rows: Vec<usize>,
+}
+
+const LANES: usize = 4;
+
+impl Lanes {
+    /// Splits rows `0..n` at every boundary no coefficient of `fwd` (half-bandwidth `b`) crosses,
+    /// and deals the blocks to `LANES` lanes, longest first, each to the shortest lane.
+    fn new(n: usize, b: usize, fwd: &[f64]) -> Self {
+        let mut starts = vec![0];
+        for i in 1..n {
+            // Row r's coefficient p refers to column r − b + p, which lies before i when p < i + b − r.
+            let crosses =
+                (i..(i + b).min(n)).any(|r| (0..b).any(|p| r + p < i + b && fwd[r * b + p] != 0.0));
+            if !crosses {
+                starts.push(i);
+            }
+        }
+        let mut blocks: Vec<(usize, usize)> = starts
+            .iter()
+            .enumerate()
+            .map(|(k, &s)| (s, starts.get(k + 1).copied().unwrap_or(n)))
+            .collect();
+        blocks.sort_by_key(|&(s, e)| (std::cmp::Reverse(e - s), s));
+        let mut lanes: Vec<Vec<(usize, usize)>> = vec![Vec::new(); LANES];
+        for blk in blocks {
+            let shortest = (0..LANES)
+                .min_by_key(|&l| lanes[l].iter().map(|(s, e)| e - s).sum::<usize>())
+                .expect("LANES > 0");
+            lanes[shortest].push(blk);
+        }
+        let lane_rows: Vec<Vec<usize>> = lanes
+            .iter_mut()
+            .map(|l| {
+                l.sort();
+                l.iter().flat_map(|&(s, e)| s..e).collect()
+            })
+            .collect();
+        let len = lane_rows.iter().map(Vec::len).max().unwrap_or(0);
+        let mut rows = vec![n; len * LANES];
+        for (l, lr) in lane_rows.iter().enumerate() {
+            for (k, &r) in lr.iter().enumerate() {
+                rows[k * LANES + l] = r;
+            }
+        }
+        Self { len, rows }
+    }
 }
 
 impl BandedCholesky {
@@ -292,12 +350,19 @@ impl BandedCholesky {
                 }
             }
         }
+        let lanes = (b == 3).then(|| Lanes::new(n, b, &fwd));
+        // A dummy row `n` with zero coefficients, the padding target of the lanes.
+        let (mut fwd, mut bwd, mut inv_diag) = (fwd, bwd, inv_diag);
+        fwd.extend(std::iter::repeat_n(0.0, b));
+        bwd.extend(std::iter::repeat_n(0.0, b));
+        inv_diag.push(0.0);
         Ok(Self {
             n,
             b,
             fwd,
             bwd,
             inv_diag,
+            lanes,
         })
     }
 
@@ -327,27 +392,55 @@ impl BandedCholesky {
         }
     }
 
-    /// Substitution for half-bandwidth 3 (the paper's model after renumbering). The three most
-    /// recent unknowns live in scalars, not memory (re-loading a just-stored value as part of a
-    /// vector stalls store forwarding), and each sum runs from the farthest to the nearest
-    /// neighbour so only the last multiply-add waits for the previous row.
+    /// Substitution for half-bandwidth 3 (the paper's model after renumbering). The decoupled
+    /// blocks are swept side by side in [`LANES`] lanes so their dependency chains overlap; each
+    /// lane carries its three most recent unknowns in registers, not memory (re-loading a
+    /// just-stored value stalls store forwarding), and each sum runs from the farthest to the
+    /// nearest neighbour so only the last multiply-add waits for the previous row.
     #[inline]
     fn solve_b3(&self, x: &mut [f64]) {
         let n = self.n;
-        let body = &mut x[3..3 + n];
-        let (fwd, bwd, inv) = (&self.fwd[..3 * n], &self.bwd[..3 * n], &self.inv_diag[..n]);
-        let (mut w0, mut w1, mut w2) = (0.0f64, 0.0f64, 0.0f64);
-        for (i, xi) in body.iter_mut().enumerate() {
-            let r = &fwd[3 * i..3 * i + 3];
-            let s = *xi * inv[i] - r[0] * w0 - r[1] * w1 - r[2] * w2;
-            *xi = s;
+        let lanes = self
+            .lanes
+            .as_ref()
+            .expect("lanes exist for half-bandwidth 3");
+        // Rows 0..n and the dummy row n (the first trailing padding zero, kept zero).
+        let body = &mut x[3..3 + n + 1];
+        let (fwd, bwd, inv) = (
+            &self.fwd[..3 * (n + 1)],
+            &self.bwd[..3 * (n + 1)],
+            &self.inv_diag[..n + 1],
+        );
+        let (mut w0, mut w1, mut w2) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
+        for k in 0..lanes.len {
+            let rows: &[usize; LANES] = lanes.rows[k * LANES..(k + 1) * LANES]
+                .try_into()
+                .expect("LANES rows");
+            let mut s = [0.0f64; LANES];
+            for l in 0..LANES {
+                let i = rows[l];
+                let r = &fwd[3 * i..3 * i + 3];
+                s[l] = body[i] * inv[i] - r[0] * w0[l] - r[1] * w1[l] - r[2] * w2[l];
+            }
+            for l in 0..LANES {
+                body[rows[l]] = s[l];
+            }
             (w0, w1, w2) = (w1, w2, s);
         }
-        let (mut w0, mut w1, mut w2) = (0.0f64, 0.0f64, 0.0f64);
-        for (i, xi) in body.iter_mut().enumerate().rev() {
-            let r = &bwd[3 * i..3 * i + 3];
-            let s = *xi * inv[i] - r[0] * w0 - r[1] * w1 - r[2] * w2;
-            *xi = s;
+        let (mut w0, mut w1, mut w2) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
+        for k in (0..lanes.len).rev() {
+            let rows: &[usize; LANES] = lanes.rows[k * LANES..(k + 1) * LANES]
+                .try_into()
+                .expect("LANES rows");
+            let mut s = [0.0f64; LANES];
+            for l in 0..LANES {
+                let i = rows[l];
+                let r = &bwd[3 * i..3 * i + 3];
+                s[l] = body[i] * inv[i] - r[0] * w0[l] - r[1] * w1[l] - r[2] * w2[l];
+            }
+            for l in 0..LANES {
+                body[rows[l]] = s[l];
+            }
             (w0, w1, w2) = (w1, w2, s);
         }
     }
@@ -473,6 +566,47 @@ mod tests {
                     .all(|&p| p == 0.0)
             );
         }
+    }
+
+    #[test]
+    fn lanes_solve_several_decoupled_blocks_of_half_bandwidth_3() {
+        // Five decoupled blocks of different sizes, each banded with half-bandwidth 3.
+        let sizes = [7usize, 3, 11, 1, 6];
+        let n: usize = sizes.iter().sum();
+        let mut t = TripletBuilder::new(n);
+        let mut start = 0;
+        for &m in &sizes {
+            for i in 0..m {
+                t.add(start + i, start + i, 8.0 + i as f64);
+                for k in 1..=3 {
+                    if i + k < m {
+                        let v = 1.0 / (k as f64 + 0.5);
+                        t.add(start + i, start + i + k, v);
+                        t.add(start + i + k, start + i, v);
+                    }
+                }
+            }
+            start += m;
+        }
+        let a = t.build();
+        let ord = Ordering::identity(n);
+        let chol = BandedCholesky::new(&a, &ord, 3).unwrap();
+        assert_eq!(chol.lanes.as_ref().unwrap().len, 11);
+        let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).cos()).collect();
+        let mut rhs = vec![0.0; n];
+        a.mul_vec(&x, &mut rhs);
+        let mut v = PaddedVector::zeros(n, 3);
+        v.inner_mut().copy_from_slice(&rhs);
+        chol.solve_padded(&mut v);
+        for (u, e) in v.inner().iter().zip(&x) {
+            assert!((u - e).abs() < 1e-12, "{u} vs {e}");
+        }
+        assert!(
+            v.padded()[..3]
+                .iter()
+                .chain(&v.padded()[3 + n..])
+                .all(|&p| p == 0.0)
+        );
     }
 
     #[test]
