@@ -8,8 +8,7 @@ use crate::output::{TimeSeries, TimeSeriesRecorder, Window, WindowAccumulator, W
 use crate::solvers::dormand_prince::{Dopri45, Tolerances};
 use crate::solvers::stability::StabilityLimits;
 use crate::solvers::{
-    CentralScheme, Divergence, NoNoise, NoiseSource, PaperScheme, RunEnd, StaticState, limits,
-    solve_static,
+    Divergence, FixedStep, NoNoise, NoiseSource, RunEnd, StaticState, limits, solve_static,
 };
 use std::ops::ControlFlow;
 use std::time::Instant;
@@ -236,22 +235,18 @@ pub fn simulate_with_progress(
     let numerical =
         |e: crate::linalg::banded::NotPositiveDefinite| RunError::Numerical(e.to_string());
     let outcome = match req.integrator {
-        IntegratorKind::Paper => PaperScheme::new(model, req.dt).map_err(numerical)?.run(
-            model,
-            &static_state.q0,
-            &q_dot0,
-            n_steps,
-            noise,
-            &mut observer,
-        ),
-        IntegratorKind::Central => CentralScheme::new(model, req.dt).map_err(numerical)?.run(
-            model,
-            &static_state.q0,
-            &q_dot0,
-            n_steps,
-            noise,
-            &mut observer,
-        ),
+        IntegratorKind::Paper | IntegratorKind::Central => {
+            FixedStep::new(req.integrator, model, req.dt)
+                .map_err(|e| RunError::Numerical(e.to_string()))?
+                .run(
+                    model,
+                    &static_state.q0,
+                    &q_dot0,
+                    n_steps,
+                    noise,
+                    &mut observer,
+                )
+        }
         IntegratorKind::Dopri45 => {
             if !noise.is_deterministic() {
                 return Err(RunError::Numerical(

@@ -158,10 +158,19 @@ impl Probe for OscillatorProbe {
 
 #[test]
 fn white_noise_scaling_of_a_single_dof_oscillator() {
+    white_noise_scaling(drillsim::case::IntegratorKind::Paper);
+}
+
+#[test]
+fn white_noise_scaling_with_the_central_integrator() {
+    white_noise_scaling(drillsim::case::IntegratorKind::Central);
+}
+
+fn white_noise_scaling(integrator: drillsim::case::IntegratorKind) {
     // Period 1 s, damping ratio 0.2: the variance transient decays as e^{−2ζω t} (rate 2.5/s), so
     // from t = 10 s on the response is stationary to e^{−25}. Δt = 1e-3 s gives ω Δt = 0.0063:
     // the central-difference displacement bias is O((ωΔt)²) ~ 1e-5 and the forward-Euler velocity
-    // bias O(c Δt / 2m) ~ 1.3e-3, both far below the ~1.5 % sampling error below.
+    // bias of the paper scheme O(c Δt / 2m) ~ 1.3e-3, both far below the ~1.5 % sampling error.
     let (m, k) = (1.0, (2.0 * PI).powi(2));
     let zeta = 0.2;
     let c = 2.0 * zeta * (k * m).sqrt();
@@ -172,6 +181,7 @@ fn white_noise_scaling_of_a_single_dof_oscillator() {
         s0,
         seed: 11,
         threads: 2,
+        integrator,
         dt,
         n_steps: 40_000,
         output_every: 20,
@@ -206,7 +216,9 @@ fn white_noise_scaling_of_a_single_dof_oscillator() {
             .sum::<f64>()
             / rows.len() as f64;
         assert!((from_stats / measured - 1.0).abs() < 1e-9);
-        eprintln!("{name}: measured {measured:.5e} ± {se:.2e}, expected {expected:.5e}");
+        eprintln!(
+            "{integrator:?} {name}: measured {measured:.5e} ± {se:.2e}, expected {expected:.5e}"
+        );
         assert!(
             se < 0.03 * expected,
             "{name}: standard error {se:.3e} too large to test"

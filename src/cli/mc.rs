@@ -1,6 +1,6 @@
 //! `drillsim mc`: Monte Carlo under random bit torque (MODEL.md §10, §14).
 
-use super::{CliError, dt_path, input_error, load_case, parse_window};
+use super::{CliError, input_error, load_case, parse_window};
 use clap::Args;
 use drillsim::case::validate::fmt_num;
 use drillsim::case::{IntegratorKind, parse_case};
@@ -57,6 +57,10 @@ pub struct McArgs {
     /// Override the time step [s].
     #[arg(long)]
     pub dt: Option<f64>,
+    /// Override the integrator: `paper` (the paper's scheme) or `central` (second order, larger
+    /// stable steps); `dopri45` is deterministic and is refused.
+    #[arg(long, value_parser = super::parse_integrator)]
+    pub integrator: Option<IntegratorKind>,
     /// Also draw the figures into `OUT/plots/` (as `drillsim plot OUT` does).
     #[arg(long)]
     pub plots: bool,
@@ -122,27 +126,12 @@ impl Progress {
 /// Maps a refusal of the request to an input error naming the flag or the case key.
 fn refusal(e: McError, args: &McArgs, source: &drillsim::case::CaseSource) -> CliError {
     match e {
-        McError::Run(RunError::UnstableStep { dt, limits }) => {
-            let rule = format!(
-                "must be below the paper scheme's stability limit {:.4e} s (2/ω_max = {:.4e} s, ω_max = {:.2} rad/s; \
-                 2/λ_max(M⁻¹C) = {:.4e} s); a safe step is {:e} s",
-                limits.dt_max(),
-                limits.dt_displacement,
-                limits.omega_max,
-                limits.dt_velocity,
-                limits.suggested_dt()
-            );
-            if args.dt.is_some() {
-                input_error(format!("--dt = {}: {rule}", fmt_num(dt)))
-            } else {
-                CliError::Input(miette::Report::new(source.error_at(
-                    &dt_path(),
-                    "simulation.dt_s",
-                    fmt_num(dt),
-                    rule,
-                )))
-            }
-        }
+        McError::Run(RunError::UnstableStep { dt, limits }) => super::unstable_step(
+            dt,
+            &limits,
+            args.dt.is_some() || args.integrator.is_some(),
+            source,
+        ),
         McError::Run(RunError::WindowOutsideRun { t0, t1, duration }) => input_error(format!(
             "--window {}:{}: must satisfy 0 ≤ T0 < T1 ≤ duration = {} s",
             fmt_num(t0),
@@ -174,18 +163,25 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
             source.name
         )));
     }
-    if case.simulation.integrator != IntegratorKind::Paper {
+    let integrator = args.integrator.unwrap_or(case.simulation.integrator);
+    if integrator == IntegratorKind::Dopri45 {
         return Err(input_error(format!(
-            "{}: `simulation.integrator` = \"{}\": the Monte Carlo runs the paper's scheme \
-             (MODEL.md §12.1, as the paper does); set it to \"paper\"",
-            source.name,
-            case.simulation.integrator.name()
+            "{}: integrator \"dopri45\" is a deterministic reference and cannot take the random bit \
+             torque; use \"paper\" (the paper's scheme) or \"central\" for Monte Carlo",
+            source.name
         )));
     }
     let model = Model::new(&case).map_err(|e| input_error(format!("{}: {e}", source.name)))?;
 
     // The request: the case's settings with the command line's overrides.
     let mut run = RunRequest::from_model(&model);
+    if integrator != run.integrator {
+        run.integrator = integrator;
+        if case.simulation.dt_s == drillsim::case::StepSize::Auto {
+            run.dt = drillsim::simulation::resolve_auto_step(&model, integrator)
+                .map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
+        }
+    }
     if let Some(d) = args.duration {
         if !d.is_finite() || d <= 0.0 {
             return Err(input_error(format!(
@@ -312,7 +308,7 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
         case: source.name.clone(),
         title: case.title.clone(),
         dofs: model.n_dofs(),
-        integrator: case.simulation.integrator.name().to_string(),
+        integrator: req.run.integrator.name().to_string(),
         dt: req.run.dt,
         duration_s: req.run.duration,
         output_interval_s: req.run.output_every() as f64 * req.run.dt,

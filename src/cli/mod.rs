@@ -101,6 +101,51 @@ pub fn parse_window(s: &str) -> Result<drillsim::output::Window, String> {
     Ok(drillsim::output::Window { t0, t1 })
 }
 
+/// The refusal of a step past the integrator's stability limit: pointing at `simulation.dt_s` in
+/// the case file, or naming `--dt` when the step (or the integrator) came from the command line.
+pub fn unstable_step(
+    dt: f64,
+    limits: &drillsim::solvers::StabilityLimits,
+    from_flags: bool,
+    source: &CaseSource,
+) -> CliError {
+    use drillsim::case::validate::fmt_num;
+    let rule = format!(
+        "must be below the {} integrator's stability limit {:.4e} s, set by {} (2/ω_max = {:.4e} s, \
+         ω_max = {:.2} rad/s; 2/λ_max(M⁻¹C) = {:.4e} s; with contacts 2/ω_max = {:.4e} s); a safe step is {} s",
+        limits.integrator.name(),
+        limits.dt_max(),
+        limits.binding(),
+        limits.dt_displacement,
+        limits.omega_max,
+        limits.dt_velocity,
+        limits.dt_contact,
+        fmt_num(limits.suggested_dt())
+    );
+    if from_flags {
+        input_error(format!("--dt = {}: {rule}", fmt_num(dt)))
+    } else {
+        CliError::Input(miette::Report::new(source.error_at(
+            &dt_path(),
+            "simulation.dt_s",
+            fmt_num(dt),
+            rule,
+        )))
+    }
+}
+
+/// Parses an integrator name (`paper`, `central`, `dopri45`).
+pub fn parse_integrator(s: &str) -> Result<drillsim::case::IntegratorKind, String> {
+    match s {
+        "paper" => Ok(drillsim::case::IntegratorKind::Paper),
+        "central" => Ok(drillsim::case::IntegratorKind::Central),
+        "dopri45" => Ok(drillsim::case::IntegratorKind::Dopri45),
+        _ => Err(format!(
+            "unknown integrator `{s}`: use paper, central or dopri45"
+        )),
+    }
+}
+
 /// Runs the parsed command line.
 pub fn main_with(cli: Cli) -> Result<(), CliError> {
     match cli.command {

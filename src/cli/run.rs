@@ -1,6 +1,6 @@
 //! `drillsim run`: a deterministic simulation (MODEL.md §12–§13).
 
-use super::{CliError, dt_path, input_error, load_case, parse_window};
+use super::{CliError, input_error, load_case, parse_integrator, parse_window, unstable_step};
 use clap::Args;
 use drillsim::case::validate::fmt_num;
 use drillsim::case::{IntegratorKind, StepSize};
@@ -67,17 +67,6 @@ fn parse_step(s: &str) -> Result<StepSize, String> {
     Ok(StepSize::Seconds(v))
 }
 
-fn parse_integrator(s: &str) -> Result<IntegratorKind, String> {
-    match s {
-        "paper" => Ok(IntegratorKind::Paper),
-        "central" => Ok(IntegratorKind::Central),
-        "dopri45" => Ok(IntegratorKind::Dopri45),
-        _ => Err(format!(
-            "unknown integrator `{s}`: use paper, central or dopri45"
-        )),
-    }
-}
-
 /// Runs `drillsim run`.
 pub fn run(args: RunArgs) -> Result<(), CliError> {
     let (case, source) = load_case(args.case.as_ref())?;
@@ -141,28 +130,12 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
     match check_request(&model, &req) {
         Ok(_) => {}
         Err(RunError::UnstableStep { dt, limits }) => {
-            let rule = format!(
-                "must be below the {} integrator's stability limit {:.4e} s, set by {} (2/ω_max = {:.4e} s, \
-                 ω_max = {:.2} rad/s; 2/λ_max(M⁻¹C) = {:.4e} s; with contacts 2/ω_max = {:.4e} s); a safe step is {} s",
-                limits.integrator.name(),
-                limits.dt_max(),
-                limits.binding(),
-                limits.dt_displacement,
-                limits.omega_max,
-                limits.dt_velocity,
-                limits.dt_contact,
-                fmt_num(limits.suggested_dt())
-            );
-            return Err(if args.dt.is_some() || args.integrator.is_some() {
-                input_error(format!("--dt = {}: {rule}", fmt_num(dt)))
-            } else {
-                CliError::Input(miette::Report::new(source.error_at(
-                    &dt_path(),
-                    "simulation.dt_s",
-                    fmt_num(dt),
-                    rule,
-                )))
-            });
+            return Err(unstable_step(
+                dt,
+                &limits,
+                args.dt.is_some() || args.integrator.is_some(),
+                &source,
+            ));
         }
         Err(RunError::WindowOutsideRun { t0, t1, duration }) => {
             return Err(input_error(format!(

@@ -2,7 +2,7 @@
 //!
 //! Every sample starts from the same `q₀`, `q̇₀` (and motor current) and differs only in its noise
 //! stream, which depends on (seed, sample index) alone ([`super::noise`]). Each worker thread of a
-//! rayon pool factors the [`PaperScheme`] once and reuses it for all the samples it runs; a sample
+//! rayon pool factors the fixed-step integrator ([`FixedStep`]) once and reuses it for all the samples it runs; a sample
 //! records its channels at the output times into a path buffer (recycled, so steady state
 //! allocates nothing per sample either), and the calling thread merges the finished paths into
 //! [`EnsembleStats`] strictly in sample order. A worker claims a new sample only while it is fewer
@@ -11,7 +11,7 @@
 
 use super::noise::WhiteNoise;
 use super::stats::EnsembleStats;
-use crate::solvers::{Divergence, Dynamics, PaperScheme, StepView};
+use crate::solvers::{Divergence, Dynamics, FixedStep, StepView};
 use std::collections::BTreeMap;
 use std::ops::ControlFlow;
 use std::sync::mpsc;
@@ -37,6 +37,8 @@ pub struct EnsembleSpec {
     pub seed: u64,
     /// Worker threads (≥ 1).
     pub threads: usize,
+    /// Fixed-step integrator (`paper` or `central`).
+    pub integrator: crate::case::IntegratorKind,
     /// Time step [s].
     pub dt: f64,
     /// Steps per sample.
@@ -205,7 +207,7 @@ impl<S: Dynamics, P: Probe> Job<'_, S, P> {
     /// Runs sample `sample` on `scheme` into `path` (`rows × channels`, overwritten).
     fn run_sample(
         &self,
-        scheme: &mut PaperScheme,
+        scheme: &mut FixedStep,
         sample: u64,
         path: &mut [f64],
     ) -> Result<(), Divergence> {
@@ -300,7 +302,7 @@ where
             let (shared, recycled, job) = (&shared, &recycled, &job);
             scope.spawn(move |_| {
                 let _guard = CancelOnPanic(shared);
-                let mut scheme = match PaperScheme::new(system, spec.dt) {
+                let mut scheme = match FixedStep::new(spec.integrator, system, spec.dt) {
                     Ok(s) => s,
                     Err(e) => {
                         let _ = tx.send(Message::SetupFailed(e.to_string()));

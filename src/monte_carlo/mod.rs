@@ -104,6 +104,7 @@ impl McRequest {
             s0: self.s0,
             seed: self.seed,
             threads: self.threads,
+            integrator: self.run.integrator,
             dt: self.run.dt,
             n_steps: self.run.n_steps(),
             output_every: self.run.output_every(),

@@ -4,6 +4,7 @@
 pub mod central;
 pub mod central_difference;
 pub mod dormand_prince;
+pub mod fixed_step;
 pub mod modal;
 pub mod stability;
 pub mod static_state;
@@ -12,5 +13,6 @@ pub use central::CentralScheme;
 pub use central_difference::{
     Divergence, Dynamics, NoNoise, NoiseSource, Observer, PaperScheme, RunEnd, StepView,
 };
+pub use fixed_step::FixedStep;
 pub use stability::{StabilityLimits, limits, paper_limits};
 pub use static_state::{StaticState, solve_static};
