@@ -31,13 +31,24 @@ fn metric_change(a: &WindowMetrics, b: &WindowMetrics) -> f64 {
     let pairs = [
         (a.bit_speed.mean, b.bit_speed.mean, a.bit_speed.mean.abs()),
         (a.bit_speed.max, b.bit_speed.max, a.bit_speed.max.abs()),
-        (a.bit_speed.min, b.bit_speed.min, range.max(a.bit_speed.mean.abs())),
+        (
+            a.bit_speed.min,
+            b.bit_speed.min,
+            range.max(a.bit_speed.mean.abs()),
+        ),
         (a.ssi, b.ssi, a.ssi.abs().max(1e-2)),
         (a.wob.mean, b.wob.mean, a.wob.mean.abs()),
         (a.tob.mean, b.tob.mean, a.tob.mean.abs()),
-        (a.period_s.unwrap_or(0.0), b.period_s.unwrap_or(0.0), a.period_s.unwrap_or(1.0)),
+        (
+            a.period_s.unwrap_or(0.0),
+            b.period_s.unwrap_or(0.0),
+            a.period_s.unwrap_or(1.0),
+        ),
     ];
-    pairs.iter().map(|(x, y, s)| (x - y).abs() / s).fold(0.0, f64::max)
+    pairs
+        .iter()
+        .map(|(x, y, s)| (x - y).abs() / s)
+        .fold(0.0, f64::max)
 }
 
 fn main() {
@@ -51,15 +62,33 @@ fn main() {
         let range = ref_speed.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
             - ref_speed.iter().cloned().fold(f64::INFINITY, f64::min);
         println!("\n{name} (reference: dopri45 rtol 1e-9; bit-speed range {range:.2} rad/s)\n");
-        println!("| integrator | step / tolerance | wall time 80 s | bit speed error (% of range) | window metrics 40–80 s |");
+        println!(
+            "| integrator | step / tolerance | wall time 80 s | bit speed error (% of range) | window metrics 40–80 s |"
+        );
         println!("|---|---|---|---|---|");
-        let central_auto = drillsim::simulation::resolve_auto_step(&model, IntegratorKind::Central).unwrap();
+        let central_auto =
+            drillsim::simulation::resolve_auto_step(&model, IntegratorKind::Central).unwrap();
         let cases = [
             (IntegratorKind::Paper, 2e-4, 0.0, "Δt = 2e-4 s".to_string()),
             (IntegratorKind::Paper, 1e-4, 0.0, "Δt = 1e-4 s".to_string()),
-            (IntegratorKind::Central, central_auto, 0.0, format!("Δt = {central_auto:.3e} s (auto)")),
-            (IntegratorKind::Central, 5e-4, 0.0, "Δt = 5e-4 s".to_string()),
-            (IntegratorKind::Central, 2e-4, 0.0, "Δt = 2e-4 s".to_string()),
+            (
+                IntegratorKind::Central,
+                central_auto,
+                0.0,
+                format!("Δt = {central_auto:.3e} s (auto)"),
+            ),
+            (
+                IntegratorKind::Central,
+                5e-4,
+                0.0,
+                "Δt = 5e-4 s".to_string(),
+            ),
+            (
+                IntegratorKind::Central,
+                2e-4,
+                0.0,
+                "Δt = 2e-4 s".to_string(),
+            ),
             (IntegratorKind::Dopri45, 2e-4, 1e-6, "rtol 1e-6".to_string()),
         ];
         for (kind, dt, rtol, label) in cases {
