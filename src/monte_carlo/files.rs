@@ -5,7 +5,7 @@
 
 use super::{EnsembleResult, McWindow};
 use crate::output::files::{LimitsSummary, StaticSummary};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
 
@@ -87,7 +87,7 @@ pub fn write_paths_csv(path: &Path, result: &EnsembleResult) -> std::io::Result<
 }
 
 /// Where and why a sample diverged.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct McDivergence {
     /// Sample index (the first diverged one in sample order).
     pub sample: u64,
@@ -100,7 +100,7 @@ pub struct McDivergence {
 }
 
 /// `summary.json` of a Monte Carlo run.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct McSummary {
     /// Case name (file path or built-in name).
     pub case: String,

@@ -142,7 +142,7 @@ pub enum McError {
 /// errors: a conservative bound on the standard error of the window average (correlated estimates
 /// average to no more than their mean standard error), exact for the mean and, for the standard
 /// deviation, under the Gaussian assumption of `σ/√(2(N − 1))`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct McWindow {
     /// Start [s].
     pub t0: f64,

@@ -6,12 +6,12 @@
 
 use super::{TimeSeries, WindowMetrics};
 use crate::solvers::StaticState;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// The static part of `summary.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct StaticSummary {
     /// Total weight [N].
     pub total_weight_n: f64,
@@ -41,7 +41,7 @@ impl From<&StaticState> for StaticSummary {
 }
 
 /// Where and why a run diverged.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct DivergenceSummary {
     /// Time [s].
     pub time_s: f64,
@@ -52,7 +52,7 @@ pub struct DivergenceSummary {
 }
 
 /// Stability limits as reported.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct LimitsSummary {
     /// ω_max [rad/s].
     pub omega_max_rad_s: f64,
@@ -65,7 +65,7 @@ pub struct LimitsSummary {
 }
 
 /// `summary.json` of a deterministic run.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RunSummary {
     /// Case name (file path or built-in name).
     pub case: String,

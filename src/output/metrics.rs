@@ -1,6 +1,6 @@
 //! Window metrics of MODEL.md §13, accumulated over every time step in the window.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// A time window `[t0, t1]` [s].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -12,7 +12,7 @@ pub struct Window {
 }
 
 /// Min, max and mean of a quantity over a window.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MinMaxMean {
     /// Minimum.
     pub min: f64,
@@ -23,7 +23,7 @@ pub struct MinMaxMean {
 }
 
 /// The metrics of one window.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WindowMetrics {
     /// Start [s].
     pub t0: f64,

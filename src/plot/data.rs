@@ -2,8 +2,8 @@
 //! `stats.csv` and `paths.csv` (a Monte Carlo run).
 
 use super::PlotError;
-use crate::monte_carlo::McWindow;
-use serde::Deserialize;
+use crate::monte_carlo::files::McSummary;
+use crate::output::files::RunSummary;
 use std::path::{Path, PathBuf};
 
 /// A CSV file of numbers, stored column by column.
@@ -98,231 +98,13 @@ pub fn read_paths(path: &Path) -> Result<Vec<(u64, Table)>, PlotError> {
     Ok(out)
 }
 
-/// Min, max and mean of a quantity over a window.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-pub struct MinMaxMean {
-    /// Minimum.
-    pub min: f64,
-    /// Maximum.
-    pub max: f64,
-    /// Mean.
-    pub mean: f64,
-}
-
-/// One window of a deterministic run's `summary.json`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-pub struct RunWindow {
-    /// Start [s].
-    pub t0: f64,
-    /// End [s].
-    pub t1: f64,
-    /// Bit speed [rad/s].
-    pub bit_speed: MinMaxMean,
-    /// Stick-slip severity.
-    pub ssi: f64,
-    /// Stick-slip flag.
-    pub stick_slip: bool,
-    /// Stick-slip (or revolution) period [s].
-    pub period_s: Option<f64>,
-    /// WOB [N].
-    pub wob: MinMaxMean,
-    /// TOB [N·m].
-    pub tob: MinMaxMean,
-    /// Share of the window with WOB = 0.
-    pub bit_bounce_fraction: f64,
-    /// Maximum lateral bit excursion [m].
-    pub max_lateral_m: f64,
-}
-
-/// The static state as written in `summary.json`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-pub struct StaticInfo {
-    /// Total weight [N].
-    pub total_weight_n: f64,
-    /// Hook load [N].
-    pub hook_load_n: f64,
-    /// Static weight on bit [N].
-    pub wob_static_n: f64,
-    /// Bit axial displacement [m].
-    pub bit_axial_displacement_m: f64,
-    /// Top axial displacement [m].
-    pub top_axial_displacement_m: f64,
-    /// Neutral-point depth [m].
-    pub neutral_point_depth_m: Option<f64>,
-}
-
-/// Stability limits as written in `summary.json`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-pub struct StabilityInfo {
-    /// ω_max [rad/s].
-    pub omega_max_rad_s: f64,
-    /// `2/ω_max` [s].
-    pub dt_displacement_s: f64,
-    /// `2/λ_max(M⁻¹C)` [s].
-    pub dt_velocity_s: f64,
-    /// Binding limit [s].
-    pub dt_max_s: f64,
-}
-
-/// Where a run (or a Monte Carlo sample) diverged.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-pub struct DivergenceInfo {
-    /// Sample (Monte Carlo only).
-    #[serde(default)]
-    pub sample: Option<u64>,
-    /// Time [s].
-    pub time_s: f64,
-    /// Step.
-    pub step: u64,
-    /// The non-finite quantity.
-    pub quantity: String,
-}
-
-/// `summary.json` of a deterministic run (the fields the figures and the report use).
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-pub struct RunInfo {
-    /// Case name.
-    pub case: String,
-    /// Case title.
-    pub title: String,
-    /// Free DOFs.
-    pub dofs: usize,
-    /// Time step [s].
-    pub dt: f64,
-    /// Duration [s].
-    pub duration_s: f64,
-    /// Integrator.
-    pub integrator: String,
-    /// Steps taken.
-    pub steps: u64,
-    /// Wall time [s].
-    pub wall_time_s: f64,
-    /// `"ok"` or `"diverged"`.
-    pub status: String,
-    /// Divergence details.
-    pub divergence: Option<DivergenceInfo>,
-    /// Static state.
-    #[serde(rename = "static")]
-    pub static_state: StaticInfo,
-    /// Stability limits.
-    pub stability: StabilityInfo,
-    /// Window metrics.
-    pub windows: Vec<RunWindow>,
-}
-
-/// `summary.json` of a Monte Carlo run (the fields the figures and the report use).
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-pub struct McInfo {
-    /// Case name.
-    pub case: String,
-    /// Case title.
-    pub title: String,
-    /// Free DOFs.
-    pub dofs: usize,
-    /// Integrator.
-    pub integrator: String,
-    /// Time step [s].
-    pub dt: f64,
-    /// Duration per sample [s].
-    pub duration_s: f64,
-    /// Output interval [s].
-    pub output_interval_s: f64,
-    /// Steps per sample.
-    pub steps_per_sample: u64,
-    /// Requested samples.
-    pub samples: u64,
-    /// Samples in the statistics.
-    pub samples_completed: u64,
-    /// Noise intensity S₀ [(N·m)²·s].
-    pub s0: f64,
-    /// Seed.
-    pub seed: u64,
-    /// Noise generator.
-    pub generator: String,
-    /// Worker threads.
-    pub threads: usize,
-    /// Wall time [s].
-    pub wall_time_s: f64,
-    /// `"ok"` or `"diverged"`.
-    pub status: String,
-    /// Divergence details.
-    pub divergence: Option<DivergenceInfo>,
-    /// Static state.
-    #[serde(rename = "static")]
-    pub static_state: StaticInfo,
-    /// Stability limits.
-    pub stability: StabilityInfo,
-    /// Window figures.
-    pub windows: Vec<McWindowInfo>,
-}
-
-/// One window of a Monte Carlo `summary.json` (the fields of [`McWindow`]).
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-pub struct McWindowInfo {
-    /// Start [s].
-    pub t0: f64,
-    /// End [s].
-    pub t1: f64,
-    /// Output times averaged.
-    pub rows: usize,
-    /// Mean bit speed [rad/s].
-    pub mean_bit_speed: f64,
-    /// σ of bit speed [rad/s].
-    pub std_bit_speed: f64,
-    /// σ of top speed [rad/s].
-    pub std_top_speed: f64,
-    /// σ of bit axial displacement [m].
-    pub std_bit_axial_m: f64,
-    /// σ of bit y [m].
-    pub std_bit_y_m: f64,
-    /// σ of bit z [m].
-    pub std_bit_z_m: f64,
-    /// σ of WOB [N].
-    pub std_wob_n: f64,
-    /// σ of TOB [N·m].
-    pub std_tob_nm: f64,
-    /// Standard error of `mean_bit_speed`.
-    pub se_mean_bit_speed: f64,
-    /// Standard error of `std_bit_speed`.
-    pub se_std_bit_speed: f64,
-    /// Standard error of `std_bit_axial_m`.
-    pub se_std_bit_axial_m: f64,
-    /// Standard error of `std_bit_y_m`.
-    pub se_std_bit_y_m: f64,
-    /// Standard error of `std_bit_z_m`.
-    pub se_std_bit_z_m: f64,
-}
-
-impl From<McWindow> for McWindowInfo {
-    fn from(w: McWindow) -> Self {
-        Self {
-            t0: w.t0,
-            t1: w.t1,
-            rows: w.rows,
-            mean_bit_speed: w.mean_bit_speed,
-            std_bit_speed: w.std_bit_speed,
-            std_top_speed: w.std_top_speed,
-            std_bit_axial_m: w.std_bit_axial_m,
-            std_bit_y_m: w.std_bit_y_m,
-            std_bit_z_m: w.std_bit_z_m,
-            std_wob_n: w.std_wob_n,
-            std_tob_nm: w.std_tob_nm,
-            se_mean_bit_speed: w.se_mean_bit_speed,
-            se_std_bit_speed: w.se_std_bit_speed,
-            se_std_bit_axial_m: w.se_std_bit_axial_m,
-            se_std_bit_y_m: w.se_std_bit_y_m,
-            se_std_bit_z_m: w.se_std_bit_z_m,
-        }
-    }
-}
-
 /// A deterministic run's folder, read.
 #[derive(Debug, Clone)]
 pub struct RunOutput {
     /// The folder.
     pub dir: PathBuf,
     /// `summary.json`.
-    pub summary: RunInfo,
+    pub summary: RunSummary,
     /// `timeseries.csv`.
     pub series: Table,
 }
@@ -333,7 +115,7 @@ pub struct McOutput {
     /// The folder.
     pub dir: PathBuf,
     /// `summary.json`.
-    pub summary: McInfo,
+    pub summary: McSummary,
     /// `stats.csv`.
     pub stats: Table,
     /// `paths.csv`, one table per kept sample (empty when no paths were kept).
@@ -375,7 +157,7 @@ pub fn read_output(dir: &Path) -> Result<Output, PlotError> {
     }
     let value = read_json(&summary_path)?;
     if value.get("samples").is_some() {
-        let summary: McInfo =
+        let summary: McSummary =
             serde_json::from_value(value).map_err(|e| PlotError::parse(&summary_path, e))?;
         let stats = read_table(&dir.join("stats.csv"))?;
         let paths_path = dir.join("paths.csv");
@@ -391,7 +173,7 @@ pub fn read_output(dir: &Path) -> Result<Output, PlotError> {
             paths,
         }))
     } else {
-        let summary: RunInfo =
+        let summary: RunSummary =
             serde_json::from_value(value).map_err(|e| PlotError::parse(&summary_path, e))?;
         let series = read_table(&dir.join("timeseries.csv"))?;
         Ok(Output::Run(RunOutput {

@@ -7,6 +7,8 @@
 //! automated checks in a browser.
 
 use crate::case::Case;
+use crate::monte_carlo::files::McSummary;
+use crate::output::files::{LimitsSummary, RunSummary, StaticSummary};
 use crate::plot::data::{McOutput, Output, RunOutput};
 use crate::plot::draw::{fmt_secs, fmt_sig, index_range, si_scale};
 use crate::plot::{PlotError, PlotOptions, WrittenFigure, plot_output, read_output};
@@ -167,7 +169,7 @@ fn kv(out: &mut String, rows: &[(&str, String)]) {
     table_with_class(out, "kv", &["quantity", "value"], &rows);
 }
 
-fn static_section(out: &mut String, s: &crate::plot::data::StaticInfo) {
+fn static_section(out: &mut String, s: &StaticSummary) {
     out.push_str("<h2>Static state</h2>\n");
     kv(
         out,
@@ -195,7 +197,7 @@ fn static_section(out: &mut String, s: &crate::plot::data::StaticInfo) {
     );
 }
 
-fn stability_section(out: &mut String, s: &crate::plot::data::StabilityInfo, dt: f64) {
+fn stability_section(out: &mut String, s: &LimitsSummary, dt: f64) {
     out.push_str("<h2>Time step and stability limits</h2>\n");
     kv(
         out,
@@ -336,22 +338,40 @@ fn figures_section(out: &mut String, figures: &[WrittenFigure]) -> Result<(), Pl
     Ok(())
 }
 
-fn status_line(status: &str, d: Option<&crate::plot::data::DivergenceInfo>) -> String {
+/// The status of a run; `d` is where it diverged: the sample (Monte Carlo only), time [s], step
+/// and the non-finite quantity.
+fn status_line(status: &str, d: Option<(Option<u64>, f64, u64, &str)>) -> String {
     if status == "ok" {
         return "ok".to_string();
     }
     let mut s = format!("<span class=\"bad\">{}</span>", esc(status));
-    if let Some(d) = d {
-        let sample = d.sample.map_or(String::new(), |k| format!("sample {k}, "));
+    if let Some((sample, time_s, step, quantity)) = d {
+        let sample = sample.map_or(String::new(), |k| format!("sample {k}, "));
         let _ = write!(
             s,
             " ({sample}t = {} s, step {}, {})",
-            fmt_secs(d.time_s),
-            d.step,
-            esc(&d.quantity)
+            fmt_secs(time_s),
+            step,
+            esc(quantity)
         );
     }
     s
+}
+
+fn run_status(s: &RunSummary) -> String {
+    let d = s.divergence.as_ref();
+    status_line(
+        &s.status,
+        d.map(|d| (None, d.time_s, d.step, d.quantity.as_str())),
+    )
+}
+
+fn mc_status(s: &McSummary) -> String {
+    let d = s.divergence.as_ref();
+    status_line(
+        &s.status,
+        d.map(|d| (Some(d.sample), d.time_s, d.step, d.quantity.as_str())),
+    )
 }
 
 fn run_body(out: &mut String, run: &RunOutput, case: Option<CaseInfo<'_>>) {
@@ -387,7 +407,7 @@ fn run_body(out: &mut String, run: &RunOutput, case: Option<CaseInfo<'_>>) {
                 out,
                 "<div class=\"verdict unknown\" id=\"verdict\"><strong>No verdict</strong>: the run \
                  has no window metrics (status {}).</div>",
-                status_line(&s.status, s.divergence.as_ref())
+                run_status(s)
             );
         }
     }
@@ -397,7 +417,7 @@ fn run_body(out: &mut String, run: &RunOutput, case: Option<CaseInfo<'_>>) {
         out,
         &[
             ("kind", "deterministic run (drillsim run)".to_string()),
-            ("status", status_line(&s.status, s.divergence.as_ref())),
+            ("status", run_status(s)),
             ("free DOFs", s.dofs.to_string()),
             ("integrator", esc(&s.integrator)),
             ("duration", esc(&format!("{} s", fmt_secs(s.duration_s)))),
@@ -551,7 +571,7 @@ fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>) {
                 out,
                 "<div class=\"verdict unknown\" id=\"verdict\"><strong>No verdict</strong>: no \
                  window holds output times (status {}).</div>",
-                status_line(&s.status, s.divergence.as_ref())
+                mc_status(s)
             );
         }
     }
@@ -564,7 +584,7 @@ fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>) {
                 "kind",
                 "Monte Carlo under random bit torque (drillsim mc)".to_string(),
             ),
-            ("status", status_line(&s.status, s.divergence.as_ref())),
+            ("status", mc_status(s)),
             (
                 "samples",
                 format!("{} of {} requested", s.samples_completed, s.samples),
