@@ -245,3 +245,58 @@ fn bundled_font_is_used_without_system_fonts() {
     let dark = buf.chunks(3).filter(|p| p[0] < 128).count();
     assert!(dark > 100, "text was not rasterised ({dark} dark pixels)");
 }
+
+/// A run that diverges before its second output row and a Monte Carlo whose first sample diverges
+/// still get a report that says so (no figures to draw, no window figures).
+#[test]
+fn reports_of_runs_that_diverged_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("examples/qiu-yang-2013/stick-slip-15.toml"),
+    )
+    .unwrap()
+    .replace("clearance_m = 0.05", "clearance_m = 1e-7")
+    .replace(
+        "# wall_stiffness_n_m omitted: k_w = k_c of the rock",
+        "wall_stiffness_n_m = 1e14",
+    );
+    let case = dir.path().join("stiff-wall.toml");
+    std::fs::write(&case, text).unwrap();
+    let bin = env!("CARGO_BIN_EXE_drillsim");
+    let run_dir = dir.path().join("run");
+    let mc_dir = dir.path().join("mc");
+    let run = |args: &[&str]| std::process::Command::new(bin).args(args).output().unwrap();
+    let o = run(&[
+        "run",
+        case.to_str().unwrap(),
+        "--out",
+        run_dir.to_str().unwrap(),
+        "--duration",
+        "1",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let o = run(&[
+        "mc",
+        "--samples",
+        "3",
+        "--duration",
+        "1",
+        "--s0",
+        "1e300",
+        "--out",
+        mc_dir.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    for (d, extra) in [
+        (&run_dir, vec!["--case", case.to_str().unwrap()]),
+        (&mc_dir, vec![]),
+    ] {
+        let mut args = vec!["report", d.to_str().unwrap()];
+        args.extend(extra);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let html = std::fs::read_to_string(d.join("report.html")).unwrap();
+        assert!(html.contains("diverged"), "{}", d.display());
+    }
+}

@@ -267,12 +267,17 @@ pub fn run_monte_carlo(
         &probe,
         progress,
     )?;
-    let windows = req
-        .run
-        .windows
-        .iter()
-        .map(|w| window_figures(&ensemble.stats, &ensemble.times, w, req.run.dt))
-        .collect();
+    // Window figures need standard deviations, so at least two merged samples (a run whose first
+    // samples diverged has none).
+    let windows = if ensemble.stats.count() >= 2 {
+        req.run
+            .windows
+            .iter()
+            .map(|w| window_figures(&ensemble.stats, &ensemble.times, w, req.run.dt))
+            .collect()
+    } else {
+        Vec::new()
+    };
     Ok(McResult {
         static_state,
         limits,

@@ -182,6 +182,7 @@ pub fn render<F: Figure>(fig: &F, plots: &Path) -> Result<WrittenFigure, PlotErr
 /// The figure stems a folder of this kind gets, in order.
 pub fn figure_names(output: &Output) -> Vec<&'static str> {
     match output {
+        Output::Run(r) if r.series.rows() < 2 => Vec::new(),
         Output::Run(r) => {
             let mut v = vec![time_series::NAME];
             if stress::element_columns(&r.series).is_some() {
@@ -217,6 +218,8 @@ pub fn plot_output(
         written.push(w);
     };
     match output {
+        // A run that diverged before its second output row has no curve to draw.
+        Output::Run(run) if run.series.rows() < 2 => {}
         Output::Run(run) => {
             let fig = time_series::TimeResponse::new(run, opts.zoom_s);
             emit(render(&fig, &plots)?, &mut written);
