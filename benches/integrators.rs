@@ -36,7 +36,11 @@ fn metric_change(a: &WindowMetrics, b: &WindowMetrics) -> f64 {
             b.bit_speed.min,
             range.max(a.bit_speed.mean.abs()),
         ),
-        (a.ssi, b.ssi, a.ssi.abs().max(1e-2)),
+        (
+            a.ssi.unwrap_or(0.0),
+            b.ssi.unwrap_or(0.0),
+            a.ssi.unwrap_or(0.0).abs().max(1e-2),
+        ),
         (a.wob.mean, b.wob.mean, a.wob.mean.abs()),
         (a.tob.mean, b.tob.mean, a.tob.mean.abs()),
         (

@@ -1140,7 +1140,7 @@ fn full_run(name: &str, within: Option<f64>) {
                 t.bit_speed.mean,
                 p.bit_speed.mean,
             ),
-            ("SSI", a.ssi, t.ssi, p.ssi),
+            ("SSI", a.ssi.unwrap(), t.ssi.unwrap(), p.ssi.unwrap()),
             (
                 "period",
                 a.period_s.unwrap_or(f64::NAN),

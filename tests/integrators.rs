@@ -125,7 +125,8 @@ fn metric_change(a: &drillsim::output::WindowMetrics, b: &drillsim::output::Wind
     ));
     worst = worst.max(rel(a.bit_speed.max, b.bit_speed.max, a.bit_speed.max.abs()));
     worst = worst.max(rel(a.bit_speed.min, b.bit_speed.min, speed_range));
-    worst = worst.max(rel(a.ssi, b.ssi, a.ssi.abs().max(1e-2)));
+    let (sa, sb) = (a.ssi.unwrap_or(0.0), b.ssi.unwrap_or(0.0));
+    worst = worst.max(rel(sa, sb, sa.abs().max(1e-2)));
     worst = worst.max(rel(a.wob.mean, b.wob.mean, a.wob.mean.abs()));
     worst = worst.max(rel(a.wob.max, b.wob.max, a.wob.max.abs()));
     worst = worst.max(rel(a.wob.min, b.wob.min, a.wob.max - a.wob.min));

@@ -57,7 +57,7 @@ fn stick_slip_at_15_rad_s_fig_3() {
         "max bit speed {}",
         w.bit_speed.max
     );
-    assert!(w.ssi > 0.8, "SSI {}", w.ssi);
+    assert!(w.ssi.unwrap() > 0.8, "SSI {}", w.ssi.unwrap());
     // A period of a few seconds, near the stick-slip mode's natural period.
     let period = w.period_s.expect("periodic");
     let natural = 2.0 * std::f64::consts::PI / stick_slip_mode_estimate(&model);
@@ -81,7 +81,7 @@ fn steady_drilling_at_30_rad_s_has_no_stick_slip() {
     let (model, r) = run("steady-30.toml", &[(60.0, 80.0)]);
     let w = window(&r, 60.0);
     assert!(!w.stick_slip, "{w:?}");
-    assert!(w.ssi < 0.1, "SSI {}", w.ssi);
+    assert!(w.ssi.unwrap() < 0.1, "SSI {}", w.ssi.unwrap());
     assert!((w.bit_speed.mean / 30.0 - 1.0).abs() < 0.02);
     assert!(
         w.wob.min > 0.0 && w.bit_bounce_fraction == 0.0,
@@ -104,7 +104,7 @@ fn raising_the_table_speed_cures_stick_slip_fig_4() {
         before.stick_slip && !after.stick_slip,
         "before {before:?}\nafter {after:?}"
     );
-    assert!(after.ssi < 0.25 * before.ssi);
+    assert!(after.ssi.unwrap() < 0.25 * before.ssi.unwrap());
     // WOB stays around 4e5 N and never reaches zero.
     let wob_static = model.schedule.initial().static_wob;
     assert!(after.wob.min > 0.0 && after.bit_bounce_fraction == 0.0);
@@ -121,10 +121,10 @@ fn more_hook_load_alleviates_stick_slip_and_halves_the_wob_fig_6() {
     let (before, after) = (window(&r, 20.0), window(&r, 60.0));
     assert!(before.stick_slip, "{before:?}");
     assert!(
-        after.ssi < 0.85 * before.ssi,
+        after.ssi.unwrap() < 0.85 * before.ssi.unwrap(),
         "SSI {} → {}",
-        before.ssi,
-        after.ssi
+        before.ssi.unwrap(),
+        after.ssi.unwrap()
     );
     assert!(after.bit_speed.min > before.bit_speed.min);
     let pts = model.schedule.points();

@@ -250,14 +250,15 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
     for w in &result.windows {
         let period = w.period_s.map_or("—".to_string(), |p| format!("{p:.2} s"));
         println!(
-            "window {}–{} s: bit speed {:.2}…{:.2} rad/s (mean {:.2}), SSI {:.3}, {}; period {}; \
+            "window {}–{} s: bit speed {:.2}…{:.2} rad/s (mean {:.2}), SSI {}, {}; period {}; \
              WOB mean {:.3e} N (min {:.3e}); TOB mean {:.3e} N·m; bit bounce {:.1} %; max lateral {:.3e} m",
             fmt_num(w.t0),
             fmt_num(w.t1),
             w.bit_speed.min,
             w.bit_speed.max,
             w.bit_speed.mean,
-            w.ssi,
+            w.ssi
+                .map_or("undefined (mean ≤ 0)".to_string(), |s| format!("{s:.3}")),
             if w.stick_slip {
                 "STICK-SLIP"
             } else {

@@ -31,8 +31,9 @@ pub struct WindowMetrics {
     pub t1: f64,
     /// Bit speed [rad/s].
     pub bit_speed: MinMaxMean,
-    /// Stick-slip severity `(max − min) / (2 mean)` of bit speed.
-    pub ssi: f64,
+    /// Stick-slip severity `(max − min) / (2 mean)` of bit speed; `None` (JSON null) when the
+    /// window's mean bit speed is not positive.
+    pub ssi: Option<f64>,
     /// Bit speed below `0.1 ω_d` somewhere in the window (ω_d in force at `t1`).
     pub stick_slip: bool,
     /// Mean interval between upward crossings of the window-mean bit speed [s].
@@ -143,7 +144,9 @@ impl WindowAccumulator {
     /// Final metrics; `desired_speed_at_end` is ω_d in force at `t1`.
     pub fn finish(&self, desired_speed_at_end: f64) -> WindowMetrics {
         let bit_speed = self.speed.finish(self.steps);
-        let ssi = (bit_speed.max - bit_speed.min) / (2.0 * bit_speed.mean);
+        // Defined only for a positive mean speed (a window of backward or stopped rotation has none).
+        let ssi = (bit_speed.mean > 0.0)
+            .then(|| (bit_speed.max - bit_speed.min) / (2.0 * bit_speed.mean));
         let stick_slip = bit_speed.min < 0.1 * desired_speed_at_end;
         WindowMetrics {
             t0: self.window.t0,
@@ -218,7 +221,7 @@ mod tests {
             (m.bit_speed.min, m.bit_speed.max, m.bit_speed.mean),
             (1.0, 3.0, 2.0)
         );
-        assert!((m.ssi - 0.5).abs() < 1e-15);
+        assert!((m.ssi.unwrap() - 0.5).abs() < 1e-15);
         assert!(m.stick_slip); // 1.0 < 1.5
         assert!((m.bit_bounce_fraction - 1.0 / 3.0).abs() < 1e-15);
         assert!((m.max_lateral_m - 0.3).abs() < 1e-15);

@@ -46,7 +46,7 @@ pub fn verdict_line(run: &RunOutput) -> String {
                 } else {
                     "no stick-slip"
                 },
-                w.ssi,
+                w.ssi.map_or(f64::NAN, |s| s),
                 w.bit_speed.min,
                 w.bit_speed.max,
                 period

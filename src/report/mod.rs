@@ -395,7 +395,7 @@ fn run_body(out: &mut String, run: &RunOutput, case: Option<CaseInfo<'_>>) {
                  (mean {}){}. Stick-slip means the bit speed fell below 0.1 ω_d in the window.</div>",
                 fmt_secs(w.t0),
                 fmt_secs(w.t1),
-                w.ssi,
+                w.ssi.map_or(f64::NAN, |s| s),
                 fmt_sig(w.bit_speed.min, 3),
                 fmt_sig(w.bit_speed.max, 3),
                 fmt_sig(w.bit_speed.mean, 3),
@@ -440,7 +440,7 @@ fn run_body(out: &mut String, run: &RunOutput, case: Option<CaseInfo<'_>>) {
                 fmt_sig(w.bit_speed.min, 4),
                 fmt_sig(w.bit_speed.max, 4),
                 fmt_sig(w.bit_speed.mean, 4),
-                format!("{:.3}", w.ssi),
+                w.ssi.map_or("—".to_string(), |s| format!("{s:.3}")),
                 if w.stick_slip {
                     "<span class=\"bad\">yes</span>".to_string()
                 } else {
