@@ -129,7 +129,7 @@ fn print_table(case: &str, top: &str, bit: &str, dofs: usize, r: &ModalAnalysis)
     }
     println!();
     println!(
-        "  ω_max = {:.6e} rad/s ({:.6e} Hz) over all {dofs} modes",
+        "  ω_max = {:.6e} rad/s ({:.6e} Hz) over all {dofs} modes of this problem (with the rock spring when the bit is on bottom; the integrators' stability limits use their own contact rules: drillsim run --check)",
         r.omega_max,
         r.omega_max / (2.0 * std::f64::consts::PI)
     );

@@ -139,9 +139,9 @@ pub enum McError {
 
 /// Window figures of MODEL.md §14: time averages over the window's output times of the ensemble
 /// mean and standard deviation curves. The `se_*` values are averages of the per-time standard
-/// errors: a conservative bound on the standard error of the window average (correlated estimates
-/// average to no more than their mean standard error), exact for the mean and, for the standard
-/// deviation, under the Gaussian assumption of `σ/√(2(N − 1))`.
+/// errors: an upper bound on the standard error of the window average (correlated estimates
+/// average to no more than their mean standard error; equal only if the estimates at different
+/// times were perfectly correlated), with the Gaussian `σ/√(2(N − 1))` for the standard deviation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct McWindow {
     /// Start [s].

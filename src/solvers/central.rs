@@ -226,7 +226,9 @@ impl CentralScheme {
                 report = system.implicit_forces(op, &q_nat, &vu[..ns], &mut gsys, &mut dsys);
                 let mut dmotor = 0.0;
                 let mut gmotor = 0.0;
-                if let Some((td, Some(_))) = &motor {
+                if let Some((td, top)) = &motor {
+                    // With the top's twist clamped the motor still runs, at φ̇_top = 0.
+                    let top_speed = if top.is_some() { vu[ns] } else { 0.0 };
                     let km = td.torque_constant();
                     let damp = h * td.resistance / (2.0 * td.inductance);
                     if step == 0 {
@@ -234,9 +236,11 @@ impl CentralScheme {
                     } else {
                         current = (current_prev * (1.0 - damp)
                             + h / (2.0 * td.inductance)
-                                * (voltage_prev + voltage - km * (top_speed_prev + vu[ns])))
+                                * (voltage_prev + voltage - km * (top_speed_prev + top_speed)))
                             / (1.0 + damp);
-                        dmotor = -km * km * h / (2.0 * td.inductance * (1.0 + damp));
+                        if top.is_some() {
+                            dmotor = -km * km * h / (2.0 * td.inductance * (1.0 + damp));
+                        }
                     }
                     gmotor = km * current;
                 }
