@@ -54,9 +54,9 @@ pub struct McArgs {
     /// Override the simulated time per sample [s].
     #[arg(long)]
     pub duration: Option<f64>,
-    /// Override the time step [s].
-    #[arg(long)]
-    pub dt: Option<f64>,
+    /// Override the time step: seconds, or `auto` for a safe step of the integrator.
+    #[arg(long, value_parser = super::parse_step)]
+    pub dt: Option<drillsim::case::StepSize>,
     /// Override the integrator: `paper` (the paper's scheme) or `central` (second order, larger
     /// stable steps); `dopri45` is deterministic and is refused.
     #[arg(long, value_parser = super::parse_integrator)]
@@ -190,13 +190,13 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
         }
         run.duration = d;
     }
-    if let Some(dt) = args.dt {
-        if !dt.is_finite() || dt <= 0.0 {
-            return Err(input_error(format!(
-                "--dt = {dt}: must be a finite number > 0 (seconds)"
-            )));
+    match args.dt {
+        Some(drillsim::case::StepSize::Seconds(dt)) => run.dt = dt,
+        Some(drillsim::case::StepSize::Auto) => {
+            run.dt = drillsim::simulation::resolve_auto_step(&model, integrator)
+                .map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
         }
-        run.dt = dt;
+        None => {}
     }
     if run.dt >= run.duration {
         return Err(input_error(format!(

@@ -134,6 +134,22 @@ pub fn unstable_step(
     }
 }
 
+/// Parses a time step: seconds, or `auto`.
+pub fn parse_step(s: &str) -> Result<drillsim::case::StepSize, String> {
+    if s == "auto" {
+        return Ok(drillsim::case::StepSize::Auto);
+    }
+    let v: f64 = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number of seconds or `auto`"))?;
+    if !(v > 0.0) || !v.is_finite() {
+        return Err(format!(
+            "--dt = {s}: must be a finite number > 0 (seconds) or `auto`"
+        ));
+    }
+    Ok(drillsim::case::StepSize::Seconds(v))
+}
+
 /// Parses an integrator name (`paper`, `central`, `dopri45`).
 pub fn parse_integrator(s: &str) -> Result<drillsim::case::IntegratorKind, String> {
     match s {

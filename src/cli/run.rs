@@ -32,7 +32,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub duration: Option<f64>,
     /// Override the time step: seconds, or `auto` for a safe step from the stability limits.
-    #[arg(long, value_parser = parse_step)]
+    #[arg(long, value_parser = super::parse_step)]
     pub dt: Option<StepSize>,
     /// Override the integrator: `paper` (MODEL.md §12.1), `central` (default for new cases) or
     /// `dopri45` (adaptive reference; `--dt` is then its sampling step).
@@ -50,21 +50,6 @@ pub struct RunArgs {
     /// Also draw the figures into `OUT/plots/` (as `drillsim plot OUT` does).
     #[arg(long)]
     pub plots: bool,
-}
-
-fn parse_step(s: &str) -> Result<StepSize, String> {
-    if s == "auto" {
-        return Ok(StepSize::Auto);
-    }
-    let v: f64 = s
-        .parse()
-        .map_err(|_| format!("`{s}` is not a number of seconds or `auto`"))?;
-    if !(v > 0.0) || !v.is_finite() {
-        return Err(format!(
-            "--dt = {s}: must be a finite number > 0 (seconds) or `auto`"
-        ));
-    }
-    Ok(StepSize::Seconds(v))
 }
 
 /// Runs `drillsim run`.
