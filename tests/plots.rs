@@ -300,3 +300,42 @@ fn reports_of_runs_that_diverged_at_once() {
         assert!(html.contains("diverged"), "{}", d.display());
     }
 }
+
+/// Every integrator's output folder can be plotted and reported (the adaptive one has no fixed
+/// stability limit: `dt_max_s` is null).
+#[test]
+fn reports_of_every_integrator() {
+    let dir = tempfile::tempdir().unwrap();
+    let bin = env!("CARGO_BIN_EXE_drillsim");
+    for integrator in ["paper", "central", "dopri45"] {
+        let out = dir.path().join(integrator);
+        let o = Command::new(bin)
+            .args([
+                "run",
+                "--duration",
+                "2",
+                "--integrator",
+                integrator,
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{integrator}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let o = Command::new(bin)
+            .args(["report", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{integrator}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+        assert!(html.contains(integrator), "{integrator}");
+    }
+}

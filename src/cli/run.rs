@@ -204,12 +204,7 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         status: status.to_string(),
         divergence,
         static_state: StaticSummary::from(&result.static_state),
-        stability: LimitsSummary {
-            omega_max_rad_s: result.limits.omega_max,
-            dt_displacement_s: result.limits.dt_displacement,
-            dt_velocity_s: result.limits.dt_velocity,
-            dt_max_s: result.limits.dt_max(),
-        },
+        stability: LimitsSummary::from(&result.limits),
         windows: result.windows.clone(),
     };
     write_json(&summary_path, &summary).map_err(io_err)?;

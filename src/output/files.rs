@@ -60,8 +60,19 @@ pub struct LimitsSummary {
     pub dt_displacement_s: f64,
     /// `2/λ_max(M⁻¹C)` [s].
     pub dt_velocity_s: f64,
-    /// Binding limit [s].
-    pub dt_max_s: f64,
+    /// Binding limit of the run's integrator [s]; `None` (null) for the adaptive one.
+    pub dt_max_s: Option<f64>,
+}
+
+impl From<&crate::solvers::StabilityLimits> for LimitsSummary {
+    fn from(l: &crate::solvers::StabilityLimits) -> Self {
+        Self {
+            omega_max_rad_s: l.omega_max,
+            dt_displacement_s: l.dt_displacement,
+            dt_velocity_s: l.dt_velocity,
+            dt_max_s: Some(l.dt_max()).filter(|d| d.is_finite()),
+        }
+    }
 }
 
 /// `summary.json` of a deterministic run.

@@ -215,7 +215,12 @@ fn stability_section(out: &mut String, s: &LimitsSummary, dt: f64) {
                 "2/λ_max(M⁻¹C)",
                 esc(&format!("{} s", num(s.dt_velocity_s, 4))),
             ),
-            ("binding limit", esc(&format!("{} s", num(s.dt_max_s, 4)))),
+            (
+                "binding limit",
+                esc(&s.dt_max_s.map_or("none (adaptive step)".to_string(), |d| {
+                    format!("{} s", num(d, 4))
+                })),
+            ),
         ],
     );
 }
