@@ -16,3 +16,4 @@ pub mod plot;
 pub mod report;
 pub mod simulation;
 pub mod solvers;
+pub mod stability_map;

@@ -1,5 +1,6 @@
 //! The `drillsim` command line: a thin layer over the library.
 
+pub mod map;
 pub mod mc;
 pub mod modes;
 pub mod plot;
@@ -34,6 +35,8 @@ pub enum Command {
     Mc(mc::McArgs),
     /// List the natural frequencies and mode kinds of a case, and ω_max.
     Modes(modes::ModesArgs),
+    /// Stick-slip stability map over table speed and hook-load ratio (weight on bit).
+    Map(map::MapArgs),
     /// Draw the figures of a finished output folder into `DIR/plots/` (PNG and SVG).
     Plot(plot::PlotArgs),
     /// Write `DIR/report.html`: case, static state, window metrics, verdict and every figure.
@@ -169,6 +172,7 @@ pub fn main_with(cli: Cli) -> Result<(), CliError> {
         Command::Static(args) => static_cmd::run(args),
         Command::Mc(args) => mc::run(args),
         Command::Modes(args) => modes::run(args),
+        Command::Map(args) => map::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Report(args) => report::run(args),
     }

@@ -1,0 +1,259 @@
+//! `drillsim map`: a stick-slip stability map over table speed and hook-load ratio.
+
+use super::{CliError, input_error, load_case, parse_integrator, parse_window};
+use clap::Args;
+use drillsim::case::IntegratorKind;
+use drillsim::case::validate::fmt_num;
+use drillsim::output::Window;
+use drillsim::output::files::write_json;
+use drillsim::simulation::default_window;
+use drillsim::stability_map::{MapPoint, MapRequest, linspace, run_map};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `drillsim map`.
+#[derive(Debug, Args)]
+pub struct MapArgs {
+    /// Case file (TOML); the built-in paper case when omitted. Its set-point changes are ignored:
+    /// every point holds its ω_d and r_h from t = 0.
+    pub case: Option<PathBuf>,
+    /// Output folder (created if needed).
+    #[arg(long, default_value = "drillsim-map")]
+    pub out: PathBuf,
+    /// Desired table speeds `FIRST:LAST:COUNT` [rad/s].
+    #[arg(long, default_value = "5:40:8", value_parser = parse_range)]
+    pub speeds: (f64, f64, usize),
+    /// Hook-load ratios `FIRST:LAST:COUNT` (WOB_static = (1 − r_h) W).
+    #[arg(long, default_value = "0.5:0.9:5", value_parser = parse_range)]
+    pub hook_load_ratios: (f64, f64, usize),
+    /// Simulated time of every point [s]; the case's duration when omitted.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Metrics window `T0:T1` [s]; the last quarter of the run when omitted.
+    #[arg(long, value_parser = parse_window)]
+    pub window: Option<Window>,
+    /// Integrator of every point; the case's when omitted (`central` is 4–5 times faster).
+    #[arg(long, value_parser = parse_integrator)]
+    pub integrator: Option<IntegratorKind>,
+    /// Time step [s]; the integrator's automatic safe step when omitted.
+    #[arg(long)]
+    pub dt: Option<f64>,
+    /// Worker threads (default: all cores). The result does not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+fn parse_range(s: &str) -> Result<(f64, f64, usize), String> {
+    let parts: Vec<&str> = s.split(':').collect();
+    let [a, b, n] = parts.as_slice() else {
+        return Err(format!("`{s}` must be FIRST:LAST:COUNT"));
+    };
+    let a: f64 = a
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{a}` is not a number"))?;
+    let b: f64 = b
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{b}` is not a number"))?;
+    let n: usize = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{n}` is not a whole number"))?;
+    if n == 0 || !a.is_finite() || !b.is_finite() {
+        return Err(format!(
+            "`{s}`: FIRST and LAST must be finite and COUNT at least 1"
+        ));
+    }
+    Ok((a, b, n))
+}
+
+#[derive(Serialize)]
+struct MapSummary<'a> {
+    case: &'a str,
+    integrator: &'a str,
+    dt: Option<f64>,
+    duration_s: f64,
+    window: Window,
+    speeds_rad_s: &'a [f64],
+    hook_load_ratios: &'a [f64],
+    threads: usize,
+    wall_time_s: f64,
+    status: &'a str,
+    points: &'a [MapPoint],
+}
+
+/// Runs `drillsim map`.
+pub fn run(args: MapArgs) -> Result<(), CliError> {
+    let (case, source) = load_case(args.case.as_ref())?;
+    let duration = args.duration.unwrap_or(case.simulation.duration_s);
+    if !(duration > 0.0) || !duration.is_finite() {
+        return Err(input_error(format!(
+            "--duration = {duration}: must be a finite number > 0 (seconds)"
+        )));
+    }
+    if let Some(dt) = args.dt {
+        if !(dt > 0.0) || !dt.is_finite() {
+            return Err(input_error(format!(
+                "--dt = {dt}: must be a finite number > 0 (seconds)"
+            )));
+        }
+    }
+    let window = args.window.unwrap_or(default_window(duration));
+    if !(window.t0 >= 0.0 && window.t1 > window.t0 && window.t1 <= duration) {
+        return Err(input_error(format!(
+            "--window {}:{}: must satisfy 0 ≤ T0 < T1 ≤ duration = {} s",
+            fmt_num(window.t0),
+            fmt_num(window.t1),
+            fmt_num(duration)
+        )));
+    }
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let req = MapRequest {
+        speeds: linspace(args.speeds.0, args.speeds.1, args.speeds.2),
+        hook_load_ratios: linspace(
+            args.hook_load_ratios.0,
+            args.hook_load_ratios.1,
+            args.hook_load_ratios.2,
+        ),
+        duration,
+        window,
+        integrator: args.integrator.unwrap_or(case.simulation.integrator),
+        dt: args.dt,
+        threads,
+    };
+    eprintln!(
+        "drillsim map: {} — {} × {} points, {} s each, integrator {}, {threads} threads",
+        source.name,
+        req.speeds.len(),
+        req.hook_load_ratios.len(),
+        fmt_num(duration),
+        req.integrator.name()
+    );
+    let start = Instant::now();
+    // Every point is built and checked before any runs: bad points are refused with status 2.
+    let points = run_map(&case, &req).map_err(|e| match e {
+        drillsim::stability_map::MapError::Run {
+            source: drillsim::simulation::RunError::Numerical(_),
+            ..
+        } => CliError::Failure(miette::miette!("{e}")),
+        other => input_error(other),
+    })?;
+    let wall = start.elapsed().as_secs_f64();
+
+    std::fs::create_dir_all(&args.out).map_err(|e| {
+        CliError::Failure(miette::miette!("cannot create {}: {e}", args.out.display()))
+    })?;
+    let summary_path = args.out.join("summary.json");
+    let _ = std::fs::remove_file(&summary_path);
+    let io_err = |e: std::io::Error| {
+        CliError::Failure(miette::miette!(
+            "cannot write in {}: {e}",
+            args.out.display()
+        ))
+    };
+    write_map_csv(&args.out.join("map.csv"), &points).map_err(io_err)?;
+    let diverged = points.iter().any(|p| p.status != "ok");
+    let summary = MapSummary {
+        case: &source.name,
+        integrator: req.integrator.name(),
+        dt: req.dt,
+        duration_s: duration,
+        window,
+        speeds_rad_s: &req.speeds,
+        hook_load_ratios: &req.hook_load_ratios,
+        threads,
+        wall_time_s: wall,
+        status: if diverged { "diverged" } else { "ok" },
+        points: &points,
+    };
+    write_json(&summary_path, &summary).map_err(io_err)?;
+
+    println!(
+        "SSI over {}–{} s (* = stick-slip: bit speed below 0.1 ω_d); rows r_h, columns ω_d [rad/s]",
+        fmt_num(window.t0),
+        fmt_num(window.t1)
+    );
+    print!("{:>8}", "r_h");
+    for s in &req.speeds {
+        print!("{:>9}", fmt_num(*s));
+    }
+    println!();
+    for (j, r) in req.hook_load_ratios.iter().enumerate() {
+        print!("{:>8}", fmt_num(*r));
+        for i in 0..req.speeds.len() {
+            let p = &points[i * req.hook_load_ratios.len() + j];
+            let cell = match &p.metrics {
+                Some(m) => format!(
+                    "{}{}",
+                    m.ssi.map_or("—".to_string(), |s| format!("{s:.3}")),
+                    if m.stick_slip { "*" } else { " " }
+                ),
+                None => "div ".to_string(),
+            };
+            print!("{cell:>9}");
+        }
+        println!();
+    }
+    println!(
+        "{} points in {:.1} s; outputs in {}",
+        points.len(),
+        wall,
+        args.out.display()
+    );
+    if diverged {
+        return Err(CliError::Failure(miette::miette!(
+            "some points diverged; see {}",
+            summary_path.display()
+        )));
+    }
+    Ok(())
+}
+
+fn write_map_csv(path: &std::path::Path, points: &[MapPoint]) -> std::io::Result<()> {
+    let tmp = path.with_extension("csv.partial");
+    {
+        let mut w = csv::Writer::from_path(&tmp)?;
+        w.write_record([
+            "desired_speed_rad_s",
+            "hook_load_ratio",
+            "wob_static_n",
+            "status",
+            "ssi",
+            "stick_slip",
+            "bit_speed_min_rad_s",
+            "bit_speed_max_rad_s",
+            "bit_speed_mean_rad_s",
+            "period_s",
+            "wob_mean_n",
+            "wob_min_n",
+            "bit_bounce_fraction",
+            "max_lateral_m",
+        ])?;
+        for p in points {
+            let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:e}"));
+            let m = p.metrics.as_ref();
+            w.write_record([
+                format!("{:e}", p.desired_speed_rad_s),
+                format!("{:e}", p.hook_load_ratio),
+                format!("{:e}", p.wob_static_n),
+                p.status.clone(),
+                opt(m.and_then(|m| m.ssi)),
+                m.map_or(String::new(), |m| m.stick_slip.to_string()),
+                opt(m.map(|m| m.bit_speed.min)),
+                opt(m.map(|m| m.bit_speed.max)),
+                opt(m.map(|m| m.bit_speed.mean)),
+                opt(m.and_then(|m| m.period_s)),
+                opt(m.map(|m| m.wob.mean)),
+                opt(m.map(|m| m.wob.min)),
+                opt(m.map(|m| m.bit_bounce_fraction)),
+                opt(m.map(|m| m.max_lateral_m)),
+            ])?;
+        }
+        w.flush()?;
+    }
+    std::fs::rename(tmp, path)
+}

@@ -1,0 +1,195 @@
+//! Stick-slip stability maps: the window metrics of MODEL.md §13 over a grid of desired table speed
+//! ω_d and hook-load ratio r_h (hence static weight on bit `WOB_static = (1 − r_h) W`), each point a
+//! deterministic run of the case with those set points held from t = 0 (MODEL.md §11).
+//!
+//! The paper shows two remedies for stick-slip — a faster table (Fig. 4) and less weight on bit
+//! (Fig. 6); a map shows where the boundary lies. Points run in parallel on a rayon pool and are
+//! returned in grid order, so the result does not depend on the thread count.
+
+use crate::case::validate::{display_path, validate};
+use crate::case::{Case, IntegratorKind};
+use crate::model::Model;
+use crate::output::{Window, WindowMetrics};
+use crate::simulation::{RunError, RunRequest, RunStatus, resolve_auto_step, simulate};
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// The grid and run settings of a map.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapRequest {
+    /// Desired table speeds ω_d [rad/s].
+    pub speeds: Vec<f64>,
+    /// Hook-load ratios r_h.
+    pub hook_load_ratios: Vec<f64>,
+    /// Simulated time of every point [s].
+    pub duration: f64,
+    /// Metrics window (default: the last quarter).
+    pub window: Window,
+    /// Integrator of every point.
+    pub integrator: IntegratorKind,
+    /// Time step [s]; `None` for the integrator's automatic safe step.
+    pub dt: Option<f64>,
+    /// Worker threads.
+    pub threads: usize,
+}
+
+/// One point of the map.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MapPoint {
+    /// ω_d [rad/s].
+    pub desired_speed_rad_s: f64,
+    /// r_h.
+    pub hook_load_ratio: f64,
+    /// `WOB_static = (1 − r_h) W` [N].
+    pub wob_static_n: f64,
+    /// `"ok"` or `"diverged"`.
+    pub status: String,
+    /// Window metrics (absent when the point diverged).
+    pub metrics: Option<WindowMetrics>,
+}
+
+/// Why a map cannot run.
+#[derive(Debug, thiserror::Error)]
+pub enum MapError {
+    /// A grid point makes the case invalid (e.g. a non-positive rate of penetration).
+    #[error("grid point ω_d = {speed} rad/s, r_h = {ratio}: `{field}` = {value}: {rule}")]
+    InvalidPoint {
+        /// ω_d.
+        speed: f64,
+        /// r_h.
+        ratio: f64,
+        /// The offending field.
+        field: String,
+        /// Its value.
+        value: String,
+        /// The broken rule.
+        rule: String,
+    },
+    /// An empty grid or bad settings.
+    #[error("{0}")]
+    Settings(String),
+    /// A run could not start.
+    #[error("grid point ω_d = {speed} rad/s, r_h = {ratio}: {source}")]
+    Run {
+        /// ω_d.
+        speed: f64,
+        /// r_h.
+        ratio: f64,
+        /// Why.
+        source: RunError,
+    },
+}
+
+/// The case with set points `(ω_d, r_h)` held from t = 0.
+pub fn case_at(case: &Case, speed: f64, ratio: f64, duration: f64) -> Case {
+    let mut c = case.clone();
+    c.operation.desired_speed_rad_s = speed;
+    c.operation.hook_load_ratio = ratio;
+    c.operation.changes.clear();
+    c.simulation.duration_s = duration;
+    c
+}
+
+/// Runs every point of the map; points come back in grid order (speeds outer, ratios inner).
+pub fn run_map(case: &Case, req: &MapRequest) -> Result<Vec<MapPoint>, MapError> {
+    if req.speeds.is_empty() || req.hook_load_ratios.is_empty() {
+        return Err(MapError::Settings(
+            "the grid needs at least one speed and one hook-load ratio".into(),
+        ));
+    }
+    if req.threads == 0 {
+        return Err(MapError::Settings("--threads must be at least 1".into()));
+    }
+    if req.integrator == IntegratorKind::Dopri45 && req.dt.is_none() {
+        return Err(MapError::Settings(
+            "dopri45 needs an explicit sampling step (--dt)".into(),
+        ));
+    }
+    // Build and check every point before any work.
+    let mut jobs = Vec::new();
+    for &speed in &req.speeds {
+        for &ratio in &req.hook_load_ratios {
+            let c = case_at(case, speed, ratio, req.duration);
+            if let Some(v) = validate(&c).into_iter().next() {
+                return Err(MapError::InvalidPoint {
+                    speed,
+                    ratio,
+                    field: display_path(&v.path),
+                    value: v.value,
+                    rule: v.rule,
+                });
+            }
+            let model = Model::new(&c).map_err(|e| MapError::Settings(e.to_string()))?;
+            let mut run = RunRequest::from_model(&model);
+            run.integrator = req.integrator;
+            run.dt = match req.dt {
+                Some(dt) => dt,
+                None => {
+                    resolve_auto_step(&model, req.integrator).map_err(|source| MapError::Run {
+                        speed,
+                        ratio,
+                        source,
+                    })?
+                }
+            };
+            run.duration = req.duration;
+            run.windows = vec![req.window];
+            crate::simulation::check_request(&model, &run).map_err(|source| MapError::Run {
+                speed,
+                ratio,
+                source,
+            })?;
+            jobs.push((speed, ratio, model, run));
+        }
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(req.threads)
+        .thread_name(|i| format!("drillsim-map-{i}"))
+        .build()
+        .map_err(|e| MapError::Settings(format!("cannot start {} threads: {e}", req.threads)))?;
+    pool.install(|| {
+        jobs.par_iter()
+            .map(|(speed, ratio, model, run)| {
+                let wob_static_n = model.schedule.initial().static_wob;
+                let r = simulate(model, run).map_err(|source| MapError::Run {
+                    speed: *speed,
+                    ratio: *ratio,
+                    source,
+                })?;
+                let (status, metrics) = match r.status {
+                    RunStatus::Ok => ("ok".to_string(), r.windows.into_iter().next()),
+                    RunStatus::Diverged(_) => ("diverged".to_string(), None),
+                };
+                Ok(MapPoint {
+                    desired_speed_rad_s: *speed,
+                    hook_load_ratio: *ratio,
+                    wob_static_n,
+                    status,
+                    metrics,
+                })
+            })
+            .collect()
+    })
+}
+
+/// `n` evenly spaced values from `a` to `b` inclusive (`n = 1` gives `a`).
+pub fn linspace(a: f64, b: f64, n: usize) -> Vec<f64> {
+    match n {
+        0 => Vec::new(),
+        1 => vec![a],
+        _ => (0..n)
+            .map(|k| a + (b - a) * k as f64 / (n - 1) as f64)
+            .collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::linspace;
+
+    #[test]
+    fn linspace_includes_both_ends() {
+        assert_eq!(linspace(10.0, 30.0, 3), vec![10.0, 20.0, 30.0]);
+        assert_eq!(linspace(5.0, 9.0, 1), vec![5.0]);
+    }
+}
