@@ -4,6 +4,9 @@
 //! force laws), whose static state, stability limits and time response the [`solvers`] compute;
 //! [`simulation`] strings them together for a run and [`output`] writes what it produced.
 
+// `!(x > 0.0)` is used on purpose throughout: unlike `x <= 0.0` it also rejects NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod case;
 pub mod fe;
 pub mod forces;

@@ -1,6 +1,9 @@
 //! `drillsim` binary: parses the command line and maps failures to exit statuses
 //! (2: bad input, refused before any work; 1: a run that failed).
 
+// `!(x > 0.0)` is used on purpose throughout: unlike `x <= 0.0` it also rejects NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 mod cli;
 
 use clap::Parser;

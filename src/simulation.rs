@@ -216,7 +216,7 @@ pub fn simulate_with_progress(
     let start = Instant::now();
     let progress_every = (n_steps / 100).max(1);
     let mut observer = |v: &crate::solvers::StepView<'_>| {
-        if v.step % progress_every == 0 {
+        if v.step.is_multiple_of(progress_every) {
             progress(v.time);
         }
         recorder.observe(v, kn);

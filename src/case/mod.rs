@@ -282,7 +282,7 @@ pub struct MonteCarlo {
 }
 
 /// Time-integration scheme (MODEL.md §12).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub enum IntegratorKind {
     /// The paper's central-difference scheme, MODEL.md §12.1, step for step.
@@ -290,6 +290,7 @@ pub enum IntegratorKind {
     /// Central difference with the consistent central velocity `(q_{i+1} − q_{i−1})/(2Δt)`; the
     /// velocity-dependent bit forces and the motor current are solved implicitly at each step
     /// (MODEL.md §12.2, the default for new cases).
+    #[default]
     Central,
     /// Adaptive Dormand–Prince 5(4) with error control on the first-order form (reference).
     Dopri45,
@@ -303,12 +304,6 @@ impl IntegratorKind {
             IntegratorKind::Central => "central",
             IntegratorKind::Dopri45 => "dopri45",
         }
-    }
-}
-
-impl Default for IntegratorKind {
-    fn default() -> Self {
-        IntegratorKind::Central
     }
 }
 

@@ -544,10 +544,11 @@ pub fn validate(case: &Case) -> Vec<Violation> {
             c.positive(at(&sim, "output_interval_s"), s.output_interval_s);
         }
     }
-    if let Some(rtol) = s.rtol {
-        if c.positive(at(&sim, "rtol"), rtol) && rtol >= 1.0 {
-            c.push(at(&sim, "rtol"), fmt_num(rtol), "must be < 1".to_string());
-        }
+    if let Some(rtol) = s.rtol
+        && c.positive(at(&sim, "rtol"), rtol)
+        && rtol >= 1.0
+    {
+        c.push(at(&sim, "rtol"), fmt_num(rtol), "must be < 1".to_string());
     }
     if let Some(atol) = s.atol {
         c.positive(at(&sim, "atol"), atol);

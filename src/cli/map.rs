@@ -93,12 +93,12 @@ pub fn run(args: MapArgs) -> Result<(), CliError> {
             "--duration = {duration}: must be a finite number > 0 (seconds)"
         )));
     }
-    if let Some(dt) = args.dt {
-        if !(dt > 0.0) || !dt.is_finite() {
-            return Err(input_error(format!(
-                "--dt = {dt}: must be a finite number > 0 (seconds)"
-            )));
-        }
+    if let Some(dt) = args.dt
+        && (!(dt > 0.0) || !dt.is_finite())
+    {
+        return Err(input_error(format!(
+            "--dt = {dt}: must be a finite number > 0 (seconds)"
+        )));
     }
     let window = args.window.unwrap_or(default_window(duration));
     if !(window.t0 >= 0.0 && window.t1 > window.t0 && window.t1 <= duration) {

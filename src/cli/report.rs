@@ -48,15 +48,15 @@ fn resolve_case(dir: &Path, given: Option<&PathBuf>) -> Result<Option<(Case, Str
         return Ok(None);
     };
     let path = Path::new(&name);
-    if path.is_file() {
-        if let Ok((case, source)) = load_case_file(path) {
-            return Ok(Some((case, source.text)));
-        }
+    if path.is_file()
+        && let Ok((case, source)) = load_case_file(path)
+    {
+        return Ok(Some((case, source.text)));
     }
-    if let Some((n, text)) = EMBEDDED_CASES.iter().find(|(n, _)| *n == name) {
-        if let Ok((case, _)) = parse_case(n, text) {
-            return Ok(Some((case, text.to_string())));
-        }
+    if let Some((n, text)) = EMBEDDED_CASES.iter().find(|(n, _)| *n == name)
+        && let Ok((case, _)) = parse_case(n, text)
+    {
+        return Ok(Some((case, text.to_string())));
     }
     eprintln!(
         "drillsim report: case `{name}` not found (give it with --case FILE); the report shows the \

@@ -107,10 +107,10 @@ pub fn assemble(case: &Case, mesh: &Mesh, stabilizers: &[PlacedStabilizer]) -> G
             }
         }
     }
-    if let Some(d) = mesh.dof(0, Dof::ThetaU) {
-        if case.top_drive.inertia_kg_m2 != 0.0 {
-            m.add(d, d, case.top_drive.inertia_kg_m2);
-        }
+    if let Some(d) = mesh.dof(0, Dof::ThetaU)
+        && case.top_drive.inertia_kg_m2 != 0.0
+    {
+        m.add(d, d, case.top_drive.inertia_kg_m2);
     }
     let mass = m.build();
     let stiffness = k.build();

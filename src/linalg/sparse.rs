@@ -47,7 +47,7 @@ impl TripletBuilder {
 
     /// Compresses into CSR, summing duplicates and sorting columns within each row.
     pub fn build(mut self) -> CsrMatrix {
-        self.entries.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+        self.entries.sort_by_key(|a| (a.0, a.1));
         let mut row_ptr = vec![0usize; self.n + 1];
         let mut col_idx = Vec::with_capacity(self.entries.len());
         let mut values: Vec<f64> = Vec::with_capacity(self.entries.len());

@@ -116,7 +116,7 @@ impl TimeSeriesRecorder {
     /// Records the step if it is an output step.
     #[inline]
     pub fn observe(&mut self, v: &StepView<'_>, torque_constant: f64) {
-        if v.step % self.every != 0 {
+        if !v.step.is_multiple_of(self.every) {
             return;
         }
         let (bv, bw) = self

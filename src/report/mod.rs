@@ -30,10 +30,10 @@ pub struct CaseInfo<'a> {
 pub fn desired_speed_at(case: &Case, t: f64) -> f64 {
     let mut w = case.operation.desired_speed_rad_s;
     for c in &case.operation.changes {
-        if c.time_s <= t {
-            if let Some(v) = c.desired_speed_rad_s {
-                w = v;
-            }
+        if c.time_s <= t
+            && let Some(v) = c.desired_speed_rad_s
+        {
+            w = v;
         }
     }
     w
