@@ -5,7 +5,7 @@
 use crate::case::{IntegratorKind, StepSize};
 use crate::model::Model;
 use crate::output::{TimeSeries, TimeSeriesRecorder, Window, WindowAccumulator, WindowMetrics};
-use crate::solvers::dormand_prince::{Dopri45, Tolerances};
+use crate::solvers::dormand_prince::{AdaptiveStats, Dopri45, Tolerances};
 use crate::solvers::stability::StabilityLimits;
 use crate::solvers::{
     Divergence, FixedStep, NoNoise, NoiseSource, RunEnd, StaticState, limits, solve_static,
@@ -141,6 +141,8 @@ pub struct RunResult {
     pub wall_time_s: f64,
     /// Completion status.
     pub status: RunStatus,
+    /// Step statistics of the adaptive integrator (`dopri45` only; `steps` then counts samples).
+    pub adaptive: Option<AdaptiveStats>,
 }
 
 /// Checks a request against the model before any work: windows inside the run and a stable step.
@@ -234,6 +236,7 @@ pub fn simulate_with_progress(
     };
     let numerical =
         |e: crate::linalg::banded::NotPositiveDefinite| RunError::Numerical(e.to_string());
+    let mut adaptive = None;
     let outcome = match req.integrator {
         IntegratorKind::Paper | IntegratorKind::Central => {
             FixedStep::new(req.integrator, model, req.dt)
@@ -270,9 +273,12 @@ pub fn simulate_with_progress(
                     tol,
                     &mut observer,
                 )
-                .map(|stats| RunEnd {
-                    steps: n_steps,
-                    stopped_early: stats.stopped_early,
+                .map(|stats| {
+                    adaptive = Some(stats);
+                    RunEnd {
+                        steps: n_steps,
+                        stopped_early: stats.stopped_early,
+                    }
                 })
         }
     };
@@ -299,5 +305,6 @@ pub fn simulate_with_progress(
         steps,
         wall_time_s,
         status,
+        adaptive,
     })
 }

@@ -206,6 +206,7 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         static_state: StaticSummary::from(&result.static_state),
         stability: LimitsSummary::from(&result.limits),
         windows: result.windows.clone(),
+        adaptive: result.adaptive,
     };
     write_json(&summary_path, &summary).map_err(io_err)?;
 
@@ -215,12 +216,24 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             args.out.display()
         )));
     }
-    println!(
-        "{} steps in {:.2} s wall time; outputs in {}",
-        result.steps,
-        result.wall_time_s,
-        args.out.display()
-    );
+    match &result.adaptive {
+        Some(a) => println!(
+            "{} samples from {} adaptive steps ({} rejected, step {:.2e}…{:.2e} s) in {:.2} s wall time; outputs in {}",
+            result.steps,
+            a.accepted,
+            a.rejected,
+            a.min_step,
+            a.max_step,
+            result.wall_time_s,
+            args.out.display()
+        ),
+        None => println!(
+            "{} steps in {:.2} s wall time; outputs in {}",
+            result.steps,
+            result.wall_time_s,
+            args.out.display()
+        ),
+    }
     println!(
         "static: W = {:.4e} N, hook load = {:.4e} N, WOB_static = {:.4e} N",
         result.static_state.total_weight_n,

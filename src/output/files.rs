@@ -105,6 +105,10 @@ pub struct RunSummary {
     pub stability: LimitsSummary,
     /// Window metrics.
     pub windows: Vec<WindowMetrics>,
+    /// Step statistics of the adaptive integrator (absent for fixed-step runs, whose `steps` are
+    /// time steps; for `dopri45`, `steps` counts the samples on the `dt` grid).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adaptive: Option<crate::solvers::dormand_prince::AdaptiveStats>,
 }
 
 fn temp_path(path: &Path) -> PathBuf {

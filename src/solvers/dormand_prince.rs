@@ -128,7 +128,7 @@ impl Tolerances {
 }
 
 /// Counts and extremes of a run.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AdaptiveStats {
     /// Accepted steps.
     pub accepted: u64,
