@@ -11,7 +11,7 @@ use drillsim::monte_carlo::{
 };
 use drillsim::output::Window;
 use drillsim::output::files::{LimitsSummary, StaticSummary, write_json};
-use drillsim::simulation::{RunError, RunRequest, default_window};
+use drillsim::simulation::RunError;
 use indicatif::{ProgressBar, ProgressState, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -174,42 +174,14 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
     let model = Model::new(&case).map_err(|e| input_error(format!("{}: {e}", source.name)))?;
 
     // The request: the case's settings with the command line's overrides.
-    let mut run = RunRequest::from_model(&model);
-    if integrator != run.integrator {
-        run.integrator = integrator;
-        if case.simulation.dt_s == drillsim::case::StepSize::Auto {
-            run.dt = drillsim::simulation::resolve_auto_step(&model, integrator)
-                .map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
-        }
-    }
-    if let Some(d) = args.duration {
-        if !d.is_finite() || d <= 0.0 {
-            return Err(input_error(format!(
-                "--duration = {d}: must be a finite number > 0 (seconds)"
-            )));
-        }
-        run.duration = d;
-    }
-    match args.dt {
-        Some(drillsim::case::StepSize::Seconds(dt)) => run.dt = dt,
-        Some(drillsim::case::StepSize::Auto) => {
-            run.dt = drillsim::simulation::resolve_auto_step(&model, integrator)
-                .map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
-        }
-        None => {}
-    }
-    if run.dt >= run.duration {
-        return Err(input_error(format!(
-            "time step {} s must be smaller than the duration {} s",
-            fmt_num(run.dt),
-            fmt_num(run.duration)
-        )));
-    }
-    run.windows = if args.windows.is_empty() {
-        vec![default_window(run.duration)]
-    } else {
-        args.windows.clone()
-    };
+    let run = super::request_with_overrides(
+        &model,
+        &case,
+        args.duration,
+        Some(integrator),
+        args.dt,
+        &args.windows,
+    )?;
     let samples = match (args.samples, case.monte_carlo.samples) {
         (Some(n), _) if n < 2 => {
             return Err(input_error(format!(

@@ -137,6 +137,52 @@ pub fn unstable_step(
     }
 }
 
+/// The run request of a case with the command line's overrides, shared by `run` and `mc`: the
+/// duration, the integrator, the step (seconds, or `auto` resolved for the chosen integrator) and
+/// the windows (the last quarter of the run when none is given).
+pub fn request_with_overrides(
+    model: &drillsim::model::Model,
+    case: &Case,
+    duration: Option<f64>,
+    integrator: Option<drillsim::case::IntegratorKind>,
+    dt: Option<drillsim::case::StepSize>,
+    windows: &[drillsim::output::Window],
+) -> Result<drillsim::simulation::RunRequest, CliError> {
+    use drillsim::case::StepSize;
+    use drillsim::case::validate::fmt_num;
+    use drillsim::simulation::{RunRequest, default_window, resolve_auto_step};
+    let mut req = RunRequest::from_model(model);
+    if let Some(d) = duration {
+        if !(d > 0.0) || !d.is_finite() {
+            return Err(input_error(format!(
+                "--duration = {d}: must be a finite number > 0 (seconds)"
+            )));
+        }
+        req.duration = d;
+    }
+    if let Some(kind) = integrator {
+        req.integrator = kind;
+    }
+    req.dt = match dt.unwrap_or(case.simulation.dt_s) {
+        StepSize::Seconds(dt) => dt,
+        StepSize::Auto => resolve_auto_step(model, req.integrator)
+            .map_err(|e| CliError::Failure(miette::miette!("{e}")))?,
+    };
+    if req.dt >= req.duration {
+        return Err(input_error(format!(
+            "time step {} s must be smaller than the duration {} s",
+            fmt_num(req.dt),
+            fmt_num(req.duration)
+        )));
+    }
+    req.windows = if windows.is_empty() {
+        vec![default_window(req.duration)]
+    } else {
+        windows.to_vec()
+    };
+    Ok(req)
+}
+
 /// Parses a time step: seconds, or `auto`.
 pub fn parse_step(s: &str) -> Result<drillsim::case::StepSize, String> {
     if s == "auto" {

@@ -10,8 +10,7 @@ use drillsim::output::files::{
     DivergenceSummary, LimitsSummary, RunSummary, StaticSummary, write_json, write_timeseries_csv,
 };
 use drillsim::simulation::{
-    RunError, RunRequest, RunStatus, check_request, default_window, resolve_auto_step,
-    simulate_with_progress,
+    RunError, RunRequest, RunStatus, check_request, simulate_with_progress,
 };
 use drillsim::solvers::{NoNoise, limits};
 use std::io::IsTerminal;
@@ -63,24 +62,14 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         )));
     }
     let model = Model::new(&case).map_err(|e| input_error(format!("{}: {e}", source.name)))?;
-    let mut req = RunRequest::from_model(&model);
-    if let Some(d) = args.duration {
-        if !(d > 0.0) || !d.is_finite() {
-            return Err(input_error(format!(
-                "--duration = {d}: must be a finite number > 0 (seconds)"
-            )));
-        }
-        req.duration = d;
-    }
-    if let Some(kind) = args.integrator {
-        req.integrator = kind;
-    }
-    let step = args.dt.unwrap_or(case.simulation.dt_s);
-    req.dt = match step {
-        StepSize::Seconds(dt) => dt,
-        StepSize::Auto => resolve_auto_step(&model, req.integrator)
-            .map_err(|e| CliError::Failure(miette::miette!("{e}")))?,
-    };
+    let mut req = super::request_with_overrides(
+        &model,
+        &case,
+        args.duration,
+        args.integrator,
+        args.dt,
+        &args.windows,
+    )?;
     if let Some(r) = args.rtol {
         if !(r > 0.0 && r < 1.0) {
             return Err(input_error(format!("--rtol = {r}: must be in (0, 1)")));
@@ -98,19 +87,6 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
     if args.check {
         return check(&model, &req, &source.name);
     }
-    if req.dt >= req.duration {
-        return Err(input_error(format!(
-            "time step {} s must be smaller than the duration {} s",
-            fmt_num(req.dt),
-            fmt_num(req.duration)
-        )));
-    }
-    req.windows = if args.windows.is_empty() {
-        vec![default_window(req.duration)]
-    } else {
-        args.windows.clone()
-    };
-
     // Refuse before any work: windows and the stability limit.
     match check_request(&model, &req) {
         Ok(_) => {}
