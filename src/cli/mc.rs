@@ -5,9 +5,12 @@ use clap::Args;
 use drillsim::case::validate::fmt_num;
 use drillsim::case::{IntegratorKind, parse_case};
 use drillsim::model::Model;
-use drillsim::monte_carlo::files::{McDivergence, McSummary, write_paths_csv, write_stats_csv};
+use drillsim::monte_carlo::files::{
+    McDivergence, McPartial, McSummary, PARTIAL_FORMAT, write_partial_json, write_paths_csv,
+    write_stats_csv,
+};
 use drillsim::monte_carlo::{
-    EnsembleStatus, McError, McRequest, check_mc_request, run_monte_carlo,
+    EnsembleStatus, McError, McRequest, check_mc_request, run_monte_carlo, run_monte_carlo_part,
 };
 use drillsim::output::Window;
 use drillsim::output::files::{LimitsSummary, StaticSummary, write_json};
@@ -64,6 +67,22 @@ pub struct McArgs {
     /// Also draw the figures into `OUT/plots/` (as `drillsim plot OUT` does).
     #[arg(long)]
     pub plots: bool,
+    /// Run only part K of P (`K/P`, 1 ≤ K ≤ P): contiguous whole blocks of 16 samples, written to
+    /// `OUT/partial.json` for `drillsim mc-merge` instead of the statistics.
+    #[arg(long, value_parser = parse_part)]
+    pub part: Option<(u64, u64)>,
+}
+
+/// Parses `K/P`.
+fn parse_part(s: &str) -> Result<(u64, u64), String> {
+    let bad = || format!("part `{s}` must be written K/P with 1 ≤ K ≤ P, e.g. 2/4");
+    let (k, p) = s.split_once('/').ok_or_else(bad)?;
+    let k: u64 = k.trim().parse().map_err(|_| bad())?;
+    let p: u64 = p.trim().parse().map_err(|_| bad())?;
+    if k == 0 || k > p {
+        return Err(bad());
+    }
+    Ok((k, p))
 }
 
 /// Reports merged samples: a bar on a terminal, a plain line every few seconds otherwise.
@@ -211,6 +230,26 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
             args.keep_paths
         )));
     }
+    let range = match args.part {
+        None => None,
+        Some((k, p)) => {
+            if args.keep_paths > 0 || args.plots {
+                return Err(input_error(
+                    "--part: --keep-paths and --plots need a single run (a part has no paths and \
+                     no final statistics; merge the parts with `drillsim mc-merge` and plot that)",
+                ));
+            }
+            Some(
+                drillsim::monte_carlo::part_range(samples, k - 1, p).ok_or_else(|| {
+                    input_error(format!(
+                        "--part {k}/{p}: {samples} samples make {} blocks of {}; P must not exceed it",
+                        samples.div_ceil(drillsim::monte_carlo::BLOCK),
+                        drillsim::monte_carlo::BLOCK
+                    ))
+                })?,
+            )
+        }
+    };
     let req = McRequest {
         run,
         samples,
@@ -230,12 +269,16 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
     })?;
     let summary_path = args.out.join("summary.json");
     // Stale files must not vouch for, or mix with, the new output.
-    for name in ["summary.json", "stats.csv", "paths.csv"] {
+    for name in ["summary.json", "stats.csv", "paths.csv", "partial.json"] {
         let _ = std::fs::remove_file(args.out.join(name));
     }
 
+    let part_note = match (&range, args.part) {
+        (Some(r), Some((k, p))) => format!(" (part {k}/{p}: samples {}..{})", r.start, r.end),
+        _ => String::new(),
+    };
     eprintln!(
-        "drillsim mc: {} — {} DOFs, Δt = {} s, {} s ({} steps) per sample, {} samples, S₀ = {}, seed {}, {} threads",
+        "drillsim mc: {} — {} DOFs, Δt = {} s, {} s ({} steps) per sample, {} samples{part_note}, S₀ = {}, seed {}, {} threads",
         source.name,
         model.n_dofs(),
         fmt_num(req.run.dt),
@@ -246,10 +289,12 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
         req.seed,
         req.threads
     );
-    let mut progress = Progress::new(req.samples);
-    let result = run_monte_carlo(&model, &req, &mut |done, total| {
-        progress.update(done, total)
-    });
+    let mut progress = Progress::new(range.as_ref().map_or(req.samples, |r| r.end - r.start));
+    let mut report = |done, total| progress.update(done, total);
+    let result = match &range {
+        None => run_monte_carlo(&model, &req, &mut report),
+        Some(r) => run_monte_carlo_part(&model, &req, r.clone(), &mut report),
+    };
     progress.finish();
     let result = result.map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
 
@@ -260,7 +305,9 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
         ))
     };
     let ens = &result.ensemble;
-    write_stats_csv(&args.out.join("stats.csv"), ens).map_err(io_err)?;
+    if range.is_none() {
+        write_stats_csv(&args.out.join("stats.csv"), ens).map_err(io_err)?;
+    }
     if req.keep_paths > 0 {
         write_paths_csv(&args.out.join("paths.csv"), ens).map_err(io_err)?;
     }
@@ -276,7 +323,7 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
             }),
         ),
     };
-    let summary = McSummary {
+    let mut summary = McSummary {
         case: source.name.clone(),
         title: case.title.clone(),
         dofs: model.n_dofs(),
@@ -300,6 +347,36 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
         stability: LimitsSummary::from(&result.limits),
         windows: result.windows.clone(),
     };
+    if let (Some(r), Some((k, p)), EnsembleStatus::Ok) = (&range, args.part, &ens.status) {
+        summary.status = "partial".to_string();
+        let partial = McPartial {
+            format: PARTIAL_FORMAT.to_string(),
+            case_text: source.text.clone(),
+            summary: summary.clone(),
+            windows: req.run.windows.iter().map(|w| [w.t0, w.t1]).collect(),
+            block_size: drillsim::monte_carlo::BLOCK,
+            part: k,
+            parts: p,
+            sample_start: r.start,
+            sample_end: r.end,
+            times: ens.times.clone(),
+            channels: ens.channels.iter().map(|c| c.to_string()).collect(),
+            blocks: ens.stats.blocks(),
+        };
+        write_partial_json(&args.out.join("partial.json"), &partial).map_err(io_err)?;
+        write_json(&summary_path, &summary).map_err(io_err)?;
+        println!(
+            "part {k}/{p}: samples {}..{} × {} steps in {:.2} s wall time on {} threads; {} for \
+             `drillsim mc-merge`",
+            r.start,
+            r.end,
+            req.run.n_steps(),
+            ens.wall_time_s,
+            req.threads,
+            args.out.join("partial.json").display()
+        );
+        return Ok(());
+    }
     write_json(&summary_path, &summary).map_err(io_err)?;
 
     if let EnsembleStatus::Diverged { sample, divergence } = &ens.status {

@@ -2,6 +2,7 @@
 
 pub mod map;
 pub mod mc;
+pub mod mc_merge;
 pub mod modes;
 pub mod plot;
 pub mod report;
@@ -33,6 +34,9 @@ pub enum Command {
     Static(static_cmd::StaticArgs),
     /// Monte Carlo under random bit torque: write `stats.csv` and `summary.json`.
     Mc(mc::McArgs),
+    /// Merge the parts of a split Monte Carlo run (`mc --part K/P`) into `stats.csv` and
+    /// `summary.json`, bit-identical to a single run.
+    McMerge(mc_merge::McMergeArgs),
     /// List the natural frequencies and mode kinds of a case, and ω_max.
     Modes(modes::ModesArgs),
     /// Stick-slip stability map over table speed and hook-load ratio (weight on bit).
@@ -217,6 +221,7 @@ pub fn main_with(cli: Cli) -> Result<(), CliError> {
         Command::Run(args) => run::run(args),
         Command::Static(args) => static_cmd::run(args),
         Command::Mc(args) => mc::run(args),
+        Command::McMerge(args) => mc_merge::run(args),
         Command::Modes(args) => modes::run(args),
         Command::Map(args) => map::run(args),
         Command::Plot(args) => plot::run(args),

@@ -10,10 +10,10 @@
 //! values whatever N is, and the statistics are bit-identical for any thread count.
 
 use super::noise::WhiteNoise;
-use super::stats::EnsembleStats;
+use super::stats::{BLOCK, EnsembleStats};
 use crate::solvers::{Divergence, Dynamics, FixedStep, StepView};
 use std::collections::BTreeMap;
-use std::ops::ControlFlow;
+use std::ops::{ControlFlow, Range};
 use std::sync::mpsc;
 use std::sync::{Condvar, Mutex};
 use std::time::Instant;
@@ -251,7 +251,70 @@ where
     S: Dynamics + Sync,
     P: Probe,
 {
+    run_samples(
+        system,
+        q0,
+        q_dot0,
+        spec,
+        0..spec.samples,
+        false,
+        probe,
+        progress,
+    )
+}
+
+/// Runs only the samples `range` of the ensemble `spec` (a part of a split run: `range.start` a
+/// multiple of [`BLOCK`], `range.end` one too or N); the statistics keep every block's
+/// accumulator ([`EnsembleStats::blocks`]) for merging. `progress(done, total)` counts the part's
+/// samples.
+pub fn run_ensemble_part<S, P>(
+    system: &S,
+    q0: &[f64],
+    q_dot0: &[f64],
+    spec: &EnsembleSpec,
+    range: Range<u64>,
+    probe: &P,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<EnsembleResult, EnsembleError>
+where
+    S: Dynamics + Sync,
+    P: Probe,
+{
+    if !range.start.is_multiple_of(BLOCK)
+        || (!range.end.is_multiple_of(BLOCK) && range.end != spec.samples)
+        || range.start >= range.end
+        || range.end > spec.samples
+    {
+        return Err(EnsembleError::BadSetup(format!(
+            "samples {}..{} of {} are not a non-empty range of whole blocks of {BLOCK}",
+            range.start, range.end, spec.samples
+        )));
+    }
+    if spec.keep_paths > 0 {
+        return Err(EnsembleError::BadSetup(
+            "a part of a split run keeps no sample paths".to_string(),
+        ));
+    }
+    run_samples(system, q0, q_dot0, spec, range, true, probe, progress)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_samples<S, P>(
+    system: &S,
+    q0: &[f64],
+    q_dot0: &[f64],
+    spec: &EnsembleSpec,
+    range: Range<u64>,
+    keep_blocks: bool,
+    probe: &P,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<EnsembleResult, EnsembleError>
+where
+    S: Dynamics + Sync,
+    P: Probe,
+{
     spec.check()?;
+    let part_len = range.end - range.start;
     let n = system.mass().n();
     if q0.len() != n || q_dot0.len() != n {
         return Err(EnsembleError::BadSetup(format!(
@@ -275,15 +338,19 @@ where
     let start = Instant::now();
     let shared = (
         Mutex::new(Schedule {
-            next: 0,
-            merged: 0,
+            next: range.start,
+            merged: range.start,
             cancelled: false,
         }),
         Condvar::new(),
     );
     let ahead = 2 * spec.threads as u64;
     let recycled: Mutex<Vec<Vec<f64>>> = Mutex::new(Vec::new());
-    let mut stats = EnsembleStats::new(rows, channels.len());
+    let mut stats = if keep_blocks {
+        EnsembleStats::keeping_blocks(rows, channels.len())
+    } else {
+        EnsembleStats::new(rows, channels.len())
+    };
     let mut paths: Vec<Vec<f64>> = Vec::with_capacity(spec.keep_paths as usize);
     let mut status = EnsembleStatus::Ok;
     let mut setup_error: Option<String> = None;
@@ -313,10 +380,10 @@ where
                     let sample = {
                         let (lock, cond) = shared;
                         let mut s = lock.lock().expect("scheduler lock poisoned");
-                        while !s.cancelled && s.next < spec.samples && s.next >= s.merged + ahead {
+                        while !s.cancelled && s.next < range.end && s.next >= s.merged + ahead {
                             s = cond.wait(s).expect("scheduler lock poisoned");
                         }
-                        if s.cancelled || s.next >= spec.samples {
+                        if s.cancelled || s.next >= range.end {
                             break;
                         }
                         s.next += 1;
@@ -358,7 +425,7 @@ where
                 }
             }
             while !stopped {
-                let next = stats.count();
+                let next = range.start + stats.count();
                 let Some(outcome) = pending.remove(&next) else {
                     break;
                 };
@@ -375,7 +442,7 @@ where
                             lock.lock().expect("scheduler lock poisoned").merged = done;
                             cond.notify_all();
                         }
-                        progress(done, spec.samples);
+                        progress(done - range.start, part_len);
                     }
                     Err(divergence) => {
                         status = EnsembleStatus::Diverged {

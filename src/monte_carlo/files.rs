@@ -144,3 +144,63 @@ pub struct McSummary {
     /// Window figures.
     pub windows: Vec<McWindow>,
 }
+
+/// The `format` of `partial.json`.
+pub const PARTIAL_FORMAT: &str = "drillsim-mc-partial/1";
+
+/// `partial.json` of one part of a split Monte Carlo run (`drillsim mc --part K/P`): what
+/// `drillsim mc-merge` needs to check that parts belong to one ensemble and to rebuild its
+/// statistics bit for bit. Numbers are written in shortest round-trip form and read back exactly
+/// (serde_json's `float_roundtrip`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct McPartial {
+    /// [`PARTIAL_FORMAT`].
+    pub format: String,
+    /// The case's full TOML text.
+    pub case_text: String,
+    /// The run's summary (status `"partial"`, no window figures).
+    pub summary: McSummary,
+    /// The requested windows `[t0, t1]` [s].
+    pub windows: Vec<[f64; 2]>,
+    /// Samples per block ([`super::BLOCK`]).
+    pub block_size: u64,
+    /// This part, 1-based.
+    pub part: u64,
+    /// Parts the run was split into.
+    pub parts: u64,
+    /// First sample of the part.
+    pub sample_start: u64,
+    /// One past the last sample of the part.
+    pub sample_end: u64,
+    /// Output times [s].
+    pub times: Vec<f64>,
+    /// Channel names.
+    pub channels: Vec<String>,
+    /// The part's blocks in block order: count, means and sums of squared deviations per
+    /// (output time, channel), row-major.
+    pub blocks: Vec<super::Accumulator>,
+}
+
+/// Writes `partial.json` (compact).
+pub fn write_partial_json(path: &Path, partial: &McPartial) -> std::io::Result<()> {
+    write_atomically(path, |w| {
+        serde_json::to_writer(&mut *w, partial).map_err(std::io::Error::other)?;
+        w.write_all(b"\n")
+    })
+}
+
+/// Reads `partial.json`.
+pub fn read_partial_json(path: &Path) -> Result<McPartial, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let partial: McPartial = serde_json::from_str(&text)
+        .map_err(|e| format!("{}: not a Monte Carlo part file: {e}", path.display()))?;
+    if partial.format != PARTIAL_FORMAT {
+        return Err(format!(
+            "{}: format {:?}, expected {PARTIAL_FORMAT:?}",
+            path.display(),
+            partial.format
+        ));
+    }
+    Ok(partial)
+}

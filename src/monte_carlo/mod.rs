@@ -2,9 +2,10 @@
 //!
 //! [`noise`] draws the white-noise bit torque, one ChaCha stream per (seed, sample); [`engine`]
 //! runs the samples through the paper's scheme on a thread pool and merges them in sample order
-//! into the streaming statistics of [`stats`]; this module strings them together for the drill
-//! string: checks, static state, initial conditions, the seven channels and the window figures,
-//! and the files of a run ([`files`]).
+//! into the streaming statistics of [`stats`] (in fixed blocks of [`BLOCK`] samples, so that parts
+//! of a split run, [`part_range`], merge bit-identically); this module strings them together for
+//! the drill string: checks, static state, initial conditions, the seven channels and the window
+//! figures, and the files of a run ([`files`]).
 
 pub mod engine;
 pub mod files;
@@ -13,7 +14,7 @@ pub mod stats;
 
 pub use engine::{EnsembleError, EnsembleResult, EnsembleSpec, EnsembleStatus, Probe};
 pub use noise::WhiteNoise;
-pub use stats::{CellStats, EnsembleStats};
+pub use stats::{Accumulator, BLOCK, CellStats, EnsembleStats};
 
 use crate::model::Model;
 use crate::output::Window;
@@ -254,22 +255,67 @@ pub fn run_monte_carlo(
     req: &McRequest,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<McResult, McError> {
+    run_mc(model, req, None, progress)
+}
+
+/// The samples of part `k` (0-based) of `parts` of an ensemble of `samples`: the contiguous whole
+/// blocks `⌊k·nblocks/parts⌋ … ⌊(k+1)·nblocks/parts⌋ − 1` of [`BLOCK`] samples. `None` if
+/// `k ≥ parts` or there are more parts than blocks (a part would be empty).
+pub fn part_range(samples: u64, k: u64, parts: u64) -> Option<std::ops::Range<u64>> {
+    let nblocks = samples.div_ceil(BLOCK);
+    if parts == 0 || k >= parts || parts > nblocks {
+        return None;
+    }
+    let b0 = k * nblocks / parts;
+    let b1 = (k + 1) * nblocks / parts;
+    Some(b0 * BLOCK..(b1 * BLOCK).min(samples))
+}
+
+/// Runs only the samples `range` (from [`part_range`]) of the Monte Carlo `req`; the ensemble's
+/// statistics keep their per-block accumulators, and no window figures are computed (they need
+/// the whole ensemble: merge the parts with [`EnsembleStats::from_blocks`] first).
+pub fn run_monte_carlo_part(
+    model: &Model,
+    req: &McRequest,
+    range: std::ops::Range<u64>,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<McResult, McError> {
+    run_mc(model, req, Some(range), progress)
+}
+
+fn run_mc(
+    model: &Model,
+    req: &McRequest,
+    range: Option<std::ops::Range<u64>>,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<McResult, McError> {
     let limits = check_mc_request(model, req)?;
     let static_state = solve_static(model, model.schedule.initial())
         .map_err(|e| RunError::Numerical(e.to_string()))?;
     let q_dot0 = initial_velocity(model);
     let probe = DrillStringProbe::new(model);
-    let ensemble = engine::run_ensemble(
-        model,
-        &static_state.q0,
-        &q_dot0,
-        &req.spec(),
-        &probe,
-        progress,
-    )?;
+    let ensemble = match &range {
+        None => engine::run_ensemble(
+            model,
+            &static_state.q0,
+            &q_dot0,
+            &req.spec(),
+            &probe,
+            progress,
+        )?,
+        Some(r) => engine::run_ensemble_part(
+            model,
+            &static_state.q0,
+            &q_dot0,
+            &req.spec(),
+            r.clone(),
+            &probe,
+            progress,
+        )?,
+    };
     // Window figures need standard deviations, so at least two merged samples (a run whose first
     // samples diverged has none).
-    let windows = if ensemble.stats.count() >= 2 {
+    let windows = if range.is_none() && ensemble.stats.count() >= 2 {
         req.run
             .windows
             .iter()
