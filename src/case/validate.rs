@@ -7,7 +7,6 @@
 //! integration (§12). Every number must also be finite.
 
 use super::{Case, Section, StepSize};
-use std::f64::consts::PI;
 use std::fmt;
 
 /// One step of a key path into the case file: a table key or an array index.
@@ -153,9 +152,7 @@ pub fn node_at_depth(sections: &[Section], depth_m: f64) -> Option<NodeLookup> {
 
 /// Cross-section area `A = π/4 (D² − d²)` [m²] (MODEL.md §2).
 pub fn section_area_m2(section: &Section) -> f64 {
-    PI / 4.0
-        * (section.outer_diameter_m * section.outer_diameter_m
-            - section.inner_diameter_m * section.inner_diameter_m)
+    crate::fe::mesh::tube_area(section.outer_diameter_m, section.inner_diameter_m)
 }
 
 /// Total weight `W = Σ ρ g A L + Σ m_s g` [N] of string and stabilizers (MODEL.md §6).
@@ -178,8 +175,8 @@ pub fn total_weight_n(case: &Case) -> Option<f64> {
 /// Rate of penetration `ROP = c₁ F₀ √ω_d + c₂` [m/s] at the set point (ω_d, r_h), with
 /// `F₀ = WOB_static = (1 − r_h) W` (MODEL.md §6–§7).
 pub fn rate_of_penetration_m_s(case: &Case, weight_n: f64, omega_d: f64, r_h: f64) -> f64 {
-    let f0 = (1.0 - r_h) * weight_n;
-    case.bit.rop_c1 * f0 * omega_d.sqrt() + case.bit.rop_c2_m_s
+    crate::forces::bit_rock::BitLaw::new(&case.bit)
+        .rate_of_penetration((1.0 - r_h) * weight_n, omega_d)
 }
 
 /// Formats a number for a message: plain for ordinary magnitudes (`0.127`, `1000`), exponent

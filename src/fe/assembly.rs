@@ -40,7 +40,7 @@ pub struct PlacedStabilizer {
 
 /// Resolves every stabilizer of the case to its node (the case is validated, so each depth is a node).
 pub fn place_stabilizers(case: &Case, mesh: &Mesh) -> Vec<PlacedStabilizer> {
-    let tol = 1e-6 * mesh.length().max(1.0);
+    let tol = crate::case::validate::node_depth_tolerance_m(mesh.length());
     case.stabilizers
         .iter()
         .map(|s| PlacedStabilizer {

@@ -47,6 +47,11 @@ impl Dof {
     }
 }
 
+/// Area `A = π/4 (D² − d²)` of a tube [m²] (MODEL.md §2).
+pub fn tube_area(d_out: f64, d_in: f64) -> f64 {
+    PI / 4.0 * (d_out * d_out - d_in * d_in)
+}
+
 /// Cross-section and material constants of a section (MODEL.md §2).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SectionProperties {
@@ -76,7 +81,7 @@ impl SectionProperties {
             e,
             g,
             rho,
-            area: PI / 4.0 * (d_out * d_out - d_in * d_in),
+            area: tube_area(d_out, d_in),
             i: PI / 64.0 * d4,
             j: PI / 32.0 * d4,
             outer_radius: d_out / 2.0,
