@@ -254,6 +254,35 @@ struct Lanes {
 
 const LANES: usize = 4;
 
+/// One substitution sweep (forward or backward, by the order of `steps`) of half-bandwidth 3 over
+/// the lanes: row `i` becomes `x_i / L_ii − Σ_p c[i,p] w_p` with `w` the lane's three previous
+/// unknowns (farthest first), carried in registers.
+#[inline(always)]
+fn sweep_lanes(
+    body: &mut [f64],
+    coeffs: &[f64],
+    inv: &[f64],
+    lane_rows: &[usize],
+    steps: impl Iterator<Item = usize>,
+) {
+    let (mut w0, mut w1, mut w2) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
+    for k in steps {
+        let rows: &[usize; LANES] = lane_rows[k * LANES..(k + 1) * LANES]
+            .try_into()
+            .expect("LANES rows");
+        let mut s = [0.0f64; LANES];
+        for l in 0..LANES {
+            let i = rows[l];
+            let r = &coeffs[3 * i..3 * i + 3];
+            s[l] = body[i] * inv[i] - r[0] * w0[l] - r[1] * w1[l] - r[2] * w2[l];
+        }
+        for l in 0..LANES {
+            body[rows[l]] = s[l];
+        }
+        (w0, w1, w2) = (w1, w2, s);
+    }
+}
+
 impl Lanes {
     /// Splits rows `0..n` at every boundary no coefficient of `fwd` (half-bandwidth `b`) crosses,
     /// and deals the blocks to `LANES` lanes, longest first, each to the shortest lane.
@@ -411,38 +440,8 @@ impl BandedCholesky {
             &self.bwd[..3 * (n + 1)],
             &self.inv_diag[..n + 1],
         );
-        let (mut w0, mut w1, mut w2) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
-        for k in 0..lanes.len {
-            let rows: &[usize; LANES] = lanes.rows[k * LANES..(k + 1) * LANES]
-                .try_into()
-                .expect("LANES rows");
-            let mut s = [0.0f64; LANES];
-            for l in 0..LANES {
-                let i = rows[l];
-                let r = &fwd[3 * i..3 * i + 3];
-                s[l] = body[i] * inv[i] - r[0] * w0[l] - r[1] * w1[l] - r[2] * w2[l];
-            }
-            for l in 0..LANES {
-                body[rows[l]] = s[l];
-            }
-            (w0, w1, w2) = (w1, w2, s);
-        }
-        let (mut w0, mut w1, mut w2) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
-        for k in (0..lanes.len).rev() {
-            let rows: &[usize; LANES] = lanes.rows[k * LANES..(k + 1) * LANES]
-                .try_into()
-                .expect("LANES rows");
-            let mut s = [0.0f64; LANES];
-            for l in 0..LANES {
-                let i = rows[l];
-                let r = &bwd[3 * i..3 * i + 3];
-                s[l] = body[i] * inv[i] - r[0] * w0[l] - r[1] * w1[l] - r[2] * w2[l];
-            }
-            for l in 0..LANES {
-                body[rows[l]] = s[l];
-            }
-            (w0, w1, w2) = (w1, w2, s);
-        }
+        sweep_lanes(body, fwd, inv, &lanes.rows, 0..lanes.len);
+        sweep_lanes(body, bwd, inv, &lanes.rows, (0..lanes.len).rev());
     }
 
     fn solve_dynamic(&self, x: &mut [f64]) {
