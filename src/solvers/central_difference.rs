@@ -325,48 +325,57 @@ impl PaperScheme {
         ord.gather(q0, q.inner_mut());
         ord.gather(q_dot0, q_dot.inner_mut());
 
-        // Steps 1–4: F₀, q̈₀ and q₋₁.
-        let mut op_index = model.set_point_at_step(0, dt);
         let mut current = motor.map_or(0.0, |(td, _)| td.initial_current);
         let mut current_prev = current;
-        let mut noise_torque = noise.next_torque();
-        let mut report = model.forces(
-            op_index,
-            &q_nat,
-            &q_dot_nat,
-            current,
-            noise_torque,
-            &mut f_nat,
-        );
-        ord.gather(&f_nat, &mut f);
-        self.acceleration(&f, &q, &q_dot, &mut acc);
-        for ((p, &x), (&v, &a)) in q_prev
-            .inner_mut()
-            .iter_mut()
-            .zip(q.inner())
-            .zip(q_dot.inner().iter().zip(acc.inner()))
-        {
-            *p = x - dt * v + 0.5 * dt2 * a;
-        }
-        check_finite(model, ord, 0, 0.0, q_prev.inner(), current, &report)?;
-        let view = StepView {
-            step: 0,
-            time: 0.0,
-            operating_point: op_index,
-            q: &q_nat,
-            q_dot: &q_dot_nat,
-            current,
-            forces: report,
-            noise_torque,
-        };
-        if observer.observe(&view).is_break() {
-            return Ok(RunEnd {
-                steps: 0,
-                stopped_early: true,
-            });
-        }
+        for step in 0..=n_steps {
+            // Steps 10–11 (and 2–3 at t₀): F_i with its noise, then q̈_i.
+            let time = step as f64 * dt;
+            let op_index = model.set_point_at_step(step, dt);
+            let noise_torque = noise.next_torque();
+            let report = model.forces(
+                op_index,
+                &q_nat,
+                &q_dot_nat,
+                current,
+                noise_torque,
+                &mut f_nat,
+            );
+            ord.gather(&f_nat, &mut f);
+            self.acceleration(&f, &q, &q_dot, &mut acc);
+            if step == 0 {
+                // Step 4: q₋₁ = q₀ − Δt q̇₀ + Δt²/2 q̈₀.
+                for ((p, &x), (&v, &a)) in q_prev
+                    .inner_mut()
+                    .iter_mut()
+                    .zip(q.inner())
+                    .zip(q_dot.inner().iter().zip(acc.inner()))
+                {
+                    *p = x - dt * v + 0.5 * dt2 * a;
+                }
+                check_finite(model, ord, 0, 0.0, q_prev.inner(), current, &report)?;
+            } else {
+                check_finite(model, ord, step, time, q.inner(), current, &report)?;
+            }
+            let view = StepView {
+                step,
+                time,
+                operating_point: op_index,
+                q: &q_nat,
+                q_dot: &q_dot_nat,
+                current,
+                forces: report,
+                noise_torque,
+            };
+            if observer.observe(&view).is_break() {
+                return Ok(RunEnd {
+                    steps: step,
+                    stopped_early: true,
+                });
+            }
+            if step == n_steps {
+                break;
+            }
 
-        for i in 0..n_steps {
             // Eq. 43: A q_{i+1} = Δt² F_i + (2M − Δt² K) q_i + (Δt/2 C − M) q_{i−1}.
             {
                 let r = q_next.inner_mut();
@@ -392,41 +401,8 @@ impl PaperScheme {
             }
             std::mem::swap(&mut q_prev, &mut q);
             std::mem::swap(&mut q, &mut q_next);
-
-            // Steps 10–11 at t_{i+1}.
-            let step = i + 1;
-            let time = step as f64 * dt;
             ord.scatter(q.inner(), &mut q_nat);
             ord.scatter(q_dot.inner(), &mut q_dot_nat);
-            op_index = model.set_point_at_step(step, dt);
-            noise_torque = noise.next_torque();
-            report = model.forces(
-                op_index,
-                &q_nat,
-                &q_dot_nat,
-                current,
-                noise_torque,
-                &mut f_nat,
-            );
-            ord.gather(&f_nat, &mut f);
-            self.acceleration(&f, &q, &q_dot, &mut acc);
-            check_finite(model, ord, step, time, q.inner(), current, &report)?;
-            let view = StepView {
-                step,
-                time,
-                operating_point: op_index,
-                q: &q_nat,
-                q_dot: &q_dot_nat,
-                current,
-                forces: report,
-                noise_torque,
-            };
-            if observer.observe(&view).is_break() {
-                return Ok(RunEnd {
-                    steps: step,
-                    stopped_early: true,
-                });
-            }
         }
         Ok(RunEnd {
             steps: n_steps,
