@@ -172,6 +172,25 @@ mod tests {
     }
 
     #[test]
+    fn weight_and_torque_on_bit_follow_eqs_19_to_27() {
+        let (rock, bit) = paper();
+        let (x, xd, phi, phid) = (1e-4, 0.002, 0.4, 15.0);
+        let s = 1e-3 * phi.sin();
+        let sd = 1e-3 * phi.cos() * phid;
+        let wob = 4.2667e9 * (x - s) + 1.0511e6 * (xd - sd);
+        assert!((rock.weight_on_bit(x, xd, phi, phid) - wob).abs() < 1e-9 * wob);
+        // Clamped at zero: the rock pushes, never pulls (MODEL.md §16).
+        assert_eq!(rock.weight_on_bit(s - 1e-9, 0.0, phi, 0.0), 0.0);
+        assert_eq!(rock.weight_on_bit(s + 1e-9, -10.0, phi, 0.0), 0.0);
+        // μ(15) = μ₀ (tanh 15 + 2·15/(1 + 225) + 0.01·15); TOB with the §15 cutting term 0.19909.
+        let mu = 0.06 * (15f64.tanh() + 30.0 / 226.0 + 0.15);
+        assert!((bit.friction(15.0) - mu).abs() < 1e-15);
+        let tob = bit.torque_on_bit(4e5, 15.0, 0.19909);
+        assert!((tob - 4e5 * 0.22 * (mu + 0.19909)).abs() < 1e-9 * tob);
+        assert!(bit.friction(-3.0) == -bit.friction(3.0));
+    }
+
+    #[test]
     fn analytic_rate_derivatives_match_central_differences() {
         let (rock, bit) = paper();
         for &(x, xd, phi, phid) in &[

@@ -43,3 +43,35 @@ impl WallContact {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const WALL: WallContact = WallContact {
+        clearance: 0.05,
+        stiffness: 4.2667e9,
+        friction: 0.3,
+        radius: 0.1078,
+    };
+
+    #[test]
+    fn no_force_inside_the_clearance() {
+        assert_eq!(WALL.force(0.03, 0.039, 10.0), WallForce::default());
+        assert_eq!(WALL.force(0.0, 0.0, 10.0), WallForce::default());
+    }
+
+    #[test]
+    fn radial_spring_and_friction_beyond_the_clearance() {
+        // ρ = 0.06 (3-4-5 triangle), penetration 0.01 m: |F| = k_w · 0.01, pointing to the axis.
+        let (v, w) = (0.036, 0.048);
+        let f = WALL.force(v, w, 12.0);
+        let normal = 4.2667e9 * 0.01;
+        assert!((f.f_v + normal * 0.6).abs() < 1e-6 * normal);
+        assert!((f.f_w + normal * 0.8).abs() < 1e-6 * normal);
+        // Eq. 30 with the sign of the twist rate (MODEL.md §16): opposes the rotation.
+        assert!((f.torque + 0.3 * 0.1078 * normal).abs() < 1e-6 * normal);
+        assert!((WALL.force(v, w, -12.0).torque - 0.3 * 0.1078 * normal).abs() < 1e-6 * normal);
+        assert_eq!(WALL.force(v, w, 0.0).torque, 0.0);
+    }
+}

@@ -53,3 +53,37 @@ impl TopDrive {
         (voltage - self.torque_constant() * top_speed - self.resistance * current) / self.inductance
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// MODEL.md §15 motor.
+    fn paper() -> TopDrive {
+        TopDrive {
+            inductance: 0.005,
+            resistance: 0.01,
+            motor_constant: 6.0,
+            gear_ratio: 7.2,
+            initial_current: 500.0,
+        }
+    }
+
+    #[test]
+    fn torque_and_voltage_follow_eqs_34_35() {
+        let td = paper();
+        assert!((td.torque_constant() - 43.2).abs() < 1e-12);
+        assert!((td.torque(500.0) - 21_600.0).abs() < 1e-9);
+        assert!((td.command_voltage(15.0) - 648.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn steady_current_balances_the_back_emf() {
+        // Eq. 33 at rest in I: R_m I = K_m n (ω_d − φ̇_top), so a 0.1 rad/s lag gives 432 A.
+        let td = paper();
+        let v = td.command_voltage(15.0);
+        let i = td.torque_constant() * 0.1 / td.resistance;
+        assert!(td.current_rate(v, 14.9, i).abs() < 1e-9);
+        assert!(td.current_rate(v, 14.9, 0.0) > 0.0 && td.current_rate(v, 15.1, 0.0) < 0.0);
+    }
+}
