@@ -174,7 +174,7 @@ mod tests {
     #[test]
     fn weight_and_torque_on_bit_follow_eqs_19_to_27() {
         let (rock, bit) = paper();
-        let (x, xd, phi, phid) = (1e-4, 0.002, 0.4, 15.0);
+        let (x, xd, phi, phid): (f64, f64, f64, f64) = (1e-4, 0.002, 0.05, 15.0);
         let s = 1e-3 * phi.sin();
         let sd = 1e-3 * phi.cos() * phid;
         let wob = 4.2667e9 * (x - s) + 1.0511e6 * (xd - sd);
