@@ -10,6 +10,7 @@
 pub mod buckling;
 pub mod campbell;
 pub mod case;
+pub mod control;
 pub mod covariance;
 pub mod fe;
 pub mod forces;

@@ -129,8 +129,11 @@ impl Model {
         let gravity = gravity_loads(&mesh, &stabilizers, case.environment.gravity_m_s2);
         let rock = RockContact::new(&case.rock);
         let bit = BitLaw::new(&case.bit);
-        let top_drive = TopDrive::new(&case.top_drive);
+        let mut top_drive = TopDrive::new(&case.top_drive);
         let schedule = Schedule::new(case, gravity.total_weight, &bit, &top_drive);
+        if let Some(pi) = top_drive.speed_control.as_mut() {
+            pi.initial_integral = starting_torque(&bit, schedule.initial());
+        }
         let b = mesh.bit_node();
         let dofs = KeyDofs {
             top_u: mesh.dof(0, Dof::U),
@@ -232,7 +235,10 @@ impl Model {
         let bit = self.bit_rock(op, q, q_dot[d.bit_u], q_dot[d.bit_theta]);
         f[d.bit_u] += bit.force_u;
         f[d.bit_theta] += bit.torque;
-        let motor_torque = self.top_drive.torque(current);
+        let top_speed = d.top_theta.map_or(0.0, |t| q_dot[t]);
+        let motor_torque = self
+            .top_drive
+            .drive_torque(current, op.command_voltage, top_speed);
         if let Some(top) = d.top_theta {
             f[top] += motor_torque;
         }
@@ -325,6 +331,16 @@ impl Model {
                 -(r * friction * dwob_dphi_dot + wob * r * self.bit.friction_slope(phi_dot)),
             ],
         }
+    }
+}
+
+/// The steady drilling torque `TOB(ω_d, WOB_static)` of docs/model.md §7 at operating point `op`
+/// (0 off bottom): where the PI speed controller's integral starts (§18).
+pub fn starting_torque(bit: &BitLaw, op: &OperatingPoint) -> f64 {
+    if op.off_bottom {
+        0.0
+    } else {
+        bit.torque_on_bit(op.static_wob, op.desired_speed, op.cutting_term)
     }
 }
 
@@ -766,6 +782,39 @@ pub fn derived_violations(case: &Case) -> Vec<Violation> {
         );
     }
     let law = BitLaw::new(&case.bit);
+    if let (Some(limit), crate::case::TopDriveControl::PiSpeed) =
+        (case.top_drive.torque_limit_nm, case.top_drive.control)
+    {
+        let weight = crate::case::validate::total_weight_n(case).unwrap_or(weight);
+        let op = &case.operation;
+        let r_h = if op.off_bottom {
+            1.0
+        } else {
+            op.hook_load_ratio
+        };
+        let wob = (1.0 - r_h) * weight;
+        let omega = op.desired_speed_rad_s;
+        let start = if r_h < 1.0 {
+            law.torque_on_bit(wob, omega, law.cutting_term(wob, omega))
+        } else {
+            0.0
+        };
+        if start.is_finite() && limit < start {
+            push_to(
+                &mut out,
+                key_path(&["top_drive", "torque_limit_nm"]),
+                limit,
+                format!(
+                    "must be at least the starting torque TOB(ω_d, WOB_static) = {} N·m of the \
+                     first set point (ω_d = {} rad/s, WOB_static = {} N; docs/model.md §18): a \
+                     smaller limit cannot turn the bit",
+                    fmt_derived(start),
+                    fmt_derived(omega),
+                    fmt_derived(wob)
+                ),
+            );
+        }
+    }
     let (mut omega, mut r_h) = (
         case.operation.desired_speed_rad_s,
         case.operation.hook_load_ratio,

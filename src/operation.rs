@@ -35,7 +35,8 @@ pub struct OperatingPoint {
     pub depth_of_cut: f64,
     /// `ξ₀ √(δ_c / r_b)`.
     pub cutting_term: f64,
-    /// Motor command voltage `V_c = K_m n ω_d` [V].
+    /// Motor command voltage `V_c = K_m n ω_d` [V]; with the PI speed controller of
+    /// docs/model.md §18, its reference speed `ω_ref = ω_d` [rad/s] (the drive's command).
     pub command_voltage: f64,
     /// The bit is off bottom: no rock contact, WOB = TOB = 0, the hook carries `W`.
     pub off_bottom: bool,
@@ -73,7 +74,7 @@ impl OperatingPoint {
             rate_of_penetration: rop,
             depth_of_cut: depth,
             cutting_term: cutting,
-            command_voltage: td.command_voltage(omega),
+            command_voltage: td.command(omega),
             off_bottom,
         }
     }

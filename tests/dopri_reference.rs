@@ -248,6 +248,7 @@ impl Rotor {
                 motor_constant: 0.5,
                 gear_ratio: 4.0,
                 initial_current: 0.2,
+                speed_control: None,
             },
             voltages: [1.0, 3.0],
             switch_time: 0.3037,

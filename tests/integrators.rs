@@ -193,6 +193,7 @@ impl MotorOnInertia {
             motor_constant: 6.0,
             gear_ratio: 7.2,
             initial_current: 500.0,
+            speed_control: None,
         };
         Self {
             m: m.build(),

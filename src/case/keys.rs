@@ -223,6 +223,9 @@ use Rule::{Any, AtLeast, Between, NonNegative, Positive};
 /// Names of the integrators (`simulation.integrator`).
 pub const INTEGRATOR_NAMES: &[&str] = &["paper", "central", "dopri45"];
 
+/// Names of the top-drive torque sources (`top_drive.control`).
+pub const TOP_DRIVE_CONTROL_NAMES: &[&str] = &["dc_motor", "pi_speed"];
+
 /// Names of the geometric-stiffness options (`model.geometric_stiffness`).
 pub const GEOMETRIC_STIFFNESS_NAMES: &[&str] = &["off", "static", "dynamic"];
 
@@ -308,7 +311,16 @@ pub const KEYS: &[KeyDoc] = &[
     key("top_drive.motor_constant_v_s_rad", Float, "V·s/rad", Required, Positive, "Motor constant K_m (V·s/rad = N·m/A)."),
     key("top_drive.gear_ratio", Float, "1", Required, Positive, "Gear ratio n."),
     key("top_drive.initial_current_a", Float, "A", Required, Any, "Motor current I₀ at t = 0."),
-    key("top_drive.inertia_kg_m2", Float, "kg·m²", Value("0.0"), NonNegative, "Lumped top-drive inertia J_td on the top θu (paper: none)."),
+    key("top_drive.inertia_kg_m2", Float, "kg·m²", Value("0.0"), NonNegative, "Lumped top-drive inertia J_td on the top θu (paper: none).")
+        .also("> 0 with `control = \"pi_speed\"`"),
+    key("top_drive.control", Choice(TOP_DRIVE_CONTROL_NAMES), "", Value("\"dc_motor\""), Any, "Torque source of the top drive: the paper's DC motor at a constant command voltage K_m n ω_d (docs/model.md §9), or a PI speed controller T = k_p (ω_d − φ̇_top) + k_i ∫ (ω_d − φ̇_top) dt on the inertia J_td, limited to |T| ≤ T_max with the integral frozen at the limit and started at the steady drilling torque (docs/model.md §18). With `pi_speed` the motor keys above are not used."),
+    key("top_drive.kp_nm_s_rad", Float, "N·m·s/rad", Absent("required with `control = \"pi_speed\"`, unused otherwise"), NonNegative, "Proportional gain k_p of `pi_speed` (a damper on the top; `drillsim tune` gives k_p = ζ, the string's torsional impedance).")
+        .example("4000.0"),
+    key("top_drive.ki_nm_rad", Float, "N·m/rad", Absent("required with `control = \"pi_speed\"`, unused otherwise"), NonNegative, "Integral gain k_i of `pi_speed` (a spring on the top; `drillsim tune` gives k_i = ω_s² J_td).")
+        .example("2000.0"),
+    key("top_drive.torque_limit_nm", Measure(Quantity::Torque), "N·m", Absent("no torque limit"), Positive, "Torque limit T_max of `pi_speed`: |T| ≤ T_max, the integral frozen while the limit holds (anti-windup).")
+        .also("at least the starting torque TOB(ω_d, WOB_static) with `pi_speed`")
+        .example("\"40 kN.m\""),
     key("operation", Table, "", Required, Any, "Set points and their timed changes (docs/model.md §11)."),
     key("operation.desired_speed_rad_s", SPEED, "rad/s", Absent("`desired_speed_rpm` gives it"), Positive, "Desired table speed ω_d at t = 0.")
         .also("exactly one of `desired_speed_rad_s`, `desired_speed_rpm`"),

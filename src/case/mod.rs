@@ -329,6 +329,40 @@ pub struct TopDrive {
     /// Lumped top-drive inertia J_td on the top `θu` [kg·m²].
     #[serde(default)]
     pub inertia_kg_m2: f64,
+    /// How the top drive's torque is made (docs/model.md §18): the paper's DC motor, or a PI
+    /// speed controller.
+    #[serde(default)]
+    pub control: TopDriveControl,
+    /// Proportional gain `k_p` of `pi_speed` [N·m·s/rad].
+    #[serde(default)]
+    pub kp_nm_s_rad: Option<f64>,
+    /// Integral gain `k_i` of `pi_speed` [N·m/rad].
+    #[serde(default)]
+    pub ki_nm_rad: Option<f64>,
+    /// Torque limit `T_max` of `pi_speed` [N·m]; none when absent.
+    #[serde(default, deserialize_with = "units::torque_opt")]
+    pub torque_limit_nm: Option<f64>,
+}
+
+/// The top drive's torque source (docs/model.md §9, §18).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TopDriveControl {
+    /// The paper's DC motor driven by a constant command voltage (docs/model.md §9).
+    #[default]
+    DcMotor,
+    /// A PI speed controller on the top-drive inertia (docs/model.md §18).
+    PiSpeed,
+}
+
+impl TopDriveControl {
+    /// The name used in case files.
+    pub fn name(self) -> &'static str {
+        match self {
+            TopDriveControl::DcMotor => "dc_motor",
+            TopDriveControl::PiSpeed => "pi_speed",
+        }
+    }
 }
 
 /// Set points and their timed changes (docs/model.md §11).

@@ -691,6 +691,42 @@ pub fn validate(case: &Case) -> Vec<Violation> {
         case.top_drive.initial_current_a,
     );
     c.non_negative(at(&td, "inertia_kg_m2"), case.top_drive.inertia_kg_m2);
+    // Speed control (docs/model.md §18).
+    let tdc = &case.top_drive;
+    for (key, v) in [
+        ("kp_nm_s_rad", tdc.kp_nm_s_rad),
+        ("ki_nm_rad", tdc.ki_nm_rad),
+    ] {
+        if let Some(v) = v {
+            c.non_negative(at(&td, key), v);
+        }
+    }
+    if let Some(v) = tdc.torque_limit_nm {
+        c.positive(at(&td, "torque_limit_nm"), v);
+    }
+    if tdc.control == crate::case::TopDriveControl::PiSpeed {
+        if tdc.inertia_kg_m2 == 0.0 {
+            c.push(
+                at(&td, "inertia_kg_m2"),
+                fmt_num(tdc.inertia_kg_m2),
+                "must be > 0 with control = \"pi_speed\" (the controller drives the top-drive \
+                 inertia J_td; docs/model.md §18)",
+            );
+        }
+        for (key, v) in [
+            ("kp_nm_s_rad", tdc.kp_nm_s_rad),
+            ("ki_nm_rad", tdc.ki_nm_rad),
+        ] {
+            if v.is_none() {
+                c.push(
+                    at(&td, key),
+                    "(missing)".to_string(),
+                    "is required with control = \"pi_speed\" (docs/model.md §18; `drillsim tune` \
+                     computes it)",
+                );
+            }
+        }
+    }
 
     // Noise (docs/model.md §10).
     c.non_negative(

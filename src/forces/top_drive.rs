@@ -1,6 +1,12 @@
-//! DC-motor top drive through a gearbox (docs/model.md §9, eqs. 33–35).
+//! DC-motor top drive through a gearbox (docs/model.md §9, eqs. 33–35), or the PI speed
+//! controller of §18 ([`crate::control::PiSpeed`]) in its place.
+//!
+//! The integrators see one scalar drive state: the motor current `I` of the DC motor, or the
+//! controller's integral term `s` [N·m]; and one command per set point: the voltage `V_c` of the
+//! motor, or the reference speed `ω_ref = ω_d` of the controller.
 
-use crate::case::TopDrive as TopDriveCase;
+use crate::case::{TopDrive as TopDriveCase, TopDriveControl};
+use crate::control::PiSpeed;
 
 /// Motor constants.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -15,6 +21,8 @@ pub struct TopDrive {
     pub gear_ratio: f64,
     /// Initial current I₀ [A].
     pub initial_current: f64,
+    /// The PI speed controller that replaces the motor (docs/model.md §18); `None`: the DC motor.
+    pub speed_control: Option<PiSpeed>,
 }
 
 impl TopDrive {
@@ -26,6 +34,51 @@ impl TopDrive {
             motor_constant: td.motor_constant_v_s_rad,
             gear_ratio: td.gear_ratio,
             initial_current: td.initial_current_a,
+            speed_control: (td.control == TopDriveControl::PiSpeed).then(|| PiSpeed {
+                kp: td.kp_nm_s_rad.unwrap_or(0.0),
+                ki: td.ki_nm_rad.unwrap_or(0.0),
+                torque_limit: td.torque_limit_nm.unwrap_or(f64::INFINITY),
+                // Set by the model from the initial operating point (docs/model.md §18).
+                initial_integral: 0.0,
+            }),
+        }
+    }
+
+    /// The drive state at `t = 0`: `I₀`, or the controller's initial integral.
+    #[inline]
+    pub fn initial_state(&self) -> f64 {
+        match &self.speed_control {
+            None => self.initial_current,
+            Some(pi) => pi.initial_integral,
+        }
+    }
+
+    /// The drive's command at desired speed `ω_d`: `V_c = K_m n ω_d` for the motor, `ω_ref = ω_d`
+    /// for the controller.
+    #[inline]
+    pub fn command(&self, desired_speed: f64) -> f64 {
+        match &self.speed_control {
+            None => self.command_voltage(desired_speed),
+            Some(_) => desired_speed,
+        }
+    }
+
+    /// Torque on the top `θu` for drive state `state`, command `command` and top speed
+    /// `top_speed`: `K_m n I` (eq. 35), or the controller's torque.
+    #[inline]
+    pub fn drive_torque(&self, state: f64, command: f64, top_speed: f64) -> f64 {
+        match &self.speed_control {
+            None => self.torque(state),
+            Some(pi) => pi.torque(state, command - top_speed),
+        }
+    }
+
+    /// Rate of the drive state: `dI/dt` of eq. 33, or `ṡ` of the controller.
+    #[inline]
+    pub fn state_rate(&self, command: f64, top_speed: f64, state: f64) -> f64 {
+        match &self.speed_control {
+            None => self.current_rate(command, top_speed, state),
+            Some(pi) => pi.integral_rate(state, command - top_speed),
         }
     }
 
@@ -66,6 +119,7 @@ mod tests {
             motor_constant: 6.0,
             gear_ratio: 7.2,
             initial_current: 500.0,
+            speed_control: None,
         }
     }
 

@@ -156,6 +156,8 @@ pub struct Recorder<S> {
     bit_u: usize,
     bit_theta: usize,
     bit_lateral: Option<(usize, usize)>,
+    /// The top drive is the PI speed controller of docs/model.md §18.
+    controlled: bool,
 }
 
 /// Records the time series in memory.
@@ -211,6 +213,7 @@ impl<S: RowSink> Recorder<S> {
             bit_u: model.dofs.bit_u,
             bit_theta: model.dofs.bit_theta,
             bit_lateral: model.dofs.bit_lateral,
+            controlled: model.top_drive.speed_control.is_some(),
         }
     }
 
@@ -224,12 +227,23 @@ impl<S: RowSink> Recorder<S> {
         self.sink
     }
 
-    /// Records the step if it is an output step.
+    /// Records the step if it is an output step. `torque_constant` is the DC motor's `K_m n`
+    /// (docs/model.md §9). With the PI speed controller of §18 the torque is the force
+    /// evaluation's, and `motor_current_a` holds the current a motor of that constant would draw
+    /// for it, `T / (K_m n)`.
     #[inline]
     pub fn observe(&mut self, v: &StepView<'_>, torque_constant: f64) -> std::io::Result<()> {
         if !v.step.is_multiple_of(self.every) {
             return Ok(());
         }
+        let (current, torque) = if self.controlled {
+            (
+                v.forces.motor_torque / torque_constant,
+                v.forces.motor_torque,
+            )
+        } else {
+            (v.current, torque_constant * v.current)
+        };
         let (bv, bw) = self
             .bit_lateral
             .map_or((0.0, 0.0), |(a, b)| (v.q[a], v.q[b]));
@@ -243,8 +257,8 @@ impl<S: RowSink> Recorder<S> {
             bw,
             v.forces.wob,
             v.forces.tob,
-            v.current,
-            torque_constant * v.current,
+            current,
+            torque,
         ];
         let n = fixed.len();
         self.row[..n].copy_from_slice(&fixed);

@@ -159,7 +159,7 @@ impl CentralScheme {
         // Start: q̈₀ from the full forces at t = 0, then q₋₁, q₋₂ by Taylor expansion.
         ord.gather(q0, q.inner_mut());
         ord.gather(q_dot0, work.inner_mut());
-        let current0 = motor.map_or(0.0, |(td, _)| td.initial_current);
+        let current0 = motor.map_or(0.0, |(td, _)| td.initial_state());
         let op0 = system.set_point_at_step(0, h);
         system.forces(op0, q0, q_dot0, current0, 0.0, &mut f_nat);
         {
@@ -180,6 +180,10 @@ impl CentralScheme {
         let mut current_prev = current0;
         let mut top_speed_prev = motor.and_then(|(_, d)| d).map_or(0.0, |d| q_dot0[d]);
         let mut voltage_prev = system.command_voltage(op0);
+        // PI speed control (docs/model.md §18): whether the limit held at the step before (the
+        // integral is then frozen over this step), and the torque of the last Newton iterate.
+        let mut frozen_prev = false;
+        let mut drive_torque = 0.0;
         for step in 0..=n_steps {
             let time = step as f64 * h;
             let op = system.set_point_at_step(step, h);
@@ -229,20 +233,49 @@ impl CentralScheme {
                 if let Some((td, top)) = &motor {
                     // With the top's twist clamped the motor still runs, at φ̇_top = 0.
                     let top_speed = if top.is_some() { vu[ns] } else { 0.0 };
-                    let km = td.torque_constant();
-                    let damp = h * td.resistance / (2.0 * td.inductance);
-                    if step == 0 {
-                        current = current0;
-                    } else {
-                        current = (current_prev * (1.0 - damp)
-                            + h / (2.0 * td.inductance)
-                                * (voltage_prev + voltage - km * (top_speed_prev + top_speed)))
-                            / (1.0 + damp);
+                    if let Some(pi) = &td.speed_control {
+                        // Trapezoidal integral, implicit in the top's speed.
+                        let error = voltage - top_speed;
+                        let (integral, torque, dtorque_de) = if step == 0 {
+                            let u = pi.command(current0, error);
+                            let d = if u.abs() >= pi.torque_limit {
+                                0.0
+                            } else {
+                                pi.kp
+                            };
+                            (current0, pi.torque(current0, error), d)
+                        } else {
+                            pi.trapezoid_step(
+                                current_prev,
+                                voltage_prev - top_speed_prev,
+                                error,
+                                h,
+                                frozen_prev,
+                            )
+                        };
+                        current = integral;
+                        drive_torque = torque;
+                        gmotor = torque;
                         if top.is_some() {
-                            dmotor = -km * km * h / (2.0 * td.inductance * (1.0 + damp));
+                            dmotor = -dtorque_de;
                         }
+                    } else {
+                        let km = td.torque_constant();
+                        let damp = h * td.resistance / (2.0 * td.inductance);
+                        if step == 0 {
+                            current = current0;
+                        } else {
+                            current = (current_prev * (1.0 - damp)
+                                + h / (2.0 * td.inductance)
+                                    * (voltage_prev + voltage - km * (top_speed_prev + top_speed)))
+                                / (1.0 + damp);
+                            if top.is_some() {
+                                dmotor = -km * km * h / (2.0 * td.inductance * (1.0 + damp));
+                            }
+                        }
+                        gmotor = km * current;
+                        drive_torque = gmotor;
                     }
-                    gmotor = km * current;
                 }
                 // Residual and Jacobian J = I − (Δt/2) D G_uu.
                 for j in 0..kk {
@@ -302,7 +335,11 @@ impl CentralScheme {
                 }
             }
             ord.scatter(work.inner(), &mut v_nat);
-            report.motor_torque = motor.map_or(0.0, |(td, _)| td.torque(current));
+            report.motor_torque = match &motor {
+                Some((td, _)) if td.speed_control.is_none() => td.torque(current),
+                Some(_) => drive_torque,
+                None => 0.0,
+            };
             check_finite(system, ord, step, time, q_next.inner(), current, &report)?;
             let view = StepView {
                 step,
@@ -323,6 +360,9 @@ impl CentralScheme {
             // Advance.
             current_prev = current;
             top_speed_prev = motor.and_then(|(_, d)| d).map_or(0.0, |d| v_nat[d]);
+            if let Some(pi) = motor.as_ref().and_then(|(td, _)| td.speed_control.as_ref()) {
+                frozen_prev = pi.saturated(current, voltage - top_speed_prev);
+            }
             voltage_prev = voltage;
             std::mem::swap(&mut q_prev2, &mut q_prev);
             std::mem::swap(&mut q_prev, &mut q);

@@ -11,7 +11,9 @@ use crate::model::{ForceReport, Model};
 use std::ops::ControlFlow;
 
 /// A second-order system `M q̈ + C q̇ + K q = F(q, q̇, I, t)` driven, optionally, by a DC motor
-/// whose current `I` the integrator advances (docs/model.md §9). The drill-string [`Model`] is one;
+/// whose current `I` the integrator advances (docs/model.md §9), or by the PI speed controller of
+/// §18, whose integral term then takes the current's place (the "command voltage" is then its
+/// reference speed). The drill-string [`Model`] is one;
 /// tests use single-DOF oscillators through the same integrator and noise code.
 pub trait Dynamics {
     /// Mass matrix `M`.
@@ -325,7 +327,7 @@ impl PaperScheme {
         ord.gather(q0, q.inner_mut());
         ord.gather(q_dot0, q_dot.inner_mut());
 
-        let mut current = motor.map_or(0.0, |(td, _)| td.initial_current);
+        let mut current = motor.map_or(0.0, |(td, _)| td.initial_state());
         let mut current_prev = current;
         for step in 0..=n_steps {
             // Steps 10–11 (and 2–3 at t₀): F_i with its noise, then q̈_i.
@@ -390,8 +392,13 @@ impl PaperScheme {
             if let Some((td, _)) = &motor {
                 let top_speed_i = top_theta.map_or(0.0, |d| q_dot_nat[d]);
                 let voltage = model.command_voltage(op_index);
-                let current_next =
-                    current_prev + 2.0 * dt * td.current_rate(voltage, top_speed_i, current);
+                let current_next = match &td.speed_control {
+                    None => {
+                        current_prev + 2.0 * dt * td.current_rate(voltage, top_speed_i, current)
+                    }
+                    // The PI controller's integral (docs/model.md §18): forward Euler, like eq. 48.
+                    Some(pi) => pi.euler_step(current, voltage - top_speed_i, dt),
+                };
                 current_prev = current;
                 current = current_next;
             }

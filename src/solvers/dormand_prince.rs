@@ -221,7 +221,7 @@ impl Rhs {
         dy[n..2 * n].copy_from_slice(self.acc.inner());
         if let Some(td) = &self.motor {
             let top_speed = self.top_theta.map_or(0.0, |k| v[k]);
-            dy[2 * n] = td.current_rate(voltage, top_speed, y[2 * n]);
+            dy[2 * n] = td.state_rate(voltage, top_speed, y[2 * n]);
         }
         report
     }
@@ -467,7 +467,7 @@ impl Dopri45 {
         rhs.ord.gather(q0, &mut work.y[..n]);
         rhs.ord.gather(q_dot0, &mut work.y[n..2 * n]);
         if let Some(td) = &rhs.motor {
-            work.y[2 * n] = td.initial_current;
+            work.y[2 * n] = td.initial_state();
         }
         let mut op = system.set_point_at_step(0, sample_dt);
         let mut voltage = voltage_of(system, rhs, op);

@@ -4,6 +4,8 @@
 //!
 //! - `paper` (§12.1): `Δt < 2/ω_max` (displacement recursion) and `Δt < 2/λ_max(M⁻¹C)`
 //!   (forward-Euler velocity), with contacts excluded as docs/model.md prescribes.
+//! - With the PI speed controller of docs/model.md §18, `C` includes its gain `k_p` on the top's
+//!   twist (a damper the paper's forward-Euler velocity feels).
 //! - `central`: damping and the velocity-dependent bit forces are central and implicit, so only
 //!   the explicit stiffness counts, contacts included: `Δt < 2/ω_max,contact`.
 //! - `dopri45` is adaptive: its step is chosen by error control (and limited by it), so no fixed
@@ -145,10 +147,14 @@ pub fn limits(model: &Model, integrator: IntegratorKind) -> Result<StabilityLimi
         }
         lambda_kc = worst(lambda_kc, largest_eigenvalue(&contact.build(), &m.mass)?);
     }
-    let lambda_c = largest_eigenvalue(&m.damping, &m.mass)?;
-    let c_contact = m
-        .damping
-        .with_diagonal_added(model.dofs.bit_u, model.rock.damping);
+    // The PI speed controller's proportional gain is a damper on the top's twist (docs/model.md
+    // §18): explicit in the paper's forward-Euler velocity, implicit in `central`.
+    let damping = match (&model.top_drive.speed_control, model.dofs.top_theta) {
+        (Some(pi), Some(top)) if pi.kp > 0.0 => m.damping.with_diagonal_added(top, pi.kp),
+        _ => m.damping.clone(),
+    };
+    let lambda_c = largest_eigenvalue(&damping, &m.mass)?;
+    let c_contact = damping.with_diagonal_added(model.dofs.bit_u, model.rock.damping);
     let lambda_cc = largest_eigenvalue(&c_contact, &m.mass)?;
     for (what, value) in [
         ("λ_max(M⁻¹K)", lambda_k),
