@@ -13,6 +13,7 @@ pub mod progress;
 pub mod report;
 pub mod run;
 pub mod static_cmd;
+pub mod tune;
 
 use clap::{Parser, Subcommand};
 use drillsim::case::validate::PathSeg;
@@ -57,6 +58,8 @@ pub enum Command {
     Report(report::ReportArgs),
     /// Write a commented case file (the paper case by default) to start a case of your own.
     Init(init::InitArgs),
+    /// Soft-torque tuning of a PI top-drive speed controller: gains, reflection, stick-slip growth.
+    Tune(tune::TuneArgs),
 }
 
 /// `--geometric-stiffness` (docs/model.md §17); overrides the case's `[model] geometric_stiffness`.
@@ -426,5 +429,6 @@ pub fn main_with(cli: Cli) -> Result<(), CliError> {
         Command::Plot(args) => plot::run(args),
         Command::Report(args) => report::run(args),
         Command::Init(args) => init::run(args),
+        Command::Tune(args) => tune::run(args),
     }
 }
