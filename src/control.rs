@@ -31,6 +31,9 @@ pub struct PiSpeed {
     pub torque_limit: f64,
     /// Initial integral term `s(0)` [N·m]: the steady drilling torque.
     pub initial_integral: f64,
+    /// Freeze the integral while the limit holds (always on for case files; off only to show
+    /// the windup it prevents).
+    pub anti_windup: bool,
 }
 
 impl PiSpeed {
@@ -53,10 +56,16 @@ impl PiSpeed {
             .clamp(-self.torque_limit, self.torque_limit)
     }
 
+    /// Whether the integral is frozen: the limit holds and anti-windup is on.
+    #[inline]
+    pub fn frozen(&self, integral: f64, error: f64) -> bool {
+        self.anti_windup && self.saturated(integral, error)
+    }
+
     /// `ṡ = k_i e`, 0 while the limit holds (anti-windup).
     #[inline]
     pub fn integral_rate(&self, integral: f64, error: f64) -> f64 {
-        if self.saturated(integral, error) {
+        if self.frozen(integral, error) {
             0.0
         } else {
             self.ki * error
@@ -66,7 +75,7 @@ impl PiSpeed {
     /// One forward-Euler step of the integral over `dt` from `(s_i, e_i)`.
     #[inline]
     pub fn euler_step(&self, integral: f64, error: f64, dt: f64) -> f64 {
-        if self.saturated(integral, error) {
+        if self.frozen(integral, error) {
             integral
         } else {
             integral + dt * self.ki * error
@@ -74,7 +83,7 @@ impl PiSpeed {
     }
 
     /// One trapezoidal step of the integral over `dt`: from `s_prev`, `e_prev` to the error
-    /// `error` at the end of the step. Frozen when `frozen` (the limit held at the step before).
+    /// `error` at the end of the step. Frozen when `frozen` ([`Self::frozen`] at the step before).
     /// Returns the new integral, the torque and `∂T/∂e` at the end of the step.
     #[inline]
     pub fn trapezoid_step(
@@ -116,6 +125,7 @@ mod tests {
             ki: 50.0,
             torque_limit: limit,
             initial_integral: 10.0,
+            anti_windup: true,
         }
     }
 

@@ -90,7 +90,8 @@ pub fn tune_case(
     let td = &mut tuned_case.top_drive;
     td.inertia_kg_m2 = inertia;
     td.control = TopDriveControl::PiSpeed;
-    let probe = Model::new(&tuned_case_with_gains(&tuned_case, 0.0, 0.0)).map_err(|e| e.to_string())?;
+    let probe =
+        Model::new(&tuned_case_with_gains(&tuned_case, 0.0, 0.0)).map_err(|e| e.to_string())?;
     let tuning = tune(&probe, factor, inertia).map_err(|e| e.to_string())?;
     tuned_case = tuned_case_with_gains(&tuned_case, tuning.kp, tuning.ki);
     let model = Model::new(&tuned_case).map_err(|e| e.to_string())?;
@@ -112,7 +113,13 @@ pub fn tune_case(
     )?;
     let (as_given, as_given_top) = match given.top_drive.speed_control {
         Some(pi) => (
-            lin(&given, TopLaw::Pi { kp: pi.kp, ki: pi.ki })?,
+            lin(
+                &given,
+                TopLaw::Pi {
+                    kp: pi.kp,
+                    ki: pi.ki,
+                },
+            )?,
             format!(
                 "the case's PI controller (k_p = {:.4e} N·m·s/rad, k_i = {:.4e} N·m/rad, J_td = {} kg·m²)",
                 pi.kp, pi.ki, case.top_drive.inertia_kg_m2
@@ -160,16 +167,17 @@ pub fn tuned_text(text: &str, tuning: &Tuning) -> Result<String, String> {
         .get_mut("top_drive")
         .and_then(|t| t.as_table_like_mut())
         .ok_or("the case has no [top_drive] table")?;
-    let set = |t: &mut dyn toml_edit::TableLike, key: &str, v: toml_edit::Value| {
-        match t.get_mut(key).and_then(|i| i.as_value_mut()) {
-            Some(old) => {
-                let decor = old.decor().clone();
-                *old = v;
-                *old.decor_mut() = decor;
-            }
-            None => {
-                t.insert(key, toml_edit::Item::Value(v));
-            }
+    let set = |t: &mut dyn toml_edit::TableLike, key: &str, v: toml_edit::Value| match t
+        .get_mut(key)
+        .and_then(|i| i.as_value_mut())
+    {
+        Some(old) => {
+            let decor = old.decor().clone();
+            *old = v;
+            *old.decor_mut() = decor;
+        }
+        None => {
+            t.insert(key, toml_edit::Item::Value(v));
         }
     };
     set(td, "inertia_kg_m2", tuning.inertia.into());
@@ -225,7 +233,10 @@ fn verdict(l: &LinearStability) -> &'static str {
 
 fn print_report(r: &TuneReport, out: Option<&PathBuf>) {
     let t = &r.tuning;
-    println!("drillsim tune: {} — soft-torque tuning (docs/model.md §18)", r.case);
+    println!(
+        "drillsim tune: {} — soft-torque tuning (docs/model.md §18)",
+        r.case
+    );
     println!(
         "  top section impedance ζ = J_p √(G ρ) = {:.4e} N·m·s/rad",
         t.impedance
@@ -235,7 +246,10 @@ fn print_report(r: &TuneReport, out: Option<&PathBuf>) {
         t.omega_s,
         2.0 * std::f64::consts::PI / t.omega_s
     );
-    println!("  top-drive inertia J_td = {} kg·m², factor F = {}", t.inertia, t.factor);
+    println!(
+        "  top-drive inertia J_td = {} kg·m², factor F = {}",
+        t.inertia, t.factor
+    );
     println!("  k_p = F ζ = {:.4e} N·m·s/rad", t.kp);
     println!("  k_i = ω_s² J_td = {:.4e} N·m/rad", t.ki);
     println!(

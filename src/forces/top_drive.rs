@@ -40,6 +40,7 @@ impl TopDrive {
                 torque_limit: td.torque_limit_nm.unwrap_or(f64::INFINITY),
                 // Set by the model from the initial operating point (docs/model.md §18).
                 initial_integral: 0.0,
+                anti_windup: true,
             }),
         }
     }

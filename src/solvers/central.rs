@@ -361,7 +361,7 @@ impl CentralScheme {
             current_prev = current;
             top_speed_prev = motor.and_then(|(_, d)| d).map_or(0.0, |d| v_nat[d]);
             if let Some(pi) = motor.as_ref().and_then(|(td, _)| td.speed_control.as_ref()) {
-                frozen_prev = pi.saturated(current, voltage - top_speed_prev);
+                frozen_prev = pi.frozen(current, voltage - top_speed_prev);
             }
             voltage_prev = voltage;
             std::mem::swap(&mut q_prev2, &mut q_prev);

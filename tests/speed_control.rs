@@ -1,0 +1,545 @@
+//! Top-drive speed control and soft-torque tuning (docs/model.md §18; docs/verification.md §13).
+//!
+//! - A torsional pulse sent up a uniform pipe to a top of pure damping `k_p` (PI with `k_i = 0` on a
+//!   negligible inertia) returns with the wave-reflection ratio `(ζ − k_p)/(ζ + k_p)`.
+//! - PI on a rigid inertia under a constant load: zero steady speed error with every integrator;
+//!   P only: the closed-form droop. Anti-windup against an unclamped integral, both measured.
+//! - The cure: the paper's string at ω_d = 8 rad/s, r_h = 0.6, J_td = 500 kg·m². Linear stability
+//!   says tuned stable, stiff unstable; runs from the equilibrium with a small disturbance decay and
+//!   grow at the predicted rates.
+
+mod common;
+
+use drillsim::case::{TopDriveControl, parse_case};
+use drillsim::control::PiSpeed;
+use drillsim::control::tuning::{TopLaw, impedance, linear_stability, tune};
+use drillsim::fe::Dof;
+use drillsim::forces::top_drive::TopDrive;
+use drillsim::linalg::{CsrMatrix, TripletBuilder};
+use drillsim::model::{ForceReport, Model};
+use drillsim::solvers::dormand_prince::{Dopri45, Tolerances};
+use drillsim::solvers::{CentralScheme, Dynamics, NoNoise, PaperScheme, StepView, solve_static};
+use std::ops::ControlFlow;
+
+// ---------------------------------------------------------------------------------------------
+// Reflection at a controlled top.
+
+/// A 1000 m uniform pipe (torsion and axial only) of 400 elements, off bottom, no damping, top
+/// driven by `pi_speed` with `k_p = kp`, `k_i = 0` and a negligible inertia.
+fn pipe_case(kp: f64) -> String {
+    format!(
+        r#"
+[materials.steel]
+youngs_modulus_pa = 210e9
+shear_modulus_pa = 7.6923e10
+density_kg_m3 = 7850.0
+
+[[sections]]
+length_m = 1000.0
+outer_diameter_m = 0.127
+inner_diameter_m = 0.095
+elements = 400
+material = "steel"
+lateral = false
+
+[environment]
+gravity_m_s2 = 9.81
+
+[damping]
+alpha_per_s = 0.0
+beta_s = 0.0
+
+[top]
+fix_axial = false
+fix_torsion = false
+fix_lateral = false
+
+[borehole]
+clearance_m = 0.05
+friction_coefficient = 0.0
+friction_radius_m = 0.1
+
+[rock]
+youngs_modulus_pa = 4e10
+poisson_ratio = 0.25
+density_kg_m3 = 2100.0
+foundation_radius_m = 0.2
+surface_amplitude_m = 0.0
+surface_lobes = 1.0
+
+[bit]
+radius_m = 0.22
+mu0 = 0.06
+alpha1_s_rad = 2.0
+alpha2_s2_rad2 = 1.0
+nu_f_s_rad = 0.01
+xi0 = 1.0
+rop_c1 = 1.35e-8
+rop_c2_m_s = -1.9e-4
+
+[top_drive]
+inductance_h = 0.005
+resistance_ohm = 0.01
+motor_constant_v_s_rad = 6.0
+gear_ratio = 7.2
+initial_current_a = 0.0
+inertia_kg_m2 = 1e-4
+control = "pi_speed"
+kp_nm_s_rad = {kp}
+ki_nm_rad = 0.0
+
+[operation]
+desired_speed_rad_s = 1.0
+off_bottom = true
+
+[simulation]
+duration_s = 1.0
+dt_s = 1e-4
+integrator = "central"
+output_interval_s = 0.01
+"#
+    )
+}
+
+/// The signed peak of the returning velocity pulse at mid-pipe over the incident one's.
+fn reflected_ratio(kp_over_zeta: f64) -> (f64, f64) {
+    // ζ from the section, independently of the library.
+    let jp = std::f64::consts::PI / 32.0 * (0.127f64.powi(4) - 0.095f64.powi(4));
+    let (g, rho) = (7.6923e10f64, 7850.0f64);
+    let zeta = jp * (g * rho).sqrt();
+    let c = (g / rho).sqrt();
+    let kp = kp_over_zeta * zeta;
+    let case = parse_case("pipe", &pipe_case(kp)).unwrap().0;
+    let model = Model::new(&case).unwrap();
+    let st = solve_static(&model, model.schedule.initial()).unwrap();
+    // An upward wave θ = f(x + c t): θ̇_rel(x, 0) = V exp(−((x − x₀)/w)²) and θ(x, 0) = ∫ θ̇/c dx.
+    // w = 50 m spans 20 elements of 2.5 m (the pulse ±2w, 80).
+    let (v_amp, x0, w) = (0.01, 500.0, 50.0);
+    let omega = 1.0;
+    let mut q0 = st.q0.clone();
+    let mut v0 = vec![0.0; model.n_dofs()];
+    let mut probe = None;
+    for node in &model.mesh.nodes {
+        if let Some(d) = node.dof(Dof::ThetaU) {
+            let s = (node.depth - x0) / w;
+            v0[d] = omega + v_amp * (-s * s).exp();
+            q0[d] = v_amp / c * w * std::f64::consts::PI.sqrt() / 2.0 * (1.0 + erf(s));
+            if (node.depth - x0).abs() < 1e-9 {
+                probe = Some(d);
+            }
+        }
+    }
+    let probe = probe.expect("a node at mid-pipe");
+    let dt = 1e-4;
+    // The reflection passes mid-pipe at 2 x₀ / c ≈ 0.32 s (the pulse lasts ±2w/c ≈ ±0.03 s); the
+    // one from the bottom at 2 L / c ≈ 0.64 s.
+    let (t_lo, t_hi) = (0.2, 0.5);
+    let n = (t_hi / dt) as u64;
+    let mut peak = 0.0f64;
+    let mut obs = |v: &StepView<'_>| {
+        let rel = v.q_dot[probe] - omega;
+        if v.time >= t_lo && v.time <= t_hi && rel.abs() > peak.abs() {
+            peak = rel;
+        }
+        ControlFlow::Continue(())
+    };
+    CentralScheme::new(&model, dt)
+        .unwrap()
+        .run(&model, &q0, &v0, n, &mut NoNoise, &mut obs)
+        .unwrap();
+    let expected = (zeta - kp) / (zeta + kp);
+    (peak / v_amp, expected)
+}
+
+/// Abramowitz–Stegun 7.1.26 (|error| < 1.5e-7).
+fn erf(x: f64) -> f64 {
+    let t = 1.0 / (1.0 + 0.3275911 * x.abs());
+    let y = 1.0
+        - (((((1.061405429 * t - 1.453152027) * t) + 1.421413741) * t - 0.284496736) * t
+            + 0.254829592)
+            * t
+            * (-x * x).exp();
+    if x >= 0.0 { y } else { -y }
+}
+
+#[test]
+fn a_pulse_reflects_at_the_controlled_top_with_the_impedance_ratio() {
+    for f in [1.0 / 3.0, 1.0, 3.0] {
+        let (measured, expected) = reflected_ratio(f);
+        println!(
+            "k_p = {f:.3} ζ: reflected/incident {measured:.4}, (ζ − k_p)/(ζ + k_p) = {expected:.4}"
+        );
+        assert!(
+            (measured - expected).abs() < 0.05,
+            "k_p = {f} ζ: measured {measured}, expected {expected}"
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// PI on a rigid inertia.
+
+/// A rigid inertia `J` with viscous drag `c` under a load torque that depends on the set point
+/// index (phases in time), driven by a PI controller.
+struct Rotor {
+    m: CsrMatrix,
+    c: CsrMatrix,
+    zero: CsrMatrix,
+    drive: TopDrive,
+    reference: f64,
+    /// (start time, load torque) phases.
+    loads: Vec<(f64, f64)>,
+}
+
+impl Rotor {
+    fn new(inertia: f64, drag: f64, pi: PiSpeed, reference: f64, loads: Vec<(f64, f64)>) -> Self {
+        let one = |v: f64| {
+            let mut b = TripletBuilder::new(1);
+            b.add(0, 0, v);
+            b.build()
+        };
+        Self {
+            m: one(inertia),
+            c: one(drag),
+            zero: one(0.0),
+            drive: TopDrive {
+                inductance: 1.0,
+                resistance: 1.0,
+                motor_constant: 1.0,
+                gear_ratio: 1.0,
+                initial_current: 0.0,
+                speed_control: Some(pi),
+            },
+            reference,
+            loads,
+        }
+    }
+}
+
+impl Dynamics for Rotor {
+    fn mass(&self) -> &CsrMatrix {
+        &self.m
+    }
+    fn stiffness(&self) -> &CsrMatrix {
+        &self.zero
+    }
+    fn damping(&self) -> &CsrMatrix {
+        &self.c
+    }
+    fn motor(&self) -> Option<(TopDrive, Option<usize>)> {
+        Some((self.drive, Some(0)))
+    }
+    fn set_point_at_step(&self, step: u64, dt: f64) -> usize {
+        let t = step as f64 * dt;
+        self.loads.iter().rposition(|&(t0, _)| t >= t0).unwrap_or(0)
+    }
+    fn command_voltage(&self, _: usize) -> f64 {
+        self.reference
+    }
+    fn forces(
+        &self,
+        index: usize,
+        _: &[f64],
+        q_dot: &[f64],
+        state: f64,
+        _: f64,
+        f: &mut [f64],
+    ) -> ForceReport {
+        let torque = self.drive.drive_torque(state, self.reference, q_dot[0]);
+        f[0] = torque - self.loads[index].1;
+        ForceReport {
+            wob: 0.0,
+            tob: 0.0,
+            motor_torque: torque,
+        }
+    }
+    fn explicit_forces(&self, index: usize, _: &[f64], _: &[f64], _: f64, f: &mut [f64]) {
+        // Everything but the drive torque, which `central` adds implicitly.
+        f[0] = -self.loads[index].1;
+    }
+    fn describe_dof(&self, _: usize) -> String {
+        "rotor θ".into()
+    }
+}
+
+/// Speeds at every step of a run of `sys` from rest at speed `v0` for `duration`.
+fn speeds(sys: &Rotor, integrator: &str, v0: f64, duration: f64) -> Vec<(f64, f64)> {
+    let dt = 1e-3;
+    let n = (duration / dt).round() as u64;
+    let mut out = Vec::new();
+    let mut obs = |v: &StepView<'_>| {
+        out.push((v.time, v.q_dot[0]));
+        ControlFlow::Continue(())
+    };
+    let (q0, qd0) = ([0.0], [v0]);
+    match integrator {
+        "paper" => {
+            PaperScheme::new(sys, dt)
+                .unwrap()
+                .run(sys, &q0, &qd0, n, &mut NoNoise, &mut obs)
+                .unwrap();
+        }
+        "central" => {
+            CentralScheme::new(sys, dt)
+                .unwrap()
+                .run(sys, &q0, &qd0, n, &mut NoNoise, &mut obs)
+                .unwrap();
+        }
+        _ => {
+            Dopri45::new(sys)
+                .unwrap()
+                .run(sys, &q0, &qd0, dt, n, Tolerances::default(), &mut obs)
+                .unwrap();
+        }
+    }
+    out
+}
+
+fn pi(kp: f64, ki: f64, limit: f64, s0: f64) -> PiSpeed {
+    PiSpeed {
+        kp,
+        ki,
+        torque_limit: limit,
+        initial_integral: s0,
+        anti_windup: true,
+    }
+}
+
+#[test]
+fn pi_control_has_no_steady_error_under_a_constant_load_and_p_control_the_closed_form_droop() {
+    // J = 100 kg·m², drag 5 N·m·s/rad, load 800 N·m, reference 10 rad/s, integral started at 300.
+    // PI: the integral takes up the load and the drag, 800 + 5·10 = 850 N·m, and the error → 0.
+    // P only: k_p e + s₀ = T_load + c (ω_ref − e), so e = (T_load + c ω_ref − s₀) / (k_p + c).
+    let (j, c, load, w) = (100.0, 5.0, 800.0, 10.0);
+    for integrator in ["paper", "central", "dopri45"] {
+        let sys = Rotor::new(
+            j,
+            c,
+            pi(400.0, 800.0, f64::INFINITY, 300.0),
+            w,
+            vec![(0.0, load)],
+        );
+        let run = speeds(&sys, integrator, w, 30.0);
+        let end = run.last().unwrap().1;
+        println!("{integrator}: PI end speed {end}");
+        assert!(
+            (end - w).abs() < 1e-5,
+            "{integrator}: PI steady error {}",
+            w - end
+        );
+
+        let (kp, s0) = (400.0, 300.0);
+        let sys = Rotor::new(j, c, pi(kp, 0.0, f64::INFINITY, s0), w, vec![(0.0, load)]);
+        let end = speeds(&sys, integrator, w, 30.0).last().unwrap().1;
+        let droop = (load + c * w - s0) / (kp + c);
+        println!("{integrator}: P end error {}, closed form {droop}", w - end);
+        assert!(
+            ((w - end) - droop).abs() < 1e-5 * droop,
+            "{integrator}: P droop {} against {droop}",
+            w - end
+        );
+    }
+}
+
+#[test]
+fn anti_windup_recovers_without_the_overshoot_of_an_unclamped_integral() {
+    // J = 100, k_p = 200, k_i = 400 (ω_n = 2 rad/s, damping ratio 0.5), T_max = 1000 N·m. The load
+    // is 500 N·m, then 1200 N·m (beyond the limit: the rotor slows by 2 rad/s² for 4 s), then 500.
+    let loads = vec![(0.0, 500.0), (2.0, 1200.0), (6.0, 500.0)];
+    let overshoot = |anti_windup: bool, integrator: &str| {
+        let mut c = pi(200.0, 400.0, 1000.0, 500.0);
+        c.anti_windup = anti_windup;
+        let sys = Rotor::new(100.0, 0.0, c, 10.0, loads.clone());
+        let run = speeds(&sys, integrator, 10.0, 20.0);
+        let slowest = run
+            .iter()
+            .filter(|p| p.0 <= 6.0)
+            .map(|p| p.1)
+            .fold(f64::INFINITY, f64::min);
+        let over = run
+            .iter()
+            .filter(|p| p.0 > 6.0)
+            .map(|p| p.1 - 10.0)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let end = run.last().unwrap().1;
+        (slowest, over, end)
+    };
+    for integrator in ["paper", "central", "dopri45"] {
+        let (slow_a, over_a, end_a) = overshoot(true, integrator);
+        let (slow_w, over_w, end_w) = overshoot(false, integrator);
+        println!(
+            "{integrator}: anti-windup: slowest {slow_a:.3}, overshoot {over_a:.3} rad/s, end \
+             {end_a:.4}; unclamped: slowest {slow_w:.3}, overshoot {over_w:.3} rad/s, end {end_w:.4}"
+        );
+        // Both saturate alike (the torque is at its limit either way): the rotor slows by about
+        // 2 rad/s² for 4 s.
+        assert!(
+            (slow_a - slow_w).abs() < 1e-3 && slow_a < 3.0,
+            "{slow_a} {slow_w}"
+        );
+        // An unclamped integral has grown by k_i ∫ e dt ≈ 400 · 16 = 6400 N·m and overshoots by
+        // far more than the speed lost; the frozen one recovers with a small overshoot.
+        assert!(over_w > 8.0, "{integrator}: unclamped overshoot {over_w}");
+        assert!(over_a < 0.25 * over_w, "{integrator}: {over_a} vs {over_w}");
+        assert!((end_a - 10.0).abs() < 1e-3, "{integrator}: end {end_a}");
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The cure, linear stability first.
+
+/// The paper's string at ω_d = 8 rad/s, r_h = 0.6, a flat formation (s₀ = 0: no axial forcing of
+/// the bit torque), top driven by `pi_speed` with J_td = 500 kg·m² and gains `kp`, `ki`.
+fn cure_model(kp: f64, ki: f64, inertia: f64) -> Model {
+    let text = common::example_text("stick-slip-15.toml")
+        .replace("desired_speed_rad_s = 15.0", "desired_speed_rad_s = 8.0")
+        .replace("surface_amplitude_m = 0.001", "surface_amplitude_m = 0.0")
+        .replace(
+            "inertia_kg_m2 = 0.0",
+            &format!(
+                "inertia_kg_m2 = {inertia:?}\ncontrol = \"pi_speed\"\nkp_nm_s_rad = {kp:?}\nki_nm_rad = {ki:?}"
+            ),
+        );
+    let case = parse_case("cure", &text).unwrap().0;
+    assert_eq!(case.top_drive.control, TopDriveControl::PiSpeed);
+    Model::new(&case).unwrap()
+}
+
+/// Growth rate of the bit-speed deviation of a run from the equilibrium of steady rotation with a
+/// small disturbance: the slope of ln(peak |φ̇ − ω_d|) per half-cycle against time over [t0, t1].
+fn measured_rate(model: &mut Model, frequency: f64, t0: f64, t1: f64) -> f64 {
+    let op = *model.schedule.initial();
+    let omega = op.desired_speed;
+    let st = solve_static(model, &op).unwrap();
+    // The equilibrium twist, independently: every θu turns at ω_d; the torques on the torsional
+    // DOFs are −α M 1 ω_d (mass-proportional damping), −TOB(ω_d) at the bit, the rubbing
+    // stabilizer's −μ_w R_w m_s e ω_d², and the top torque that balances them; K θ = f with the
+    // top's twist 0.
+    let dofs: Vec<usize> = (0..model.n_dofs())
+        .filter(|&d| model.mesh.dof_owner[d].1 == Dof::ThetaU)
+        .collect();
+    let n = model.n_dofs();
+    let mut f = vec![0.0; n];
+    let mut ones = vec![0.0; n];
+    for &d in &dofs {
+        ones[d] = omega;
+    }
+    let mut c1 = vec![0.0; n];
+    model.matrices.damping.mul_vec(&ones, &mut c1);
+    for &d in &dofs {
+        f[d] -= c1[d];
+    }
+    let tob = model
+        .bit
+        .torque_on_bit(op.static_wob, omega, op.cutting_term);
+    f[model.dofs.bit_theta] -= tob;
+    for s in model.unbalances.iter().filter(|s| s.wall_contact) {
+        f[s.dofs.theta] -=
+            model.wall.friction * model.wall.radius * s.mass * s.eccentricity * omega * omega;
+    }
+    let top = model.dofs.top_theta.unwrap();
+    let t_eq: f64 = -dofs.iter().map(|&d| f[d]).sum::<f64>();
+    f[top] += t_eq;
+    let free: Vec<usize> = dofs.iter().copied().filter(|&d| d != top).collect();
+    let k = model.matrices.stiffness.principal_submatrix(&free);
+    let mut kd = faer::Mat::<f64>::zeros(free.len(), free.len());
+    for (i, j, v) in k.entries() {
+        kd[(i, j)] += v;
+    }
+    let mut rhs = faer::Mat::<f64>::zeros(free.len(), 1);
+    for (r, &d) in free.iter().enumerate() {
+        rhs[(r, 0)] = f[d];
+    }
+    use faer::linalg::solvers::Solve;
+    let theta = kd.partial_piv_lu().solve(&rhs);
+    let mut q0 = st.q0.clone();
+    for (r, &d) in free.iter().enumerate() {
+        q0[d] += theta[(r, 0)];
+    }
+    // The controller holds T_eq at zero error.
+    model
+        .top_drive
+        .speed_control
+        .as_mut()
+        .unwrap()
+        .initial_integral = t_eq;
+    // Disturbance: the bit turns 0.1 rad/s faster.
+    let mut v0 = ones.clone();
+    v0[model.dofs.bit_theta] += 0.1;
+    let dt = 2e-4;
+    let steps = (t1 / dt) as u64;
+    let bt = model.dofs.bit_theta;
+    // The envelope: the largest |φ̇ − ω_d| in each half period π/ω of the mode.
+    let bin = std::f64::consts::PI / frequency;
+    let n_bins = ((t1 - t0) / bin) as usize;
+    let mut env = vec![0.0f64; n_bins];
+    let mut obs = |v: &StepView<'_>| {
+        if v.time >= t0 {
+            let k = ((v.time - t0) / bin) as usize;
+            if k < n_bins {
+                env[k] = env[k].max((v.q_dot[bt] - omega).abs());
+            }
+        }
+        ControlFlow::Continue(())
+    };
+    CentralScheme::new(&*model, dt)
+        .unwrap()
+        .run(&*model, &q0, &v0, steps, &mut NoNoise, &mut obs)
+        .unwrap();
+    let env: Vec<(f64, f64)> = env
+        .iter()
+        .enumerate()
+        .map(|(k, &a)| (t0 + (k as f64 + 0.5) * bin, a.ln()))
+        .collect();
+    assert!(env.len() >= 8, "too few half cycles: {}", env.len());
+    let m = env.len() as f64;
+    let (st_, sy) = env.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
+    let (mt, my) = (st_ / m, sy / m);
+    let (num, den) = env.iter().fold((0.0, 0.0), |(a, b), p| {
+        (a + (p.0 - mt) * (p.1 - my), b + (p.0 - mt).powi(2))
+    });
+    num / den
+}
+
+#[test]
+fn the_soft_torque_cure_stabilises_the_paper_string_where_linear_stability_says_so() {
+    let j_td = 500.0;
+    let probe = cure_model(0.0, 0.0, j_td);
+    let g = tune(&probe, 1.0, j_td).unwrap();
+    // ζ = J_p √(G ρ) of the drill pipe, independently.
+    let jp = std::f64::consts::PI / 32.0 * (0.127f64.powi(4) - 0.095f64.powi(4));
+    assert!((impedance(&probe) - jp * (7.6923e10f64 * 7850.0).sqrt()).abs() < 1e-9 * g.kp);
+    assert!((g.ki - g.omega_s.powi(2) * j_td).abs() < 1e-9 * g.ki);
+    let op = *probe.schedule.initial();
+    let stiff = (100.0 * g.kp, 100.0 * g.ki);
+    let lt = linear_stability(&probe, &op, TopLaw::Pi { kp: g.kp, ki: g.ki }).unwrap();
+    let ls = linear_stability(
+        &probe,
+        &op,
+        TopLaw::Pi {
+            kp: stiff.0,
+            ki: stiff.1,
+        },
+    )
+    .unwrap();
+    let (lin_tuned, lin_stiff) = (lt.growth_rate, ls.growth_rate);
+    println!("linear growth rates: tuned {lin_tuned:.5} 1/s, stiff {lin_stiff:.5} 1/s");
+    assert!(lin_tuned < 0.0 && lin_stiff > 0.0);
+
+    let mut tuned = cure_model(g.kp, g.ki, j_td);
+    let mut stiff_model = cure_model(stiff.0, stiff.1, j_td);
+    let run_tuned = measured_rate(&mut tuned, lt.frequency, 8.0, 40.0);
+    let run_stiff = measured_rate(&mut stiff_model, ls.frequency, 8.0, 40.0);
+    println!("measured growth rates: tuned {run_tuned:.5} 1/s, stiff {run_stiff:.5} 1/s");
+    assert!(run_tuned < 0.0, "the tuned top must damp: {run_tuned}");
+    assert!(
+        run_stiff > 0.0,
+        "the stiff top must let it grow: {run_stiff}"
+    );
+    for (measured, predicted) in [(run_tuned, lin_tuned), (run_stiff, lin_stiff)] {
+        assert!(
+            (measured - predicted).abs() < 0.15 * predicted.abs(),
+            "measured {measured} against predicted {predicted}"
+        );
+    }
+}
