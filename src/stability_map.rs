@@ -32,6 +32,35 @@ pub struct MapRequest {
     pub dt: Option<f64>,
     /// Worker threads.
     pub threads: usize,
+    /// A map over the PI speed controller's gains instead of the set points (docs/model.md §18):
+    /// `k_p` outer, `k_i` inner, at the case's first set point (`speeds` and `hook_load_ratios`
+    /// are then ignored).
+    pub gains: Option<GainGrid>,
+}
+
+/// The gain axes of a map over the PI speed controller (docs/model.md §18).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GainGrid {
+    /// Proportional gains `k_p` [N·m·s/rad] (outer).
+    pub kp_nm_s_rad: Vec<f64>,
+    /// Integral gains `k_i` [N·m/rad] (inner).
+    pub ki_nm_rad: Vec<f64>,
+    /// Top-drive inertia `J_td` of every point [kg·m²].
+    pub inertia_kg_m2: f64,
+    /// For a sweep of `--factor`: the factors `F` of `k_p = F ζ`, one per `k_p` (empty otherwise).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub factors: Vec<f64>,
+}
+
+/// One axis of a map's grid, for tables and figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Axis<'a> {
+    /// Short symbol ("ω_d", "k_p").
+    pub symbol: &'static str,
+    /// Description with unit, for a figure.
+    pub description: &'static str,
+    /// The values.
+    pub values: &'a [f64],
 }
 
 /// One point of the map.
@@ -47,6 +76,12 @@ pub struct MapPoint {
     pub status: String,
     /// Window metrics (absent when the point diverged).
     pub metrics: Option<WindowMetrics>,
+    /// `k_p` of a gain map's point [N·m·s/rad].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kp_nm_s_rad: Option<f64>,
+    /// `k_i` of a gain map's point [N·m/rad].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ki_nm_rad: Option<f64>,
 }
 
 /// Why a map cannot run.
@@ -121,14 +156,57 @@ pub struct MapSummary {
     /// Warnings about points' windows (see [`WindowMetrics::warning`]), each naming its point.
     #[serde(default)]
     pub warnings: Vec<String>,
+    /// The gain axes of a map over the PI speed controller's gains (docs/model.md §18); then the
+    /// points are `k_p` outer, `k_i` inner, all at the one set point of `speeds_rad_s` and
+    /// `hook_load_ratios`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gains: Option<GainGrid>,
     /// The points, speeds outer, ratios inner.
     pub points: Vec<MapPoint>,
 }
 
 impl MapSummary {
-    /// The point at speed index `i` and ratio index `j`.
+    /// The point at outer index `i` and inner index `j`.
     pub fn point(&self, i: usize, j: usize) -> &MapPoint {
-        &self.points[i * self.hook_load_ratios.len() + j]
+        &self.points[i * self.axes().1.values.len() + j]
+    }
+
+    /// The outer (x) and inner (y) axes of the grid.
+    pub fn axes(&self) -> (Axis<'_>, Axis<'_>) {
+        match &self.gains {
+            None => (
+                Axis {
+                    symbol: "ω_d",
+                    description: "desired table speed ω_d [rad/s]",
+                    values: &self.speeds_rad_s,
+                },
+                Axis {
+                    symbol: "r_h",
+                    description: "hook-load ratio r_h (WOB_static = (1 − r_h) W)",
+                    values: &self.hook_load_ratios,
+                },
+            ),
+            Some(g) => (
+                if g.factors.is_empty() {
+                    Axis {
+                        symbol: "k_p",
+                        description: "proportional gain k_p [N·m·s/rad]",
+                        values: &g.kp_nm_s_rad,
+                    }
+                } else {
+                    Axis {
+                        symbol: "F",
+                        description: "factor F of k_p = F ζ (ζ: the top section's impedance)",
+                        values: &g.factors,
+                    }
+                },
+                Axis {
+                    symbol: "k_i",
+                    description: "integral gain k_i [N·m/rad]",
+                    values: &g.ki_nm_rad,
+                },
+            ),
+        }
     }
 }
 
@@ -138,6 +216,13 @@ pub fn map_warnings(points: &[MapPoint]) -> Vec<String> {
         .iter()
         .filter_map(|p| {
             let w = p.metrics.as_ref()?.warning()?;
+            if let (Some(kp), Some(ki)) = (p.kp_nm_s_rad, p.ki_nm_rad) {
+                return Some(format!(
+                    "k_p = {} N·m·s/rad, k_i = {} N·m/rad: {w}",
+                    crate::output::format::fmt_sig(kp, 4),
+                    crate::output::format::fmt_sig(ki, 4)
+                ));
+            }
             Some(format!(
                 "ω_d = {} rad/s, r_h = {}: {w}",
                 crate::output::format::fmt_sig(p.desired_speed_rad_s, 4),
@@ -159,7 +244,24 @@ pub fn run_map_with_progress(
     req: &MapRequest,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Vec<MapPoint>, MapError> {
-    if req.speeds.is_empty() || req.hook_load_ratios.is_empty() {
+    let grid: Vec<(f64, f64, Option<(f64, f64)>)> = match &req.gains {
+        None => req
+            .speeds
+            .iter()
+            .flat_map(|&s| req.hook_load_ratios.iter().map(move |&r| (s, r, None)))
+            .collect(),
+        Some(g) => {
+            let (s, r) = (
+                case.operation.desired_speed_rad_s,
+                case.operation.hook_load_ratio,
+            );
+            g.kp_nm_s_rad
+                .iter()
+                .flat_map(|&kp| g.ki_nm_rad.iter().map(move |&ki| (s, r, Some((kp, ki)))))
+                .collect()
+        }
+    };
+    if grid.is_empty() {
         return Err(MapError::Settings(
             "the grid needs at least one speed and one hook-load ratio".into(),
         ));
@@ -174,9 +276,16 @@ pub fn run_map_with_progress(
     }
     // Build and check every point before any work.
     let mut jobs = Vec::new();
-    for &speed in &req.speeds {
-        for &ratio in &req.hook_load_ratios {
-            let c = case_at(case, speed, ratio, req.duration);
+    for &(speed, ratio, gains) in &grid {
+        {
+            let mut c = case_at(case, speed, ratio, req.duration);
+            if let (Some((kp, ki)), Some(g)) = (gains, &req.gains) {
+                let td = &mut c.top_drive;
+                td.control = crate::case::TopDriveControl::PiSpeed;
+                td.inertia_kg_m2 = g.inertia_kg_m2;
+                td.kp_nm_s_rad = Some(kp);
+                td.ki_nm_rad = Some(ki);
+            }
             if let Some(v) = validate(&c).into_iter().next() {
                 return Err(MapError::InvalidPoint {
                     speed,
@@ -206,7 +315,7 @@ pub fn run_map_with_progress(
                 ratio,
                 source,
             })?;
-            jobs.push((speed, ratio, model, run));
+            jobs.push((speed, ratio, gains, model, run));
         }
     }
     let pool = rayon::ThreadPoolBuilder::new()
@@ -218,7 +327,7 @@ pub fn run_map_with_progress(
     let done = AtomicUsize::new(0);
     pool.install(|| {
         jobs.par_iter()
-            .map(|(speed, ratio, model, run)| {
+            .map(|(speed, ratio, gains, model, run)| {
                 let wob_static_n = model.schedule.initial().static_wob;
                 let r = simulate(model, run).map_err(|source| MapError::Run {
                     speed: *speed,
@@ -236,6 +345,8 @@ pub fn run_map_with_progress(
                     wob_static_n,
                     status,
                     metrics,
+                    kp_nm_s_rad: gains.map(|g| g.0),
+                    ki_nm_rad: gains.map(|g| g.1),
                 })
             })
             .collect()

@@ -18,6 +18,7 @@ fn request(threads: usize) -> MapRequest {
         integrator: IntegratorKind::Central,
         dt: None,
         threads,
+        gains: None,
     }
 }
 

@@ -9,7 +9,7 @@ use drillsim::output::files::write_json;
 use drillsim::output::format::{fmt_sig, fmt_step};
 use drillsim::simulation::default_window;
 use drillsim::stability_map::{
-    MapPoint, MapRequest, MapSummary, linspace, map_warnings, run_map_with_progress,
+    GainGrid, MapPoint, MapRequest, MapSummary, linspace, map_warnings, run_map_with_progress,
 };
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -53,6 +53,21 @@ pub struct MapArgs {
     /// Overrides the case's `[model] geometric_stiffness`.
     #[arg(long, value_enum)]
     pub geometric_stiffness: Option<super::GeometricArg>,
+    /// Map over the PI speed controller's gains instead (docs/model.md §18): proportional gains
+    /// `FIRST:LAST:COUNT` [N·m·s/rad], with --ki; every point at the case's first set point with
+    /// `[top_drive] control = "pi_speed"` (--speeds and --hook-load-ratios are then ignored).
+    #[arg(long, value_parser = parse_range, requires = "ki", conflicts_with = "factor", allow_hyphen_values = true)]
+    pub kp: Option<(f64, f64, usize)>,
+    /// Integral gains `FIRST:LAST:COUNT` [N·m/rad] of a gain map (with --kp).
+    #[arg(long, value_parser = parse_range, requires = "kp", allow_hyphen_values = true)]
+    pub ki: Option<(f64, f64, usize)>,
+    /// Map over the soft-torque factor F instead (`FIRST:LAST:COUNT`): k_p = F ζ, k_i = ω_s² J_td
+    /// as `drillsim tune` computes them.
+    #[arg(long, value_parser = parse_range, allow_hyphen_values = true)]
+    pub factor: Option<(f64, f64, usize)>,
+    /// Top-drive inertia J_td [kg·m²] of a gain or factor map; required when the case has none.
+    #[arg(long, value_name = "J_TD")]
+    pub inertia: Option<f64>,
 }
 
 fn parse_range(s: &str) -> Result<(f64, f64, usize), String> {
@@ -137,7 +152,16 @@ pub fn run(args: MapArgs) -> Result<(), CliError> {
             )));
         }
     }
-    let points = args.speeds.2.saturating_mul(args.hook_load_ratios.2);
+    let gains = gain_grid(&args, &case, &source)?;
+    let points = match &gains {
+        Some(g) => g.kp_nm_s_rad.len().saturating_mul(g.ki_nm_rad.len()),
+        None => args.speeds.2.saturating_mul(args.hook_load_ratios.2),
+    };
+    if points > MAX_POINTS && gains.is_some() {
+        return Err(input_error(format!(
+            "--kp/--ki: {points} points: a map holds at most {MAX_POINTS} points (each is a full run)"
+        )));
+    }
     if points > MAX_POINTS {
         return Err(input_error(format!(
             "--speeds … :{} × --hook-load-ratios … :{} = {points} points: a map holds at most \
@@ -165,19 +189,24 @@ pub fn run(args: MapArgs) -> Result<(), CliError> {
         integrator: args.integrator.unwrap_or(case.simulation.integrator),
         dt: args.dt,
         threads,
+        gains,
+    };
+    let (nx, ny) = match &req.gains {
+        Some(g) => (g.kp_nm_s_rad.len(), g.ki_nm_rad.len()),
+        None => (req.speeds.len(), req.hook_load_ratios.len()),
     };
     eprintln!(
         "drillsim map: {} — {} × {} points, {} s each, integrator {}, Δt = {}, {threads} threads",
         source.name,
-        req.speeds.len(),
-        req.hook_load_ratios.len(),
+        nx,
+        ny,
         fmt_num(duration),
         req.integrator.name(),
         req.dt
             .map_or("auto".to_string(), |dt| format!("{} s", fmt_step(dt))),
     );
     let start = Instant::now();
-    let total = req.speeds.len() * req.hook_load_ratios.len();
+    let total = nx * ny;
     let progress = Mutex::new(super::progress::Progress::new(
         "drillsim map",
         total as u64,
@@ -231,6 +260,7 @@ pub fn run(args: MapArgs) -> Result<(), CliError> {
         wall_time_s: wall,
         status: if diverged { "diverged" } else { "ok" }.to_string(),
         warnings: map_warnings(&points),
+        gains: req.gains.clone(),
         points,
     };
     write_json(&staging.join("summary.json"), &summary).map_err(io_err)?;
@@ -244,11 +274,14 @@ pub fn run(args: MapArgs) -> Result<(), CliError> {
         ))
     })?;
 
+    let (x_axis, y_axis) = summary.axes();
     println!(
-        "SSI over {}–{} s (* = stick-slip: bit speed below 0.1 ω_d; div = diverged); rows r_h, \
-         columns ω_d [rad/s]",
+        "SSI over {}–{} s (* = stick-slip: bit speed below 0.1 ω_d; div = diverged); rows {}, \
+         columns {}",
         fmt_num(window.t0),
-        fmt_num(window.t1)
+        fmt_num(window.t1),
+        y_axis.description,
+        x_axis.description
     );
     print!("{}", map_table(&summary));
     println!(
@@ -278,23 +311,81 @@ pub fn run(args: MapArgs) -> Result<(), CliError> {
     Ok(())
 }
 
+/// The gain axes of `--kp`/`--ki` or `--factor` (docs/model.md §18), or `None` for a set-point map.
+fn gain_grid(
+    args: &MapArgs,
+    case: &drillsim::case::Case,
+    source: &drillsim::case::CaseSource,
+) -> Result<Option<GainGrid>, CliError> {
+    if args.kp.is_none() && args.factor.is_none() {
+        return Ok(None);
+    }
+    let inertia = match args.inertia {
+        Some(j) if j.is_finite() && j > 0.0 => j,
+        Some(j) => {
+            return Err(input_error(format!(
+                "--inertia = {j}: must be a finite number > 0 (kg·m²)"
+            )));
+        }
+        None if case.top_drive.inertia_kg_m2 > 0.0 => case.top_drive.inertia_kg_m2,
+        None => {
+            return Err(input_error(format!(
+                "--inertia: {} has no top-drive inertia ([top_drive] inertia_kg_m2 = {} kg·m²); a \
+                 gain map drives an inertia J_td > 0: give --inertia J_TD in kg·m²",
+                source.name, case.top_drive.inertia_kg_m2
+            )));
+        }
+    };
+    if let (Some(kp), Some(ki)) = (args.kp, args.ki) {
+        for (flag, r) in [("--kp", kp), ("--ki", ki)] {
+            if r.0 < 0.0 || r.1 < 0.0 {
+                return Err(input_error(format!(
+                    "{flag} {}:{}:{}: gains must be ≥ 0",
+                    fmt_num(r.0),
+                    fmt_num(r.1),
+                    r.2
+                )));
+            }
+        }
+        return Ok(Some(GainGrid {
+            kp_nm_s_rad: linspace(kp.0, kp.1, kp.2),
+            ki_nm_rad: linspace(ki.0, ki.1, ki.2),
+            inertia_kg_m2: inertia,
+            factors: Vec::new(),
+        }));
+    }
+    let f = args.factor.expect("--kp or --factor");
+    if f.0 < 0.0 || f.1 < 0.0 {
+        return Err(input_error(format!(
+            "--factor {}:{}:{}: factors must be ≥ 0",
+            fmt_num(f.0),
+            fmt_num(f.1),
+            f.2
+        )));
+    }
+    let model = super::build_model(case, source)?;
+    let t = drillsim::control::tuning::tune(&model, 1.0, inertia)
+        .map_err(|e| super::located(source, model.blame_modal(&e)))?;
+    let factors = linspace(f.0, f.1, f.2);
+    Ok(Some(GainGrid {
+        kp_nm_s_rad: factors.iter().map(|x| x * t.impedance).collect(),
+        ki_nm_rad: vec![t.ki],
+        inertia_kg_m2: inertia,
+        factors,
+    }))
+}
+
 /// The SSI grid as an aligned table: one row per r_h, one column per ω_d, numbers with 4
 /// significant digits, every column as wide as its widest entry.
 pub fn map_table(summary: &MapSummary) -> String {
-    let corner = "r_h \\ ω_d";
-    let heads: Vec<String> = summary
-        .speeds_rad_s
-        .iter()
-        .map(|s| fmt_sig(*s, 4))
-        .collect();
-    let labels: Vec<String> = summary
-        .hook_load_ratios
-        .iter()
-        .map(|r| fmt_sig(*r, 4))
-        .collect();
-    let cells: Vec<Vec<String>> = (0..summary.hook_load_ratios.len())
+    let (x_axis, y_axis) = summary.axes();
+    let corner = format!("{} \\ {}", y_axis.symbol, x_axis.symbol);
+    let corner = corner.as_str();
+    let heads: Vec<String> = x_axis.values.iter().map(|s| fmt_sig(*s, 4)).collect();
+    let labels: Vec<String> = y_axis.values.iter().map(|r| fmt_sig(*r, 4)).collect();
+    let cells: Vec<Vec<String>> = (0..y_axis.values.len())
         .map(|j| {
-            (0..summary.speeds_rad_s.len())
+            (0..x_axis.values.len())
                 .map(|i| {
                     let p = summary.point(i, j);
                     match &p.metrics {
@@ -351,7 +442,9 @@ fn write_map_csv(path: &std::path::Path, points: &[MapPoint]) -> std::io::Result
     let tmp = path.with_extension("csv.partial");
     {
         let mut w = csv::Writer::from_path(&tmp)?;
-        w.write_record([
+        // A gain map (docs/model.md §18) adds its gains as the last two columns.
+        let gains = points.iter().any(|p| p.kp_nm_s_rad.is_some());
+        let mut head = vec![
             "desired_speed_rad_s",
             "hook_load_ratio",
             "wob_static_n",
@@ -367,11 +460,15 @@ fn write_map_csv(path: &std::path::Path, points: &[MapPoint]) -> std::io::Result
             "wob_min_n",
             "bit_bounce_fraction",
             "max_lateral_m",
-        ])?;
+        ];
+        if gains {
+            head.extend(["kp_nm_s_rad", "ki_nm_rad"]);
+        }
+        w.write_record(&head)?;
         for p in points {
             let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:e}"));
             let m = p.metrics.as_ref();
-            w.write_record([
+            let mut row = vec![
                 format!("{:e}", p.desired_speed_rad_s),
                 format!("{:e}", p.hook_load_ratio),
                 format!("{:e}", p.wob_static_n),
@@ -387,7 +484,11 @@ fn write_map_csv(path: &std::path::Path, points: &[MapPoint]) -> std::io::Result
                 opt(m.map(|m| m.wob.min)),
                 opt(m.map(|m| m.bit_bounce_fraction)),
                 opt(m.map(|m| m.max_lateral_m)),
-            ])?;
+            ];
+            if gains {
+                row.extend([opt(p.kp_nm_s_rad), opt(p.ki_nm_rad)]);
+            }
+            w.write_record(&row)?;
         }
         w.flush()?;
     }

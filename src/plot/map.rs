@@ -53,7 +53,8 @@ impl Figure for StabilityMap<'_> {
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, _vector: bool) -> DrawResult {
         let s = &self.map.summary;
-        let (speeds, ratios) = (&s.speeds_rad_s, &s.hook_load_ratios);
+        let (x_axis, y_axis) = s.axes();
+        let (speeds, ratios) = (x_axis.values, y_axis.values);
         if speeds.is_empty() || ratios.is_empty() || s.points.len() != speeds.len() * ratios.len() {
             return Err(format!(
                 "the map has {} points for {} × {} set points",
@@ -140,8 +141,8 @@ impl Figure for StabilityMap<'_> {
             .set_all_tick_mark_size(super::draw::TICK_MARK)
             .label_style(text(TICK_PX))
             .axis_desc_style(text(DESC_PX))
-            .x_desc("desired table speed ω_d [rad/s]")
-            .y_desc("hook-load ratio r_h (WOB_static = (1 − r_h) W)")
+            .x_desc(x_axis.description)
+            .y_desc(y_axis.description)
             .x_labels(speeds.len().clamp(2, 12))
             .y_labels(ratios.len().clamp(2, 12))
             .x_label_formatter(&xf)
