@@ -543,3 +543,211 @@ fn the_soft_torque_cure_stabilises_the_paper_string_where_linear_stability_says_
         );
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// The command line: refusals, `tune`, gain maps.
+
+fn drillsim(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_drillsim"))
+        .args(args)
+        .output()
+        .expect("drillsim runs")
+}
+
+/// The paper case with `extra` lines after `inertia_kg_m2 = …` (whose value becomes `inertia`).
+fn paper_with_top(inertia: &str, extra: &str) -> String {
+    common::example_text("stick-slip-15.toml").replace(
+        "inertia_kg_m2 = 0.0",
+        &format!("inertia_kg_m2 = {inertia}\n{extra}"),
+    )
+}
+
+#[test]
+fn pi_speed_refuses_a_missing_inertia_or_gain_and_a_limit_below_the_drilling_torque() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = paper_with_top("0.0", "control = \"pi_speed\"\nkp_nm_s_rad = 431.0");
+    let line = |key: &str| 1 + text.lines().position(|l| l.starts_with(key)).unwrap();
+    let path = dir.path().join("bad.toml");
+    std::fs::write(&path, &text).unwrap();
+    let o = drillsim(&["run", path.to_str().unwrap(), "--check"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&format!(
+            "`top_drive.inertia_kg_m2` = 0 at line {}",
+            line("inertia_kg_m2")
+        )),
+        "{err}"
+    );
+    assert!(
+        err.contains(&format!(
+            "`top_drive.ki_nm_rad` = (missing) at line {}",
+            line("[top_drive]")
+        )),
+        "{err}"
+    );
+
+    // TOB(ω_d, WOB_static) of docs/model.md §7 at 15 rad/s, r_h = 0.6, independently: W from the
+    // sections and stabilizers, δ_c = 2π ROP / ω_d, ROP = c₁ WOB √ω_d + c₂.
+    let area = |d: f64, i: f64| std::f64::consts::PI / 4.0 * (d * d - i * i);
+    let w = 7850.0 * 9.84 * (area(0.127, 0.095) * 1000.0 + area(0.2286, 0.0762) * 200.0)
+        + 1000.0 * 9.84;
+    let wob = 0.4 * w;
+    let rop = 1.35e-8 * wob * 15f64.sqrt() - 1.9e-4;
+    let depth = 2.0 * std::f64::consts::PI * rop / 15.0;
+    let mu = 0.06 * (15f64.tanh() + 2.0 * 15.0 / (1.0 + 225.0) + 0.01 * 15.0);
+    let tob = wob * 0.22 * (mu + (depth / 0.22).sqrt());
+    let limit = (0.9 * tob).round();
+    let text = paper_with_top(
+        "500.0",
+        &format!(
+            "control = \"pi_speed\"\nkp_nm_s_rad = 431.0\nki_nm_rad = 1453.0\ntorque_limit_nm = {limit:?}"
+        ),
+    );
+    std::fs::write(&path, &text).unwrap();
+    let o = drillsim(&["run", path.to_str().unwrap(), "--check"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    // Located at the key's line (miette's source label: `FILE:LINE:COLUMN`).
+    let at = format!(
+        "bad.toml:{}:19]",
+        1 + text
+            .lines()
+            .position(|l| l.starts_with("torque_limit_nm"))
+            .unwrap()
+    );
+    assert!(
+        err.contains("`top_drive.torque_limit_nm` =") && err.contains(&at),
+        "{err}"
+    );
+    let shown: f64 = err
+        .split("TOB(ω_d,")
+        .nth(1)
+        .and_then(|s| s.split("= ").nth(1))
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .expect("the starting torque in the message");
+    assert!((shown - tob).abs() < 1e-4 * tob, "{shown} vs {tob}");
+}
+
+#[test]
+fn tune_needs_an_inertia_and_writes_the_tuned_case_with_its_comments() {
+    let o = drillsim(&["tune"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--inertia"), "{err}");
+
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("tuned.toml");
+    let o = drillsim(&[
+        "tune",
+        "--inertia",
+        "500",
+        "--factor",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let tuned = std::fs::read_to_string(&out).unwrap();
+    // The paper case's comments are kept.
+    let original = common::example_text("stick-slip-15.toml");
+    for comment in original.lines().filter(|l| l.trim_start().starts_with('#')) {
+        assert!(tuned.contains(comment), "lost comment {comment}");
+    }
+    let case = parse_case("tuned", &tuned).unwrap().0;
+    let td = &case.top_drive;
+    assert_eq!(td.control, TopDriveControl::PiSpeed);
+    assert_eq!(td.inertia_kg_m2, 500.0);
+    // k_p = F ζ with ζ = J_p √(G ρ) of the drill pipe.
+    let jp = std::f64::consts::PI / 32.0 * (0.127f64.powi(4) - 0.095f64.powi(4));
+    let zeta = jp * (7.6923e10f64 * 7850.0).sqrt();
+    assert!((td.kp_nm_s_rad.unwrap() - 2.0 * zeta).abs() < 1e-9 * zeta);
+    // k_i = ω_s² J_td, ω_s near the lumped estimate √(G J_p / (L_p (ρ J_c L_c + ρ J_p L_p / 3))).
+    let jc = std::f64::consts::PI / 32.0 * (0.2286f64.powi(4) - 0.0762f64.powi(4));
+    let estimate =
+        (7.6923e10 * jp / (1000.0 * (7850.0 * jc * 200.0 + 7850.0 * jp * 1000.0 / 3.0))).sqrt();
+    let omega_s = (td.ki_nm_rad.unwrap() / 500.0).sqrt();
+    assert!(
+        (omega_s - estimate).abs() < 0.03 * estimate,
+        "{omega_s} vs {estimate}"
+    );
+    // The printed reflection coefficient at ω_s is |(ζ − 2ζ)/(ζ + 2ζ)| = 1/3.
+    assert!(
+        text.contains("reflection coefficient at ω_s: 0.3333 tuned"),
+        "{text}"
+    );
+    // The tuned case runs.
+    let o = drillsim(&["run", out.to_str().unwrap(), "--check"]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+#[test]
+fn a_factor_map_runs_every_gain_and_records_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("map");
+    let o = drillsim(&[
+        "map",
+        "--factor",
+        "1:3:2",
+        "--inertia",
+        "500",
+        "--duration",
+        "4",
+        "--integrator",
+        "central",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let jp = std::f64::consts::PI / 32.0 * (0.127f64.powi(4) - 0.095f64.powi(4));
+    let zeta = jp * (7.6923e10f64 * 7850.0).sqrt();
+    let kp: Vec<f64> = summary["gains"]["kp_nm_s_rad"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(kp.len(), 2);
+    assert!((kp[0] - zeta).abs() < 1e-9 * zeta && (kp[1] - 3.0 * zeta).abs() < 1e-9 * zeta);
+    let points = summary["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2);
+    assert!((points[1]["kp_nm_s_rad"].as_f64().unwrap() - 3.0 * zeta).abs() < 1e-9 * zeta);
+    let csv = std::fs::read_to_string(out.join("map.csv")).unwrap();
+    assert!(
+        csv.lines()
+            .next()
+            .unwrap()
+            .ends_with("kp_nm_s_rad,ki_nm_rad")
+    );
+    // Without an inertia in the case or on the command line: refused.
+    let o = drillsim(&[
+        "map",
+        "--kp",
+        "0:1:2",
+        "--ki",
+        "0:1:2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--inertia"));
+}
