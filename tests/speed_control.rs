@@ -751,3 +751,65 @@ fn a_factor_map_runs_every_gain_and_records_it() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--inertia"));
 }
+
+#[test]
+fn dopri45_and_central_follow_a_ramped_speed_set_point_under_pi_control() {
+    // The paper case with the soft-torque top (J_td = 500 kg·m², F = 1), ω_d ramped 15 → 20 rad/s
+    // over 2–6 s: ω_ref follows the ramp (docs/model.md §11, §18). Both integrators agree on the
+    // top speed through the ramp and on the mean bit speed after it, which is the new set point.
+    let probe = cure_model(0.0, 0.0, 500.0);
+    let g = tune(&probe, 1.0, 500.0).unwrap();
+    let text = paper_with_top(
+        "500.0",
+        &format!(
+            "control = \"pi_speed\"\nkp_nm_s_rad = {:?}\nki_nm_rad = {:?}",
+            g.kp, g.ki
+        ),
+    )
+    .replace(
+        "[simulation]",
+        "[[operation.changes]]\ntime_s = 2.0\nramp_s = 4.0\ndesired_speed_rad_s = 20.0\n\n[simulation]",
+    );
+    let case = parse_case("ramp", &text).unwrap().0;
+    let model = Model::new(&case).unwrap();
+    let run = |integrator| {
+        let mut req = drillsim::simulation::RunRequest::from_model(&model);
+        req.integrator = integrator;
+        req.duration = 20.0;
+        req.dt = 2e-4;
+        // Two periods of the stick-slip mode (3.7 s) after the ramp.
+        req.windows = vec![drillsim::output::Window { t0: 12.6, t1: 20.0 }];
+        drillsim::simulation::simulate(&model, &req).unwrap()
+    };
+    let d = run(drillsim::case::IntegratorKind::Dopri45);
+    let c = run(drillsim::case::IntegratorKind::Central);
+    let (dm, cm) = (d.windows[0].bit_speed.mean, c.windows[0].bit_speed.mean);
+    println!("mean bit speed over 12.6–20 s: dopri45 {dm:.5}, central {cm:.5} rad/s");
+    assert!((dm - cm).abs() < 2e-3 * cm, "{dm} vs {cm}");
+    assert!((dm - 20.0).abs() < 0.02 * 20.0, "{dm}");
+    let times = d.series.column("time_s").unwrap();
+    let top_d = d.series.column("top_speed_rad_s").unwrap();
+    let top_c = c.series.column("top_speed_rad_s").unwrap();
+    for (k, &t) in times.iter().enumerate() {
+        if (2.0..=8.0).contains(&t) {
+            assert!(
+                (top_d[k] - top_c[k]).abs() < 0.01,
+                "t = {t}: {} vs {}",
+                top_d[k],
+                top_c[k]
+            );
+        }
+    }
+    // The controller's reference on the ramp is ω_d(t) (its command, docs/model.md §18).
+    let dt = 2e-4;
+    for step in [10_000u64, 20_000, 25_000, 30_000, 40_000] {
+        let t = step as f64 * dt;
+        let op = model.schedule.point(model.schedule.index_at_step(step, dt));
+        let expected = 15.0 + 1.25 * (t - 2.0).clamp(0.0, 4.0);
+        assert!(
+            (op.command_voltage - expected).abs() < 1e-9,
+            "t = {t}: {}",
+            op.command_voltage
+        );
+    }
+}

@@ -178,6 +178,13 @@ pub struct Linearisation {
 impl Linearisation {
     /// The linear part of `A` and `b` of `model` (docs/model.md §19).
     pub fn new(model: &Model) -> Result<Self, CovarianceError> {
+        if model.top_drive.speed_control.is_some() {
+            return Err(CovarianceError::Integrator(
+                "the linear covariance linearises the DC motor of docs/model.md §9 only; the PI \
+                 speed controller of §18 (`control = \"pi_speed\"`) is not supported"
+                    .to_string(),
+            ));
+        }
         let n = model.n_dofs();
         let m = 2 * n + 1;
         let mass = model.matrices.mass.to_dense();
