@@ -232,6 +232,9 @@ pub fn map_warnings(points: &[MapPoint]) -> Vec<String> {
         .collect()
 }
 
+/// A grid point: ω_d, r_h and, for a gain map, `(k_p, k_i)`.
+type GridPoint = (f64, f64, Option<(f64, f64)>);
+
 /// Runs every point of the map; points come back in grid order (speeds outer, ratios inner).
 pub fn run_map(case: &Case, req: &MapRequest) -> Result<Vec<MapPoint>, MapError> {
     run_map_with_progress(case, req, &|_, _| {})
@@ -244,7 +247,7 @@ pub fn run_map_with_progress(
     req: &MapRequest,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Vec<MapPoint>, MapError> {
-    let grid: Vec<(f64, f64, Option<(f64, f64)>)> = match &req.gains {
+    let grid: Vec<GridPoint> = match &req.gains {
         None => req
             .speeds
             .iter()
