@@ -813,3 +813,75 @@ fn dopri45_and_central_follow_a_ramped_speed_set_point_under_pi_control() {
         );
     }
 }
+
+#[test]
+fn mc_prints_field_units_on_request_and_keeps_its_files_si() {
+    // Issue 10 item 4 for `mc`: the console line in rpm, klbf, kft·lbf; the files unchanged.
+    let dir = tempfile::tempdir().unwrap();
+    let number = |line: &str, before: &str| -> f64 {
+        line.split(before)
+            .nth(1)
+            .and_then(|s| s.split_whitespace().next())
+            .and_then(|s| s.trim_end_matches(',').parse().ok())
+            .unwrap_or_else(|| panic!("no number after `{before}` in {line}"))
+    };
+    let mut lines = Vec::new();
+    for units in ["si", "field"] {
+        let out = dir.path().join(units);
+        let o = drillsim(&[
+            "mc",
+            "--samples",
+            "4",
+            "--duration",
+            "2",
+            "--units",
+            units,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let text = String::from_utf8_lossy(&o.stdout).to_string();
+        let line = text
+            .lines()
+            .find(|l| l.starts_with("window"))
+            .unwrap()
+            .to_string();
+        lines.push((line, std::fs::read(out.join("stats.csv")).unwrap()));
+    }
+    let (si, field) = (&lines[0].0, &lines[1].0);
+    assert!(field.contains(" rpm") && field.contains(" klbf") && field.contains(" kft·lbf"));
+    assert_eq!(
+        lines[0].1, lines[1].1,
+        "stats.csv must not depend on --units"
+    );
+    let rpm = 60.0 / (2.0 * std::f64::consts::PI);
+    let (lbf, ft) = (4.4482216152605, 0.3048);
+    let pairs = [
+        (
+            number(si, "bit speed mean "),
+            number(field, "bit speed mean "),
+            rpm,
+        ),
+        (
+            number(si, "std of WOB "),
+            number(field, "std of WOB "),
+            1.0 / (1e3 * lbf),
+        ),
+        (
+            number(si, "TOB "),
+            number(field, "TOB "),
+            1.0 / (1e3 * lbf * ft),
+        ),
+    ];
+    for (s, f, factor) in pairs {
+        assert!(
+            (f - s * factor).abs() < 1e-3 * f.abs(),
+            "{f} vs {s} × {factor}"
+        );
+    }
+}

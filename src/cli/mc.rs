@@ -85,6 +85,10 @@ pub struct McArgs {
     /// Overrides the case's `[model] geometric_stiffness`.
     #[arg(long, value_enum)]
     pub geometric_stiffness: Option<super::GeometricArg>,
+    /// Units of the console lines: `si` (default) or `field` (bit speed in rpm, WOB in klbf, TOB in
+    /// kft·lbf); the CSV and JSON files stay SI.
+    #[arg(long, value_enum, default_value = "si")]
+    pub units: super::UnitsArg,
 }
 
 use drillsim::case::validate::MAX_SAMPLES;
@@ -626,29 +630,36 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
         req.threads,
         args.out.display()
     );
-    print_windows(&result.windows);
+    print_windows(&result.windows, args.units.into());
     if args.plots {
         super::plot::write_plots(&args.out, &drillsim::plot::PlotOptions::default())?;
     }
     Ok(())
 }
 
-/// The console lines of the window figures (also printed by `drillsim mc-merge`).
-pub fn print_windows(windows: &[drillsim::monte_carlo::McWindow]) {
+/// The console lines of the window figures (also printed by `drillsim mc-merge`), in `units`
+/// (speeds, forces and torques; displacements stay in m).
+pub fn print_windows(
+    windows: &[drillsim::monte_carlo::McWindow],
+    units: drillsim::case::units::DisplayUnits,
+) {
+    let w_unit = units.angular_velocity(0.0).1;
+    let (f_unit, t_unit) = (units.force(0.0).1, units.torque(0.0).1);
+    let sp = |x: f64| units.angular_velocity(x).0;
     for w in windows {
         println!(
-            "window {}–{} s: bit speed mean {:.4} rad/s, std {:.4} ± {:.4} rad/s; std of bit axial {:.3e} m, \
-             y {:.3e} m, z {:.3e} m; std of WOB {:.3e} N, TOB {:.3e} N·m",
+            "window {}–{} s: bit speed mean {:.4} {w_unit}, std {:.4} ± {:.4} {w_unit}; std of bit axial {:.3e} m, \
+             y {:.3e} m, z {:.3e} m; std of WOB {:.3e} {f_unit}, TOB {:.3e} {t_unit}",
             fmt_num(w.t0),
             fmt_num(w.t1),
-            w.mean_bit_speed,
-            w.std_bit_speed,
-            w.se_std_bit_speed,
+            sp(w.mean_bit_speed),
+            sp(w.std_bit_speed),
+            sp(w.se_std_bit_speed),
             w.std_bit_axial_m,
             w.std_bit_y_m,
             w.std_bit_z_m,
-            w.std_wob_n,
-            w.std_tob_nm
+            units.force(w.std_wob_n).0,
+            units.torque(w.std_tob_nm).0
         );
     }
 }

@@ -180,6 +180,6 @@ pub fn run(args: McMergeArgs) -> Result<(), CliError> {
         summary.threads,
         args.out.display()
     );
-    super::mc::print_windows(&summary.windows);
+    super::mc::print_windows(&summary.windows, Default::default());
     Ok(())
 }
