@@ -885,3 +885,59 @@ fn mc_prints_field_units_on_request_and_keeps_its_files_si() {
         );
     }
 }
+
+#[test]
+fn the_paper_schemes_step_limit_counts_the_proportional_gain() {
+    // k_p is a damper on the top's twist that the paper's forward-Euler velocity feels: its limit
+    // 2/λ_max(M⁻¹C) is taken with k_p in C (docs/model.md §18). A stiff gain on a light top drive
+    // (J_td = 1 kg·m², k_p = 1e5 N·m·s/rad) binds it; λ_max from a dense eigen-solve in the test.
+    let text = paper_with_top(
+        "1.0",
+        "control = \"pi_speed\"\nkp_nm_s_rad = 1e5\nki_nm_rad = 0.0",
+    );
+    let model = Model::new(&parse_case("stiff", &text).unwrap().0).unwrap();
+    let n = model.n_dofs();
+    let mut m = faer::Mat::<f64>::zeros(n, n);
+    let mut c = faer::Mat::<f64>::zeros(n, n);
+    for (i, j, v) in model.matrices.mass.entries() {
+        m[(i, j)] += v;
+    }
+    for (i, j, v) in model.matrices.damping.entries() {
+        c[(i, j)] += v;
+    }
+    let top = model.dofs.top_theta.unwrap();
+    c[(top, top)] += 1e5;
+    use faer::linalg::solvers::Solve;
+    let mc = m.llt(faer::Side::Lower).unwrap().solve(&c);
+    let lambda = mc
+        .eigenvalues()
+        .unwrap()
+        .iter()
+        .map(|z| z.re)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let limits = drillsim::solvers::limits(&model, drillsim::case::IntegratorKind::Paper).unwrap();
+    println!(
+        "λ_max(M⁻¹(C + k_p e eᵀ)) = {lambda:.6e} (dense), {:.6e} (limits)",
+        limits.damping_rate_max
+    );
+    assert!((limits.damping_rate_max - lambda).abs() < 1e-6 * lambda);
+    // The paper case's own limit is 2.589e-4 s; this one is far below it, and the run is refused.
+    assert!(limits.dt_velocity < 1e-4, "{}", limits.dt_velocity);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("stiff.toml");
+    std::fs::write(&path, &text).unwrap();
+    let o = drillsim(&[
+        "run",
+        path.to_str().unwrap(),
+        "--duration",
+        "0.1",
+        "--out",
+        dir.path().join("o").to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
