@@ -494,6 +494,14 @@ fn check(model: &Model, req: &RunRequest, name: &str) -> Result<(), CliError> {
              points (an estimate: K_G follows the axial strain)"
         ),
     }
+    if let Some(pi) = &model.top_drive.speed_control {
+        println!(
+            "  top drive: PI speed control (docs/model.md §18), k_p = {:.4e} N·m·s/rad, k_i = {:.4e} \
+             N·m/rad on J_td = {} kg·m²: k_p is in C below (the paper's forward-Euler velocity \
+             feels it); central integrates the controller implicitly (no limit of its own)",
+            pi.kp, pi.ki, model.case.top_drive.inertia_kg_m2
+        );
+    }
     println!(
         "  ω_max = {:.4} rad/s (2/ω_max = {:.4e} s)",
         base.omega_max, base.dt_displacement
