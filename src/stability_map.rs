@@ -10,10 +10,10 @@ use crate::case::validate::{display_path, validate};
 use crate::case::{Case, IntegratorKind};
 use crate::model::Model;
 use crate::output::{Window, WindowMetrics};
-use crate::simulation::{RunError, RunRequest, RunStatus, resolve_auto_step, simulate};
+use crate::simulation::{RunError, RunRequest, RunStatus, resolve_auto_step, simulate_streaming};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 /// The grid and run settings of a map.
 #[derive(Debug, Clone, PartialEq)]
@@ -159,6 +159,28 @@ pub fn run_map_with_progress(
     req: &MapRequest,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Vec<MapPoint>, MapError> {
+    run_map_with_stop(case, req, progress, &AtomicBool::new(false))
+}
+
+/// Drops the rows of a map point's run: a point keeps only its window metrics.
+struct NoRows;
+
+impl crate::output::RowSink for NoRows {
+    fn row(&mut self, _values: &[f64]) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// [`run_map_with_progress`] that can be stopped: raising `stop` (e.g. on Ctrl-C) ends the
+/// points running at their next time step, starts no other, and returns
+/// [`MapError::Run`] with [`RunError::Interrupted`]. The points' metrics are those of
+/// [`crate::simulation::simulate`] (the run's rows are not kept).
+pub fn run_map_with_stop(
+    case: &Case,
+    req: &MapRequest,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    stop: &AtomicBool,
+) -> Result<Vec<MapPoint>, MapError> {
     if req.speeds.is_empty() || req.hook_load_ratios.is_empty() {
         return Err(MapError::Settings(
             "the grid needs at least one speed and one hook-load ratio".into(),
@@ -220,7 +242,24 @@ pub fn run_map_with_progress(
         jobs.par_iter()
             .map(|(speed, ratio, model, run)| {
                 let wob_static_n = model.schedule.initial().static_wob;
-                let r = simulate(model, run).map_err(|source| MapError::Run {
+                let interrupted = |time_s| MapError::Run {
+                    speed: *speed,
+                    ratio: *ratio,
+                    source: RunError::Interrupted { time_s },
+                };
+                if stop.load(Ordering::Relaxed) {
+                    return Err(interrupted(0.0));
+                }
+                let r = simulate_streaming(
+                    model,
+                    run,
+                    &mut crate::solvers::NoNoise,
+                    NoRows,
+                    |_| {},
+                    stop,
+                )
+                .map(|(r, _)| r)
+                .map_err(|source| MapError::Run {
                     speed: *speed,
                     ratio: *ratio,
                     source,

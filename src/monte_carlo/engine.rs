@@ -14,6 +14,8 @@ use super::stats::{Accumulator, BLOCK, EnsembleStats};
 use crate::solvers::{Divergence, Dynamics, FixedStep, StepView};
 use std::collections::BTreeMap;
 use std::ops::{ControlFlow, Range};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::sync::{Condvar, Mutex};
 use std::time::Instant;
@@ -191,6 +193,14 @@ pub trait EnsembleHooks {
     fn stop_requested(&self) -> bool {
         false
     }
+    /// A flag that abandons the ensemble at once when raised: every sample in flight stops at
+    /// its next time step, unfinished samples are dropped, and the run ends as
+    /// [`EnsembleStatus::Interrupted`] with the samples merged so far (not whole blocks). For
+    /// callers that keep no checkpoint and must stop within a step (the Python package's
+    /// Ctrl-C); `None` (the default) leaves stopping to [`Self::stop_requested`].
+    fn abort_flag(&self) -> Option<Arc<AtomicBool>> {
+        None
+    }
 }
 
 /// No checkpoints, paths in memory, never stops early.
@@ -265,6 +275,7 @@ impl<S: Dynamics, P: Probe> Job<'_, S, P> {
         scheme: &mut FixedStep,
         sample: u64,
         path: &mut [f64],
+        abort: Option<&AtomicBool>,
     ) -> Result<(), Divergence> {
         let (spec, probe) = (self.spec, self.probe);
         let width = probe.channels().len();
@@ -272,6 +283,9 @@ impl<S: Dynamics, P: Probe> Job<'_, S, P> {
         let mut countdown = 0u64;
         let mut row = 0usize;
         let mut observer = |v: &StepView<'_>| {
+            if abort.is_some_and(|a| a.load(Ordering::Relaxed)) {
+                return ControlFlow::Break(());
+            }
             if countdown == 0 {
                 probe.record(v, &mut path[row * width..(row + 1) * width]);
                 row += 1;
@@ -468,6 +482,8 @@ where
         q_dot0,
         spec,
     };
+    let abort = hooks.abort_flag();
+    let abort = abort.as_deref();
 
     pool.in_place_scope(|scope| {
         let (tx, rx) = mpsc::channel::<Message>();
@@ -502,8 +518,15 @@ where
                         .pop()
                         .unwrap_or_else(|| vec![0.0; path_len]);
                     let outcome = job
-                        .run_sample(&mut scheme, sample, &mut path)
+                        .run_sample(&mut scheme, sample, &mut path, abort)
                         .map(|()| path);
+                    if abort.is_some_and(|a| a.load(Ordering::Relaxed)) {
+                        // Abandoned: the sample may be cut short; wake the waiting workers.
+                        let (lock, cond) = shared;
+                        lock.lock().expect("scheduler lock poisoned").cancelled = true;
+                        cond.notify_all();
+                        break;
+                    }
                     if tx.send(Message::Sample(sample, outcome)).is_err() {
                         break;
                     }
