@@ -81,20 +81,24 @@ class _PlainBar:
 
 
 class _TqdmBar:
-    """A tqdm bar (the notebook widget in Jupyter, through tqdm.auto)."""
+    """A tqdm bar (the notebook widget in Jupyter, through tqdm.auto), made at the first report."""
 
     def __init__(self, tqdm, what: str, unit: str):
-        self.bar = tqdm(total=None, desc=f"drillsim {what}", unit=unit)
+        self.tqdm, self.desc, self.unit = tqdm, f"drillsim {what}", unit
+        self.bar = None
         self.n = 0.0
 
     def __call__(self, done: float, total: float) -> None:
-        if self.bar.total != total:
+        if self.bar is None:
+            self.bar = self.tqdm(total=total, desc=self.desc, unit=self.unit)
+        elif self.bar.total != total:
             self.bar.total = total
         self.bar.update(done - self.n)
         self.n = done
 
     def close(self) -> None:
-        self.bar.close()
+        if self.bar is not None:
+            self.bar.close()
 
 
 def _bar(progress: Progress, what: str, unit: str):
