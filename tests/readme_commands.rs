@@ -53,10 +53,30 @@ fn readme_opens_with_the_run_and_the_test_command() {
 #[test]
 fn the_test_command_installs_what_the_tests_need_then_runs_every_binary() {
     let lines = ci_lines();
-    let last = lines.last().expect(".ci/run is not empty");
     // `--no-fail-fast`: without it a failing test binary makes cargo skip the others and the
-    // doctests.
-    assert_eq!(last, "cargo test --release --no-fail-fast");
+    // doctests. Only the Python package's tests (in a virtual environment, on the same build)
+    // come after it.
+    let cargo = lines
+        .iter()
+        .position(|l| l == "cargo test --release --no-fail-fast")
+        .expect(".ci/run runs every test binary");
+    assert!(
+        lines[cargo + 1..]
+            .iter()
+            .all(|l| l.contains("py_venv") || l.contains("python")),
+        "after the cargo tests only the Python tests run: {:?}",
+        &lines[cargo + 1..]
+    );
+    assert!(
+        lines[cargo + 1..]
+            .iter()
+            .any(|l| l.contains("pip install") && l.contains("./python"))
+    );
+    assert!(
+        lines[cargo + 1..]
+            .iter()
+            .any(|l| l.contains("pytest python/tests"))
+    );
     // tests/report_browser.rs needs chromium; a fresh machine has none, so the script installs it
     // when it is missing, before the tests run.
     let install = lines
@@ -67,5 +87,5 @@ fn the_test_command_installs_what_the_tests_need_then_runs_every_binary() {
         .iter()
         .position(|l| l.contains("command -v chromium"))
         .expect(".ci/run checks for chromium first");
-    assert!(check < install && install < lines.len() - 1);
+    assert!(check < install && install < cargo);
 }
