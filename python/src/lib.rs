@@ -28,7 +28,9 @@ use drillsim::output::files::{DivergenceSummary, LimitsSummary, RunSummary, Stat
 use drillsim::simulation::{RunError, RunRequest, RunStatus, default_window, last_change_time};
 use drillsim::solvers::StabilityLimits;
 use numpy::{IntoPyArray, PyArrayMethods};
-use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
+use pyo3::exceptions::{
+    PyFileNotFoundError, PyKeyboardInterrupt, PyOSError, PyRuntimeError, PyValueError,
+};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString};
 use std::sync::Arc;
@@ -199,7 +201,7 @@ fn interruptible<T: Send>(
             if let Some(e) = raised {
                 return Err(e);
             }
-            Python::attach(|py| report(py))?;
+            Python::attach(report)?;
             out.map_err(|_| failure("the drillsim worker thread panicked"))
         })
     })
@@ -219,9 +221,9 @@ struct PyCase {
     source: CaseSource,
 }
 
-/// Whether `s` reads as TOML text rather than a path.
+/// Whether a one-line `s` that names no file reads as TOML text rather than a path.
 fn looks_like_toml(s: &str) -> bool {
-    s.contains('\n') || s.contains('=') || s.contains('[')
+    s.contains('=') || s.contains('[')
 }
 
 impl PyCase {
@@ -412,8 +414,9 @@ impl PyCase {
     /// Case.from_toml(path_or_text, name=None)
     ///
     /// Reads and validates a case: a path (str or os.PathLike) of a TOML case file, or the TOML
-    /// text itself (a str holding a newline, `=` or `[`). Raises CaseError naming the field,
-    /// value, rule and line of each problem (the same rules and messages as the command line).
+    /// text itself (a str with a newline, or one line with `=` or `[` that names no file).
+    /// Raises CaseError naming the field, value, rule and line of each problem (the same rules
+    /// and messages as the command line), FileNotFoundError/OSError for a file it cannot read.
     #[staticmethod]
     #[pyo3(signature = (path_or_text, name=None))]
     fn from_toml(
@@ -429,11 +432,22 @@ impl PyCase {
                 value_error("path_or_text: must be a str (a path or TOML text) or os.PathLike")
             })?
         };
-        if !is_path && looks_like_toml(&s) {
+        let text = !is_path
+            && (s.contains('\n') || (!std::path::Path::new(&s).exists() && looks_like_toml(&s)));
+        if text {
             return Self::parse(py, name.as_deref().unwrap_or("<string>"), &s);
         }
         let path = std::path::PathBuf::from(&s);
-        let (case, mut source) = load_case_file(&path).map_err(|e| case_error(py, &e))?;
+        let (case, mut source) = load_case_file(&path).map_err(|e| match &e {
+            drillsim::case::CaseError::Io { source, .. } => {
+                if source.kind() == std::io::ErrorKind::NotFound {
+                    PyFileNotFoundError::new_err(e.to_string())
+                } else {
+                    PyOSError::new_err(e.to_string())
+                }
+            }
+            _ => case_error(py, &e),
+        })?;
         if let Some(n) = name {
             source.name = n;
         }

@@ -108,6 +108,13 @@ def test_bad_case_raises_case_error_naming_field_value_rule_and_line(tmp_path):
     assert "operation.hook_load_ratio" in p.stderr and f"line {e.line}" in p.stderr
 
 
+def test_a_missing_case_file_is_file_not_found(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no-such.toml"):
+        drillsim.Case.from_toml(tmp_path / "no-such.toml")
+    with pytest.raises(FileNotFoundError):
+        drillsim.Case.from_toml(str(tmp_path / "no-such.toml"))
+
+
 def test_with_edits_by_dotted_path_and_validates_with_the_case_rules():
     case = drillsim.Case.builtin()
     fast = case.with_(**{"operation.desired_speed_rad_s": 30.0, "sections[1].elements": 12})
