@@ -1495,6 +1495,7 @@ fn stability_map(
         integrator: parse_integrator(integrator)?.unwrap_or(c.simulation.integrator),
         dt,
         threads,
+        gains: None,
     };
     let stop = AtomicBool::new(false);
     let prog = Progress::default();
@@ -1528,6 +1529,7 @@ fn stability_map(
         wall_time_s: start.elapsed().as_secs_f64(),
         status: if diverged { "diverged" } else { "ok" }.to_string(),
         warnings: map_warnings(&points),
+        gains: None,
         points,
     })
 }
