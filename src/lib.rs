@@ -10,6 +10,8 @@
 pub mod buckling;
 pub mod campbell;
 pub mod case;
+#[cfg(feature = "mpi")]
+pub mod cluster;
 pub mod covariance;
 pub mod fe;
 pub mod forces;

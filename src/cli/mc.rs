@@ -114,14 +114,14 @@ fn parse_part(s: &str) -> Result<(u64, u64), String> {
 
 /// Reports merged samples: a bar on a terminal (with the rate), plain lines every few seconds
 /// otherwise ([`super::progress::LineProgress`]).
-struct Progress {
+pub(super) struct Progress {
     bar: Option<ProgressBar>,
     lines: super::progress::LineProgress,
     start: Instant,
 }
 
 impl Progress {
-    fn new(total: u64) -> Self {
+    pub(super) fn new(total: u64) -> Self {
         let bar = std::io::stderr().is_terminal().then(|| {
             let bar = ProgressBar::new(total);
             let style = ProgressStyle::with_template(
@@ -142,7 +142,7 @@ impl Progress {
         }
     }
 
-    fn update(&mut self, done: u64, total: u64) {
+    pub(super) fn update(&mut self, done: u64, total: u64) {
         if let Some(bar) = &self.bar {
             bar.set_position(done);
             return;
@@ -153,7 +153,7 @@ impl Progress {
         });
     }
 
-    fn finish(&self) {
+    pub(super) fn finish(&self) {
         if let Some(bar) = &self.bar {
             bar.finish();
         }
@@ -189,8 +189,23 @@ fn refusal(e: McError, args: &McArgs, source: &drillsim::case::CaseSource) -> Cl
     }
 }
 
-/// Runs `drillsim mc`.
-pub fn run(args: McArgs) -> Result<(), CliError> {
+/// What `drillsim mc` settles before any work (shared with the MPI run, `super::mc_mpi`).
+pub(super) struct Prepared {
+    /// The case.
+    pub case: drillsim::case::Case,
+    /// Its source text and name (with the command line's overrides appended).
+    pub source: drillsim::case::CaseSource,
+    /// The model.
+    pub model: drillsim::model::Model,
+    /// The request.
+    pub req: McRequest,
+    /// The samples of `--part`, if given.
+    pub range: Option<std::ops::Range<u64>>,
+}
+
+/// Checks the command line and the case and builds the model and the request, refusing bad
+/// input (exit 2) before any work.
+pub(super) fn prepare(args: &McArgs) -> Result<Prepared, CliError> {
     let (mut case, source) = match &args.case {
         Some(_) => load_case(args.case.as_ref())?,
         None => parse_case(DEFAULT_CASE_NAME, DEFAULT_CASE_TOML)
@@ -305,6 +320,24 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
         .map_or(0, |r| (r.end - r.start).div_ceil(BLOCK));
     check_mc_memory(&req, false, part_blocks).map_err(|e| refusal(e, &args, &source))?;
     super::check_step_count(&req.run, args.dt.is_some(), args.duration.is_some())?;
+    Ok(Prepared {
+        case,
+        source,
+        model,
+        req,
+        range,
+    })
+}
+
+/// Runs `drillsim mc`.
+pub fn run(args: McArgs) -> Result<(), CliError> {
+    let Prepared {
+        case,
+        source,
+        model,
+        req,
+        range,
+    } = prepare(&args)?;
 
     // The output folder: checked before any work; the new files (and the checkpoint) are built
     // beside it and replace it only when complete.

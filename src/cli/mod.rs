@@ -7,6 +7,8 @@ pub mod init;
 pub mod map;
 pub mod mc;
 pub mod mc_merge;
+#[cfg(feature = "mpi")]
+pub mod mc_mpi;
 pub mod modes;
 pub mod plot;
 pub mod progress;
@@ -417,7 +419,14 @@ pub fn main_with(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Run(args) => run::run(args),
         Command::Static(args) => static_cmd::run(args),
-        Command::Mc(args) => mc::run(args),
+        Command::Mc(args) => {
+            // Under an MPI launcher (feature `mpi`): the ensemble over the ranks (docs/cluster.md).
+            #[cfg(feature = "mpi")]
+            if drillsim::cluster::launched_by_mpi() {
+                return mc_mpi::run(args);
+            }
+            mc::run(args)
+        }
         Command::McMerge(args) => mc_merge::run(args),
         Command::Modes(args) => modes::run(args),
         Command::Map(args) => map::run(args),
