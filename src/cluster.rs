@@ -106,10 +106,10 @@ impl Cluster {
 /// Why a rank's share of the ensemble failed.
 #[derive(Debug, thiserror::Error)]
 pub enum ClusterError {
-    /// The rank has no block to run (more ranks than blocks).
+    /// More ranks than blocks: some rank would have no sample to run.
     #[error(
-        "MPI rank {rank} of {ranks} has no samples to run: {samples} samples make {blocks} blocks \
-         of {BLOCK} and each rank needs at least one; start at most {blocks} ranks, or give more \
+        "{samples} samples make {blocks} blocks of {BLOCK}, fewer than the {ranks} MPI ranks \
+         (rank {rank} would have no sample to run): start at most {blocks} ranks, or give more \
          samples"
     )]
     NoSamples {

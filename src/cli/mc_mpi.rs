@@ -170,7 +170,7 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
         drop(cluster);
         if rank == 0 {
             return Err(input_error(format!(
-                "MPI ranks {} were given other settings than rank 0 (case, samples, S₀, seed, \
+                "MPI rank(s) {} given other settings than rank 0 (case, samples, S₀, seed, \
                  step, duration, windows or integrator differ); give every rank the same command",
                 differing.join(", ")
             )));

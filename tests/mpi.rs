@@ -1,0 +1,351 @@
+//! drillsim over MPI (cargo feature `mpi`, docs/cluster.md).
+//!
+//! Without the feature: the binary links no MPI library and ignores an MPI launcher's variables.
+//! With it (`cargo test --release --features mpi --test mpi`, needs Open MPI's `mpirun`):
+//! `mpirun -n 1, 2, 3 drillsim mc` write the `stats.csv` of a single run byte for byte, and one
+//! failing rank (impossible sample range, killed, stopped) ends the job with a non-zero status
+//! within a bounded time and no `summary.json`. The single run is that of `DRILLSIM_NOMPI_BIN`
+//! (a build without the feature, as `.ci/run` provides) when set, else of this binary started
+//! without a launcher, which never touches MPI.
+
+use std::process::Command;
+
+fn drillsim() -> &'static str {
+    env!("CARGO_BIN_EXE_drillsim")
+}
+
+/// A small ensemble: 40 samples (3 blocks of 16, the last one short) × 2 s of the default case.
+const SMALL: [&str; 11] = [
+    "mc",
+    "--samples",
+    "40",
+    "--duration",
+    "2",
+    "--integrator",
+    "central",
+    "--dt",
+    "auto",
+    "--threads",
+    "1",
+];
+
+#[cfg(not(feature = "mpi"))]
+#[test]
+fn the_default_build_links_no_mpi() {
+    // The dynamic libraries the loader would map.
+    let ldd = Command::new("ldd").arg(drillsim()).output().expect("ldd");
+    assert!(
+        ldd.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ldd.stderr)
+    );
+    let libs = String::from_utf8_lossy(&ldd.stdout);
+    assert!(libs.contains("libc.so"), "ldd lists no libc: {libs}");
+    for lib in ["libmpi", "libopen-rte", "libopen-pal", "libpmix"] {
+        assert!(
+            !libs.contains(lib),
+            "the default binary links {lib}:\n{libs}"
+        );
+    }
+    // And no MPI symbol linked in statically either.
+    let bytes = std::fs::read(drillsim()).unwrap();
+    for sym in [&b"MPI_Init_thread"[..], b"MPI_Allgather", b"ompi_mpi_"] {
+        assert!(
+            !bytes.windows(sym.len()).any(|w| w == sym),
+            "the default binary contains {}",
+            String::from_utf8_lossy(sym)
+        );
+    }
+}
+
+#[cfg(not(feature = "mpi"))]
+#[test]
+fn the_default_build_ignores_an_mpi_launcher() {
+    // As if started by `mpirun -n 2`: the default build runs the whole ensemble by itself.
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let o = Command::new(drillsim())
+        .args(SMALL)
+        .arg("--out")
+        .arg(&out)
+        .env("OMPI_COMM_WORLD_SIZE", "2")
+        .env("OMPI_COMM_WORLD_RANK", "1")
+        .env("PMIX_RANK", "1")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["samples_completed"], 40);
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("MPI"));
+}
+
+#[cfg(feature = "mpi")]
+mod with_mpi {
+    use super::*;
+    use std::path::Path;
+    use std::process::{Child, ExitStatus, Output, Stdio};
+    use std::time::{Duration, Instant};
+
+    /// `mpirun` as root, more ranks than cores allowed, with `ranks` then the program and its
+    /// arguments (`:` separates the programs of an MPMD launch).
+    fn mpirun(args: &[&str]) -> Command {
+        let mut c = Command::new("mpirun");
+        c.args(["--allow-run-as-root", "--oversubscribe"])
+            .args(args);
+        c
+    }
+
+    /// Waits for `child` at most `limit`; kills it and fails the test past that.
+    fn wait_bounded(mut child: Child, limit: Duration) -> (Output, Duration) {
+        let start = Instant::now();
+        loop {
+            if child.try_wait().unwrap().is_some() {
+                return (child.wait_with_output().unwrap(), start.elapsed());
+            }
+            if start.elapsed() > limit {
+                let _ = child.kill();
+                let o = child.wait_with_output().unwrap();
+                panic!(
+                    "still running after {limit:?}: a hang\n{}",
+                    String::from_utf8_lossy(&o.stderr)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    fn run_bounded(mut c: Command, limit: Duration) -> (Output, Duration) {
+        let child = c
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("cannot start mpirun (install openmpi-bin)");
+        wait_bounded(child, limit)
+    }
+
+    /// stderr with the report's line wrapping and frame undone.
+    fn text(o: &Output) -> String {
+        String::from_utf8_lossy(&o.stderr)
+            .replace('│', " ")
+            .split_whitespace()
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
+    fn ok(status: ExitStatus, o: &Output) {
+        assert!(status.success(), "failed ({status}):\n{}", text(o));
+    }
+
+    fn summary(dir: &Path) -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn one_two_and_three_ranks_write_the_single_run_stats_byte_for_byte() {
+        let tmp = tempfile::tempdir().unwrap();
+        let single = tmp.path().join("single");
+        let reference = std::env::var("DRILLSIM_NOMPI_BIN").unwrap_or(drillsim().to_string());
+        let o = Command::new(&reference)
+            .args(SMALL)
+            .arg("--out")
+            .arg(&single)
+            .env_remove("OMPI_COMM_WORLD_SIZE")
+            .env_remove("PMIX_RANK")
+            .env_remove("PMI_RANK")
+            .env_remove("PMI_SIZE")
+            .output()
+            .unwrap();
+        ok(o.status, &o);
+        let expected = std::fs::read(single.join("stats.csv")).unwrap();
+        // A header and 201 rows (t = 0 … 2 s every 0.01 s, the case's output interval).
+        assert_eq!(expected.iter().filter(|&&b| b == b'\n').count(), 202);
+        let s1 = summary(&single);
+        for ranks in ["1", "2", "3"] {
+            let out = tmp.path().join(format!("mpi{ranks}"));
+            let mut c = mpirun(&["-n", ranks, drillsim()]);
+            c.args(SMALL).arg("--out").arg(&out);
+            let (o, _) = run_bounded(c, Duration::from_secs(120));
+            ok(o.status, &o);
+            let got = std::fs::read(out.join("stats.csv")).unwrap();
+            assert!(
+                got == expected,
+                "{ranks} ranks: stats.csv differs from the single run"
+            );
+            let s = summary(&out);
+            assert_eq!(s["status"], "ok");
+            assert_eq!(s["samples_completed"], 40);
+            assert_eq!(s["windows"], s1["windows"], "{ranks} ranks: window figures");
+            assert_eq!(s["static"], s1["static"]);
+            // One thread per rank.
+            assert_eq!(s["threads"].as_u64(), Some(ranks.parse().unwrap()));
+            let stdout = String::from_utf8_lossy(&o.stdout);
+            assert!(
+                stdout.contains(&format!("on {ranks} MPI ranks")),
+                "rank 0 reports the job: {stdout}"
+            );
+            assert_eq!(
+                stdout.matches("samples × ").count(),
+                1,
+                "only rank 0 reports: {stdout}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_rank_with_an_impossible_sample_range_ends_the_job_without_output() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("out");
+        let o = out.to_str().unwrap();
+        // Rank 1 is given 16 samples: one block, none left for the second of two ranks.
+        let mut args = vec!["-n", "1", drillsim()];
+        args.extend(SMALL);
+        args.extend(["--out", o, ":", "-n", "1", drillsim()]);
+        let mut bad = SMALL.to_vec();
+        bad[2] = "16";
+        args.extend(bad);
+        args.extend(["--out", o]);
+        let (res, took) = run_bounded(mpirun(&args), Duration::from_secs(60));
+        assert_eq!(res.status.code(), Some(2), "{}", text(&res));
+        let err = text(&res);
+        assert!(err.contains("MPI rank 1 of 2"), "{err}");
+        assert!(
+            err.contains("16 samples make 1 blocks of 16, fewer than the 2 MPI ranks"),
+            "{err}"
+        );
+        assert!(!out.exists(), "--out was created");
+        assert!(took < Duration::from_secs(60));
+
+        // Every rank without samples: 3 ranks, 2 blocks; said once.
+        let mut c = mpirun(&["-n", "3", drillsim()]);
+        c.args([
+            "mc",
+            "--samples",
+            "32",
+            "--duration",
+            "1",
+            "--threads",
+            "1",
+            "--out",
+            o,
+        ]);
+        let (res, _) = run_bounded(c, Duration::from_secs(60));
+        assert_eq!(res.status.code(), Some(2), "{}", text(&res));
+        assert_eq!(text(&res).matches("fewer than the 3 MPI ranks").count(), 1);
+        assert!(!out.exists());
+
+        // Ranks given different settings are refused before any work.
+        let mut args = vec!["-n", "1", drillsim()];
+        args.extend(SMALL);
+        args.extend(["--out", o, ":", "-n", "1", drillsim()]);
+        args.extend(SMALL);
+        args.extend(["--seed", "7", "--out", o]);
+        let (res, _) = run_bounded(mpirun(&args), Duration::from_secs(60));
+        assert_eq!(res.status.code(), Some(2), "{}", text(&res));
+        assert!(text(&res).contains("MPI rank(s) 1 given other settings than rank 0"));
+        assert!(!out.exists());
+    }
+
+    /// The pid of MPI rank `rank` among the children of `mpirun` (Open MPI sets
+    /// `OMPI_COMM_WORLD_RANK` in each rank's environment), waiting for it at most 30 s.
+    fn rank_pid(mpirun: u32, rank: u32) -> u32 {
+        let start = Instant::now();
+        let want = format!("OMPI_COMM_WORLD_RANK={rank}");
+        while start.elapsed() < Duration::from_secs(30) {
+            let tasks = std::fs::read_dir(format!("/proc/{mpirun}/task")).unwrap();
+            for t in tasks.flatten() {
+                let children =
+                    std::fs::read_to_string(t.path().join("children")).unwrap_or_default();
+                for pid in children.split_whitespace() {
+                    let env = std::fs::read(format!("/proc/{pid}/environ")).unwrap_or_default();
+                    if env.split(|&b| b == 0).any(|v| v == want.as_bytes()) {
+                        return pid.parse().unwrap();
+                    }
+                }
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        panic!("no MPI rank {rank} under mpirun {mpirun}");
+    }
+
+    /// A run long enough to be caught mid-way (64 samples × 100 s, ~10 s per rank) into `out`.
+    fn long_run(out: &Path, env: &[(&str, &str)]) -> Child {
+        let mut args = SMALL.to_vec();
+        args[2] = "64";
+        args[4] = "100";
+        let mut c = mpirun(&["-n", "2", drillsim()]);
+        c.args(args).arg("--out").arg(out);
+        for (k, v) in env {
+            c.env(k, v);
+        }
+        c.stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    }
+
+    /// The run had started (rank 0 announced it), and wrote neither summary.json nor anything
+    /// else into `out`.
+    fn nothing_written(o: &Output, out: &Path) {
+        assert!(
+            text(o).contains("64 samples (4 blocks of 16) over 2 MPI ranks"),
+            "the run did not start:\n{}",
+            text(o)
+        );
+        assert!(!out.join("summary.json").exists(), "summary.json written");
+        assert!(!out.exists(), "--out was created");
+    }
+
+    #[test]
+    fn a_killed_rank_ends_the_job_without_output() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("out");
+        let child = long_run(&out, &[]);
+        let pid = rank_pid(child.id(), 1);
+        std::thread::sleep(Duration::from_millis(1500));
+        assert!(
+            Command::new("kill")
+                .args(["-9", &pid.to_string()])
+                .status()
+                .unwrap()
+                .success()
+        );
+        let (o, took) = wait_bounded(child, Duration::from_secs(60));
+        assert!(
+            !o.status.success(),
+            "a killed rank gave status 0:\n{}",
+            text(&o)
+        );
+        assert!(took < Duration::from_secs(60));
+        nothing_written(&o, &out);
+    }
+
+    #[test]
+    fn a_stopped_rank_ends_the_job_after_the_silence_limit() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("out");
+        let child = long_run(&out, &[("DRILLSIM_MPI_SILENCE_S", "2")]);
+        let pid = rank_pid(child.id(), 1).to_string();
+        std::thread::sleep(Duration::from_millis(1000));
+        // Stopped, not dead: the launcher sees nothing wrong; rank 0's bounded wait must.
+        assert!(
+            Command::new("kill")
+                .args(["-STOP", &pid])
+                .status()
+                .unwrap()
+                .success()
+        );
+        let (o, took) = wait_bounded(child, Duration::from_secs(60));
+        let _ = Command::new("kill").args(["-9", &pid]).status();
+        assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+        assert!(
+            text(&o).contains("MPI rank 1 has sent nothing for 2 s"),
+            "{}",
+            text(&o)
+        );
+        assert!(took < Duration::from_secs(30), "took {took:?}");
+        nothing_written(&o, &out);
+        let staging = tmp.path().join(".out.drillsim-new");
+        assert!(!staging.exists(), "staging folder left behind");
+    }
+}
