@@ -81,6 +81,11 @@ impl Cluster {
         self.world.size() as u64
     }
 
+    /// Waits until every rank has called it.
+    pub fn barrier(&self) {
+        self.world.barrier();
+    }
+
     /// Ends every rank of the job (`MPI_Abort`) with exit status `code`.
     pub fn abort(&self, code: i32) -> ! {
         self.world.abort(code)

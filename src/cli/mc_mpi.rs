@@ -34,6 +34,18 @@ fn silence_limit() -> Result<Duration, CliError> {
     }
 }
 
+/// Ends a job refused before any work: the rank with `message` prints it, every rank waits for
+/// that (a rank that left at once could have the launcher kill the job before it is printed),
+/// then all leave MPI and exit with `code`.
+fn end_together(cluster: Cluster, message: Option<String>, code: i32) -> ! {
+    if let Some(m) = message {
+        eprintln!("{m}");
+    }
+    cluster.barrier();
+    drop(cluster);
+    std::process::exit(code)
+}
+
 /// What a rank has settled before any work.
 struct Ready {
     prepared: Prepared,
@@ -136,17 +148,17 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
         match outcome {
             // The lowest failing rank says why (the others would mostly repeat it).
             Err(e) if first as u64 == rank => {
-                if ranks > 1 {
-                    eprintln!("drillsim mc: {who}:");
-                }
-                drop(cluster);
-                return Err(e);
+                let head = if ranks > 1 {
+                    format!("drillsim mc: {who}:\n")
+                } else {
+                    String::new()
+                };
+                end_together(cluster, Some(format!("{head}{:?}", e.report())), worst)
             }
             Ok(Ready { dir: Some(dir), .. }) => dir.discard(),
             _ => {}
         }
-        drop(cluster);
-        std::process::exit(worst);
+        end_together(cluster, None, worst);
     }
     let Ok(Ready {
         prepared,
@@ -167,15 +179,12 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
         if let Some(dir) = dir {
             dir.discard();
         }
-        drop(cluster);
-        if rank == 0 {
-            return Err(input_error(format!(
-                "MPI rank(s) {} given other settings than rank 0 (case, samples, S₀, seed, \
-                 step, duration, windows or integrator differ); give every rank the same command",
-                differing.join(", ")
-            )));
-        }
-        std::process::exit(2);
+        let e = input_error(format!(
+            "MPI rank(s) {} given other settings than rank 0 (case, samples, S₀, seed, step, \
+             duration, windows or integrator differ); give every rank the same command",
+            differing.join(", ")
+        ));
+        end_together(cluster, (rank == 0).then(|| format!("{:?}", e.report())), 2);
     }
 
     let Prepared {
