@@ -349,3 +349,60 @@ mod with_mpi {
         assert!(!staging.exists(), "staging folder left behind");
     }
 }
+
+#[test]
+fn ci_installs_open_mpi_and_runs_these_tests_with_the_feature() {
+    let ci = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/.ci/run")).unwrap();
+    let at = |needle: &str| {
+        ci.find(needle)
+            .unwrap_or_else(|| panic!(".ci/run lacks `{needle}`"))
+    };
+    let suite = at("cargo test --release --no-fail-fast\n");
+    let install = at("libopenmpi-dev openmpi-bin libclang-dev");
+    let mpi = at("cargo test --release --features mpi --no-fail-fast --test mpi");
+    assert!(suite < install && install < mpi);
+    // The reference single run is the default build's binary, copied before the feature build.
+    assert!(at("cp target/release/drillsim") < mpi && at("DRILLSIM_NOMPI_BIN=") < mpi);
+}
+
+/// The README's cluster commands, as written, with `target/release/drillsim` this binary and
+/// `examples/` the repository's (run in a scratch folder; as root, Open MPI's variables allow it).
+#[cfg(feature = "mpi")]
+#[test]
+fn the_readme_cluster_commands_run_as_written() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let readme = std::fs::read_to_string(format!("{root}/README.md")).unwrap();
+    let section = &readme[readme
+        .find("\n## Cluster")
+        .expect("README has a Cluster section")..];
+    let start = section.find("```sh\n").unwrap() + 6;
+    let block = &section[start..start + section[start..].find("```").unwrap()];
+    let lines: Vec<&str> = block
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#') && !l.starts_with("cargo "))
+        .collect();
+    assert!(
+        lines.iter().any(|l| l.starts_with("mpirun -n 2 ")),
+        "{block}"
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    for line in lines {
+        let cmd = line
+            .replace("target/release/drillsim", drillsim())
+            .replace("examples/", &format!("{root}/examples/"));
+        let o = Command::new("bash")
+            .args(["-c", &cmd])
+            .current_dir(tmp.path())
+            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+            .env("OMPI_MCA_rmaps_base_oversubscribe", "1")
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "`{line}` failed:\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+}

@@ -53,10 +53,12 @@ fn readme_opens_with_the_run_and_the_test_command() {
 #[test]
 fn the_test_command_installs_what_the_tests_need_then_runs_every_binary() {
     let lines = ci_lines();
-    let last = lines.last().expect(".ci/run is not empty");
     // `--no-fail-fast`: without it a failing test binary makes cargo skip the others and the
-    // doctests.
-    assert_eq!(last, "cargo test --release --no-fail-fast");
+    // doctests. (Optional-feature suites, such as the MPI tests of tests/mpi.rs, may follow it.)
+    let suite = lines
+        .iter()
+        .position(|l| l == "cargo test --release --no-fail-fast")
+        .expect(".ci/run runs every test binary");
     // tests/report_browser.rs needs chromium; a fresh machine has none, so the script installs it
     // when it is missing, before the tests run.
     let install = lines
@@ -67,5 +69,5 @@ fn the_test_command_installs_what_the_tests_need_then_runs_every_binary() {
         .iter()
         .position(|l| l.contains("command -v chromium"))
         .expect(".ci/run checks for chromium first");
-    assert!(check < install && install < lines.len() - 1);
+    assert!(check < install && install < suite);
 }

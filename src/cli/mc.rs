@@ -314,11 +314,11 @@ pub(super) fn prepare(args: &McArgs) -> Result<Prepared, CliError> {
         keep_paths: args.keep_paths,
     };
     // Refuse before any work: windows, the stability limit, memory and disk.
-    check_mc_request(&model, &req).map_err(|e| refusal(e, &args, &source))?;
+    check_mc_request(&model, &req).map_err(|e| refusal(e, args, &source))?;
     let part_blocks = range
         .as_ref()
         .map_or(0, |r| (r.end - r.start).div_ceil(BLOCK));
-    check_mc_memory(&req, false, part_blocks).map_err(|e| refusal(e, &args, &source))?;
+    check_mc_memory(&req, false, part_blocks).map_err(|e| refusal(e, args, &source))?;
     super::check_step_count(&req.run, args.dt.is_some(), args.duration.is_some())?;
     Ok(Prepared {
         case,

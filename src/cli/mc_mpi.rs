@@ -25,7 +25,7 @@ fn silence_limit() -> Result<Duration, CliError> {
     match std::env::var("DRILLSIM_MPI_SILENCE_S") {
         Err(_) => Ok(Duration::from_secs_f64(DEFAULT_SILENCE_S)),
         Ok(s) => match s.trim().parse::<f64>() {
-            Ok(v) if v.is_finite() && v >= 1.0 && v <= 1e6 => Ok(Duration::from_secs_f64(v)),
+            Ok(v) if (1.0..=1e6).contains(&v) => Ok(Duration::from_secs_f64(v)),
             _ => Err(input_error(format!(
                 "DRILLSIM_MPI_SILENCE_S = {s}: must be a number of seconds from 1 to 1000000 (how \
                  long rank 0 waits for a message from a running rank)"
