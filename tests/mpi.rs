@@ -246,6 +246,22 @@ mod with_mpi {
         assert!(!out.exists());
     }
 
+    #[test]
+    fn other_commands_are_refused_on_several_ranks_and_run_on_one() {
+        let mut c = mpirun(&["-n", "2", drillsim()]);
+        c.arg("static");
+        let (o, _) = run_bounded(c, Duration::from_secs(60));
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        let said = "drillsim static: only `drillsim mc` runs over MPI ranks (2 were started)";
+        assert_eq!(text(&o).matches(said).count(), 1, "{}", text(&o));
+        assert!(o.stdout.is_empty());
+        let mut c = mpirun(&["-n", "1", drillsim()]);
+        c.arg("static");
+        let (o, _) = run_bounded(c, Duration::from_secs(60));
+        assert!(o.status.success(), "{}", text(&o));
+        assert!(String::from_utf8_lossy(&o.stdout).contains("hook load F_h"));
+    }
+
     /// The pid of MPI rank `rank` among the children of `mpirun` (Open MPI sets
     /// `OMPI_COMM_WORLD_RANK` in each rank's environment), waiting for it at most 30 s.
     fn rank_pid(mpirun: u32, rank: u32) -> u32 {

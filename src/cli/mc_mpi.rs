@@ -310,3 +310,23 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
     }
     Ok(())
 }
+
+/// Under an MPI launcher, a command other than `mc`: with one rank it runs as usual; with more,
+/// every rank would do the same work into the same output, so the job is refused (exit 2, said
+/// once by rank 0) before any work.
+pub fn refuse_other_command(name: &str) -> Result<(), CliError> {
+    let cluster = Cluster::init()
+        .map_err(|e| CliError::Failure(miette::miette!("drillsim: cannot start MPI: {e}")))?;
+    let ranks = cluster.size();
+    if ranks == 1 {
+        return Ok(());
+    }
+    let message = (cluster.rank() == 0).then(|| {
+        let e = input_error(format!(
+            "drillsim {name}: only `drillsim mc` runs over MPI ranks ({ranks} were started); run \
+             `drillsim {name}` without mpirun/srun"
+        ));
+        format!("{:?}", e.report())
+    });
+    end_together(cluster, message, 2)
+}

@@ -416,6 +416,11 @@ pub fn parse_integrator(s: &str) -> Result<drillsim::case::IntegratorKind, Strin
 
 /// Runs the parsed command line.
 pub fn main_with(cli: Cli) -> Result<(), CliError> {
+    #[cfg(feature = "mpi")]
+    if drillsim::cluster::launched_by_mpi() && !matches!(cli.command, Command::Mc(_)) {
+        let name = std::env::args().nth(1).unwrap_or_default();
+        mc_mpi::refuse_other_command(&name)?;
+    }
     match cli.command {
         Command::Run(args) => run::run(args),
         Command::Static(args) => static_cmd::run(args),
