@@ -247,6 +247,34 @@ mod with_mpi {
     }
 
     #[test]
+    fn a_diverging_rank_ends_the_job_without_output() {
+        // An absurd intensity: every sample diverges within a few steps, in a single run too.
+        let tmp = tempfile::tempdir().unwrap();
+        let mut args = SMALL.to_vec();
+        args[2] = "32";
+        args[4] = "1";
+        args.extend(["--s0", "1e40"]);
+        let single = tmp.path().join("single");
+        let o = Command::new(drillsim())
+            .args(&args)
+            .arg("--out")
+            .arg(&single)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(1));
+        assert_eq!(summary(&single)["status"], "diverged");
+        let out = tmp.path().join("out");
+        let mut c = mpirun(&["-n", "2", drillsim()]);
+        c.args(&args).arg("--out").arg(&out);
+        let (o, took) = run_bounded(c, Duration::from_secs(60));
+        assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+        assert!(text(&o).contains("diverged"), "{}", text(&o));
+        assert!(text(&o).contains("nothing was written to --out"));
+        assert!(!out.exists(), "--out was created");
+        assert!(took < Duration::from_secs(60));
+    }
+
+    #[test]
     fn other_commands_are_refused_on_several_ranks_and_run_on_one() {
         let mut c = mpirun(&["-n", "2", drillsim()]);
         c.arg("static");
