@@ -10,6 +10,8 @@
 pub mod buckling;
 pub mod campbell;
 pub mod case;
+#[cfg(feature = "mpi")]
+pub mod cluster;
 pub mod control;
 pub mod covariance;
 pub mod fe;

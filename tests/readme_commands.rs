@@ -54,19 +54,12 @@ fn readme_opens_with_the_run_and_the_test_command() {
 fn the_test_command_installs_what_the_tests_need_then_runs_every_binary() {
     let lines = ci_lines();
     // `--no-fail-fast`: without it a failing test binary makes cargo skip the others and the
-    // doctests. Only the Python package's tests (in a virtual environment, on the same build)
-    // come after it.
+    // doctests. The Python package's tests (in a virtual environment, on the same build) and the
+    // optional-feature suites (the MPI tests of tests/mpi.rs) come after it.
     let cargo = lines
         .iter()
         .position(|l| l == "cargo test --release --no-fail-fast")
         .expect(".ci/run runs every test binary");
-    assert!(
-        lines[cargo + 1..]
-            .iter()
-            .all(|l| l.contains("py_venv") || l.contains("python")),
-        "after the cargo tests only the Python tests run: {:?}",
-        &lines[cargo + 1..]
-    );
     assert!(
         lines[cargo + 1..]
             .iter()

@@ -7,6 +7,8 @@ pub mod init;
 pub mod map;
 pub mod mc;
 pub mod mc_merge;
+#[cfg(feature = "mpi")]
+pub mod mc_mpi;
 pub mod modes;
 pub mod plot;
 pub mod progress;
@@ -417,10 +419,22 @@ pub fn parse_integrator(s: &str) -> Result<drillsim::case::IntegratorKind, Strin
 
 /// Runs the parsed command line.
 pub fn main_with(cli: Cli) -> Result<(), CliError> {
+    #[cfg(feature = "mpi")]
+    if drillsim::cluster::launched_by_mpi() && !matches!(cli.command, Command::Mc(_)) {
+        let name = std::env::args().nth(1).unwrap_or_default();
+        mc_mpi::refuse_other_command(&name)?;
+    }
     match cli.command {
         Command::Run(args) => run::run(args),
         Command::Static(args) => static_cmd::run(args),
-        Command::Mc(args) => mc::run(args),
+        Command::Mc(args) => {
+            // Under an MPI launcher (feature `mpi`): the ensemble over the ranks (docs/cluster.md).
+            #[cfg(feature = "mpi")]
+            if drillsim::cluster::launched_by_mpi() {
+                return mc_mpi::run(args);
+            }
+            mc::run(args)
+        }
         Command::McMerge(args) => mc_merge::run(args),
         Command::Modes(args) => modes::run(args),
         Command::Map(args) => map::run(args),
