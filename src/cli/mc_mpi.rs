@@ -303,7 +303,7 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
         ran.threads,
         args.out.display()
     );
-    super::mc::print_windows(&windows);
+    super::mc::print_windows(&windows, args.units.into());
     drop(cluster);
     if args.plots {
         super::plot::write_plots(&args.out, &drillsim::plot::PlotOptions::default())?;
