@@ -38,7 +38,9 @@ fn full_text() -> String {
         "{BUILTIN_CASE_TOML}\n\
          [[operation.changes]]\ntime_s = 40.0\ndesired_speed_rad_s = 30.0\nhook_load_ratio = 0.7\n\n\
          [noise]\nintensity = 0.0\n\n[monte_carlo]\nsamples = 100\nseed = 0\n\n\
-         [model]\ngeometric_stiffness = \"off\"\n\n[fluid]\ndensity_kg_m3 = 0.0\n"
+         [model]\ngeometric_stiffness = \"off\"\n\n[fluid]\ndensity_kg_m3 = 0.0\n\n\
+         [[uncertain]]\npath = \"bit.mu0\"\ndistribution = \"truncated-normal\"\nmean = 0.06\n\
+         std = 0.01\nlow = 0.02\nhigh = 0.1\n"
     )
 }
 

@@ -511,7 +511,11 @@ fn missing_field_name(message: &str) -> Option<&str> {
 pub fn parse_case(name: &str, text: &str) -> Result<(Case, CaseSource), CaseError> {
     let source = CaseSource::new(name, text);
     let mut case: Case = toml::from_str(text).map_err(|e| source.toml_error(&e))?;
-    let violations = validate::validate(&case);
+    let mut violations = validate::validate(&case);
+    if violations.is_empty() {
+        // Uncertain values (docs/model.md §20): paths, distributions, the case at their centres.
+        violations = super::uncertain::check_in_text(&case, text);
+    }
     if violations.is_empty() {
         // Speeds in rpm and loads as WOB become ω_d and r_h (docs/model.md §11).
         validate::resolve_set_points(&mut case);

@@ -343,6 +343,18 @@ pub const KEYS: &[KeyDoc] = &[
     key("model", Table, "", Absent("the paper's model"), Any, "Model options beyond the paper (docs/model.md §17–§21); each defaults to the paper."),
     key("model.geometric_stiffness", Choice(GEOMETRIC_STIFFNESS_NAMES), "", Value("\"off\""), Any, "Lateral stiffness of the axial force (docs/model.md §17): none (the paper), `K_G` of the static state of the set point in force, or `K_G` of the current axial strain at every step.")
         .example("\"static\""),
+    key("uncertain", TableArray, "", Absent("no uncertain values"), Any, "Uncertain case values for `drillsim uq` (docs/model.md §20), one entry per value; other commands use the values as written."),
+    key("uncertain[].path", KeyType::String, "", Required, Any, "Dotted path of a real-valued case key: `bit.mu0`, `rock.youngs_modulus_pa`, `sections[1].outer_diameter_m`, `materials.steel.density_kg_m3`, `operation.changes[0].desired_speed_rad_s`.")
+        .also("a key of this table that is in the case (or optional), not under `[simulation]` or `[monte_carlo]`; each key at most once"),
+    key("uncertain[].distribution", Choice(super::uncertain::DISTRIBUTION_NAMES), "", Required, Any, "Distribution of the value: `normal` (`mean`, `std`), `lognormal` (`mean`, `std` of the value itself), `uniform` (`low`, `high`), `truncated-normal` (`mean`, `std` of the parent normal, `low` and/or `high`).")
+        .also("its values must satisfy the key's own rule: a normal only on keys without a bound, a lognormal only on keys bounded below by 0"),
+    key("uncertain[].mean", Float, "key's unit", Absent("required by normal, lognormal, truncated-normal"), Any, "Mean (of the parent normal for `truncated-normal`), in the key's SI unit.")
+        .also("> 0 for lognormal"),
+    key("uncertain[].std", Float, "key's unit", Absent("required by normal, lognormal, truncated-normal"), Any, "Standard deviation (of the parent normal for `truncated-normal`); 0 gives the mean every time.")
+        .also("≥ 0; > 0 for truncated-normal"),
+    key("uncertain[].low", Float, "key's unit", Absent("no lower bound (truncated-normal); required by uniform"), Any, "Lower bound (uniform, truncated-normal).")
+        .also("≤ `high` (uniform; equal gives that value every time), < `high` (truncated-normal); the bounds must hold at least 1e-3 of a truncated normal's probability"),
+    key("uncertain[].high", Float, "key's unit", Absent("no upper bound (truncated-normal); required by uniform"), Any, "Upper bound (uniform, truncated-normal)."),
     key("monte_carlo", Table, "", Absent("the defaults below"), Any, "Settings of `drillsim mc` (docs/model.md §14); the command line overrides each; deterministic runs ignore them."),
     key("monte_carlo.samples", Integer, "1", Absent("100, the paper's count"), AtLeast(2), "Number of samples N.")
         .also("at most 2^53")

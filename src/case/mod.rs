@@ -9,6 +9,7 @@ pub mod diagnostics;
 pub mod formulas;
 pub mod keys;
 pub mod template;
+pub mod uncertain;
 pub mod units;
 pub mod validate;
 
@@ -69,6 +70,9 @@ pub struct Case {
     /// Model options beyond the paper (docs/model.md §17–§21); all off when absent.
     #[serde(default)]
     pub model: ModelOptions,
+    /// Uncertain case values for `drillsim uq` (docs/model.md §20); ignored by other commands.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub uncertain: Vec<uncertain::Uncertain>,
 }
 
 /// Model options beyond the paper; every one defaults to the paper's model.

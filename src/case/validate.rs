@@ -903,6 +903,8 @@ pub fn validate(case: &Case) -> Vec<Violation> {
         check_rop_at_set_points(&mut c, case, weight, &op, &changes_path);
     }
 
+    // Uncertain values (docs/model.md §20).
+    c.out.extend(super::uncertain::check_entries(case));
     c.out
 }
 
