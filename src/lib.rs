@@ -24,3 +24,4 @@ pub mod report;
 pub mod simulation;
 pub mod solvers;
 pub mod stability_map;
+pub mod uncertainty;

@@ -104,6 +104,25 @@ pub struct Model {
     pub geometric: GeometricForce,
 }
 
+/// Whether two cases have the same mesh, stabilizers and matrices `M`, `K`, `C`: equal values
+/// of everything [`Mesh::from_case`], [`place_stabilizers`] and [`assemble`] read (materials,
+/// sections, stabilizers, top clamps, fluid density, Rayleigh damping, top-drive inertia, and
+/// the borehole's clearance and hole size, which set the nodes' clearances).
+pub fn structure_equals(a: &Case, b: &Case) -> bool {
+    let same_f64 = |x: f64, y: f64| x.to_bits() == y.to_bits();
+    a.materials == b.materials
+        && a.sections == b.sections
+        && a.stabilizers == b.stabilizers
+        && a.top == b.top
+        && same_f64(a.fluid.density_kg_m3, b.fluid.density_kg_m3)
+        && same_f64(a.damping.alpha_per_s, b.damping.alpha_per_s)
+        && same_f64(a.damping.beta_s, b.damping.beta_s)
+        && same_f64(a.top_drive.inertia_kg_m2, b.top_drive.inertia_kg_m2)
+        && same_f64(a.borehole.clearance_m, b.borehole.clearance_m)
+        && a.borehole.hole_diameter_m.map(f64::to_bits)
+            == b.borehole.hole_diameter_m.map(f64::to_bits)
+}
+
 /// Why a model cannot be built from a case.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ModelError {
@@ -119,13 +138,31 @@ pub enum ModelError {
 impl Model {
     /// Builds the model of a validated case.
     pub fn new(case: &Case) -> Result<Self, ModelError> {
+        Self::build(case, None)
+    }
+
+    /// Builds the model of `case` with the mesh, stabilizers and matrices of `base`, without
+    /// assembling them again: only for a case whose [`structure_equals`] `base.case`'s (the
+    /// uncertain-parameter runs of docs/model.md §20 share them this way).
+    pub fn reusing_matrices(case: &Case, base: &Model) -> Result<Self, ModelError> {
+        debug_assert!(structure_equals(case, &base.case));
+        Self::build(case, Some(base))
+    }
+
+    fn build(case: &Case, base: Option<&Model>) -> Result<Self, ModelError> {
         let violations = derived_violations(case);
         if !violations.is_empty() {
             return Err(ModelError::Invalid(violations));
         }
-        let mesh = Mesh::from_case(case);
-        let stabilizers = place_stabilizers(case, &mesh);
-        let matrices = assemble(case, &mesh, &stabilizers);
+        let (mesh, stabilizers, matrices) = match base {
+            Some(b) => (b.mesh.clone(), b.stabilizers.clone(), b.matrices.clone()),
+            None => {
+                let mesh = Mesh::from_case(case);
+                let stabilizers = place_stabilizers(case, &mesh);
+                let matrices = assemble(case, &mesh, &stabilizers);
+                (mesh, stabilizers, matrices)
+            }
+        };
         let gravity = gravity_loads(&mesh, &stabilizers, case.environment.gravity_m_s2);
         let rock = RockContact::new(&case.rock);
         let bit = BitLaw::new(&case.bit);

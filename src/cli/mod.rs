@@ -13,6 +13,7 @@ pub mod progress;
 pub mod report;
 pub mod run;
 pub mod static_cmd;
+pub mod uq;
 
 use clap::{Parser, Subcommand};
 use drillsim::case::validate::PathSeg;
@@ -55,6 +56,12 @@ pub enum Command {
     Plot(plot::PlotArgs),
     /// Write `DIR/report.html`: case, static state, window metrics, verdict and every figure.
     Report(report::ReportArgs),
+    /// Uncertain case values (`[[uncertain]]`): probability of stick-slip and bit bounce, spread
+    /// of the window metrics, Sobol indices with --sobol: `samples.csv` and `summary.json`.
+    Uq(uq::UqArgs),
+    /// Merge the parts of a split uncertain-parameter run (`uq --part K/P`), bit-identical to a
+    /// single run.
+    UqMerge(uq::UqMergeArgs),
     /// Write a commented case file (the paper case by default) to start a case of your own.
     Init(init::InitArgs),
 }
@@ -426,5 +433,7 @@ pub fn main_with(cli: Cli) -> Result<(), CliError> {
         Command::Plot(args) => plot::run(args),
         Command::Report(args) => report::run(args),
         Command::Init(args) => init::run(args),
+        Command::Uq(args) => uq::run(args),
+        Command::UqMerge(args) => uq::run_merge(args),
     }
 }

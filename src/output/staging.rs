@@ -16,7 +16,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Entries drillsim writes into an output folder (any of which an existing `--out` may hold).
-pub const KNOWN_ENTRIES: [&str; 12] = [
+pub const KNOWN_ENTRIES: [&str; 14] = [
     "summary.json",
     "timeseries.csv",
     "profile.csv",
@@ -29,6 +29,8 @@ pub const KNOWN_ENTRIES: [&str; 12] = [
     "map.csv",
     "report.html",
     "plots",
+    "samples.csv",
+    "uq-part.json",
 ];
 
 /// Why an output folder cannot be used.
