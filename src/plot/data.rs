@@ -164,6 +164,8 @@ pub enum Output {
     Campbell(CampbellOutput),
     /// `drillsim buckling --out`.
     Buckling(BucklingOutput),
+    /// `drillsim uq` (docs/model.md §20).
+    Uncertainty(super::uncertainty::UqOutput),
 }
 
 impl Output {
@@ -175,11 +177,13 @@ impl Output {
             Output::Map(m) => &m.dir,
             Output::Campbell(c) => &c.dir,
             Output::Buckling(b) => &b.dir,
+            Output::Uncertainty(u) => &u.dir,
         }
     }
 }
 
-fn read_json(path: &Path) -> Result<serde_json::Value, PlotError> {
+/// Reads a JSON file.
+pub(crate) fn read_json(path: &Path) -> Result<serde_json::Value, PlotError> {
     let text = std::fs::read_to_string(path).map_err(|e| PlotError::io(path, e))?;
     serde_json::from_str(&text).map_err(|e| PlotError::parse(path, e))
 }
@@ -214,6 +218,11 @@ pub fn read_output(dir: &Path) -> Result<Output, PlotError> {
         });
     }
     let value = read_json(&summary_path)?;
+    if super::uncertainty::is_uq_summary(&value) {
+        return Ok(Output::Uncertainty(super::uncertainty::read_uq(
+            dir, value,
+        )?));
+    }
     if value.get("points").is_some() && value.get("speeds_rad_s").is_some() {
         let summary =
             serde_json::from_value(value).map_err(|e| PlotError::parse(&summary_path, e))?;

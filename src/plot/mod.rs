@@ -21,6 +21,10 @@
 //! and the mean and standard deviation of bit speed, axial, y and z displacement with ± standard
 //! error bands (Figs. 12–18).
 //!
+//! A `drillsim uq` folder (`summary.json` + `samples.csv`) gives, in [`uncertainty`], histograms
+//! of the SSI and the mean bit speed, the most influential input against the SSI coloured by
+//! stick-slip and, for the Saltelli design, a bar chart of the Sobol indices of the SSI.
+//!
 //! Text uses DejaVu Sans, embedded in the binary and rasterised by `ab_glyph`: no system font
 //! library is involved, so the figures look the same on every machine.
 
@@ -34,6 +38,7 @@ pub mod monte_carlo;
 pub mod stress;
 pub mod time_series;
 pub mod trajectory;
+pub mod uncertainty;
 
 pub use data::{
     BucklingOutput, CampbellOutput, MapOutput, McOutput, Output, RunOutput, Table, read_output,
@@ -225,6 +230,13 @@ pub fn figure_names(output: &Output) -> Vec<&'static str> {
         Output::Map(_) => vec![map::NAME],
         Output::Campbell(_) => vec![campbell::NAME],
         Output::Buckling(_) => vec![buckling::NAME],
+        Output::Uncertainty(u) => {
+            let mut v = vec![uncertainty::HIST_NAME, uncertainty::SCATTER_NAME];
+            if u.summary.sobol.is_some() {
+                v.push(uncertainty::SOBOL_NAME);
+            }
+            v
+        }
         Output::MonteCarlo(m) => {
             let mut v = Vec::new();
             if !m.paths.is_empty() {
@@ -276,6 +288,16 @@ pub fn plot_output(
         Output::Buckling(b) => {
             let fig = buckling::BucklingModes::new(&b.file);
             emit(render(&fig, &plots)?, &mut written);
+        }
+        Output::Uncertainty(u) => {
+            emit(render(&uncertainty::UqHistograms(u), &plots)?, &mut written);
+            emit(
+                render(&uncertainty::UqScatter::new(u), &plots)?,
+                &mut written,
+            );
+            if u.summary.sobol.is_some() {
+                emit(render(&uncertainty::UqSobol(u), &plots)?, &mut written);
+            }
         }
         Output::MonteCarlo(mc) => {
             let reference = match &opts.reference {

@@ -1028,6 +1028,142 @@ fn map_body(out: &mut String, map: &MapOutput, case: Option<CaseInfo<'_>>) {
     }
 }
 
+/// The body of a `drillsim uq` folder (docs/model.md §20): probabilities with their Wilson
+/// intervals, the spread of the outputs, the inputs and the Sobol indices.
+fn uq_body(out: &mut String, u: &crate::plot::uncertainty::UqOutput) {
+    let s = &u.summary;
+    let p = &s.p_stick_slip;
+    let class = match p.p {
+        Some(v) if v >= 0.5 => "stick",
+        Some(_) => "smooth",
+        None => "unknown",
+    };
+    let _ = writeln!(
+        out,
+        "<div class=\"verdict {class}\" id=\"verdict\">Probability of stick-slip \
+         <strong>{}</strong> ({} of {} runs; Wilson 95 % interval {:.3}–{:.3}); of bit bounce {} \
+         ({:.3}–{:.3}).</div>",
+        p.p.map_or("—".to_string(), |v| format!("{v:.3}")),
+        p.count,
+        p.n,
+        p.wilson95[0],
+        p.wilson95[1],
+        s.p_bit_bounce
+            .p
+            .map_or("—".to_string(), |v| format!("{v:.3}")),
+        s.p_bit_bounce.wilson95[0],
+        s.p_bit_bounce.wilson95[1],
+    );
+    let c = &s.context;
+    kv(
+        out,
+        &[
+            ("runs", format!("{} ({} diverged)", s.runs, s.runs_diverged)),
+            (
+                "design",
+                if c.plan.sobol {
+                    format!(
+                        "Saltelli, N = {} rows, N (d + 2) = {} runs",
+                        c.plan.samples, s.runs
+                    )
+                } else {
+                    format!("{} independent samples", c.plan.samples)
+                },
+            ),
+            ("seed", c.plan.seed.to_string()),
+            (
+                "integrator, step",
+                format!("{}, {} s", esc(&c.integrator), num(c.dt_s, 4)),
+            ),
+            (
+                "window",
+                format!(
+                    "{}–{} s of {} s",
+                    fmt_secs(c.window_s[0]),
+                    fmt_secs(c.window_s[1]),
+                    fmt_secs(c.duration_s)
+                ),
+            ),
+            ("noise S₀", num(c.s0, 4)),
+        ],
+    );
+    out.push_str("<h2>Uncertain inputs</h2>\n");
+    let rows: Vec<Vec<String>> = s
+        .inputs
+        .iter()
+        .map(|i| {
+            let e = &i.entry;
+            let o = |v: Option<f64>| v.map_or("—".to_string(), |x| num(x, 4));
+            vec![
+                format!("<code>{}</code>", esc(&e.path)),
+                esc(e.distribution.name()),
+                o(e.mean),
+                o(e.std),
+                o(e.low),
+                o(e.high),
+                o(i.drawn.mean),
+                o(i.drawn.std),
+            ]
+        })
+        .collect();
+    table(
+        out,
+        &[
+            "path",
+            "distribution",
+            "mean",
+            "std",
+            "low",
+            "high",
+            "drawn mean",
+            "drawn σ",
+        ],
+        &rows,
+    );
+    out.push_str("<h2>Outputs over the runs</h2>\n");
+    let o = |v: Option<f64>| v.map_or("—".to_string(), |x| num(x, 4));
+    let rows: Vec<Vec<String>> = s
+        .outputs
+        .iter()
+        .map(|(name, sp)| {
+            vec![
+                esc(name),
+                sp.n.to_string(),
+                o(sp.mean),
+                o(sp.std),
+                o(sp.q05),
+                o(sp.q50),
+                o(sp.q95),
+            ]
+        })
+        .collect();
+    table(
+        out,
+        &["output", "n", "mean", "σ", "5 %", "50 %", "95 %"],
+        &rows,
+    );
+    if let Some(sobol) = &s.sobol {
+        out.push_str("<h2>Sobol indices (bootstrap 95 % intervals)</h2>\n");
+        let mut rows = Vec::new();
+        for so in sobol {
+            for (k, input) in c.inputs.iter().enumerate() {
+                let (f, t) = (&so.indices.first[k], &so.indices.total[k]);
+                rows.push(vec![
+                    esc(&so.output),
+                    format!("<code>{}</code>", esc(&input.path)),
+                    format!("{} [{}, {}]", o(f.value), o(f.ci95[0]), o(f.ci95[1])),
+                    format!("{} [{}, {}]", o(t.value), o(t.ci95[0]), o(t.ci95[1])),
+                ]);
+            }
+        }
+        table(
+            out,
+            &["output", "input", "first order S", "total S_T"],
+            &rows,
+        );
+    }
+}
+
 /// The page for `output` with its `figures`.
 pub fn render_html(
     output: &Output,
@@ -1040,6 +1176,10 @@ pub fn render_html(
         Output::Map(m) => (m.summary.title.clone(), "stability map"),
         Output::Campbell(c) => (c.report.title.clone(), "Campbell diagram"),
         Output::Buckling(b) => (b.file.title.clone(), "buckling analysis"),
+        Output::Uncertainty(u) => (
+            u.summary.context.title.clone(),
+            "run with uncertain parameters",
+        ),
     };
     let mut out = String::with_capacity(1 << 20);
     let _ = write!(
@@ -1060,6 +1200,7 @@ pub fn render_html(
         Output::Map(m) => map_body(&mut out, m, case),
         Output::Campbell(c) => campbell_body(&mut out, c, case),
         Output::Buckling(b) => buckling_body(&mut out, b, case),
+        Output::Uncertainty(u) => uq_body(&mut out, u),
     }
     figures_section(&mut out, figures)?;
     let _ = write!(
