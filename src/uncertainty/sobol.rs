@@ -4,7 +4,10 @@
 //! with its column `i` from `B`. The model runs on every row of the three kinds: `N (d + 2)`
 //! runs. With `V` the variance of the `2N` outputs `f(A)`, `f(B)`:
 //!
-//! - first order (Saltelli et al. 2010): `S_i = (1/N) Σ_j f(B)_j (f(A_B^(i))_j − f(A)_j) / V`;
+//! - first order (Saltelli et al. 2010): `S_i = (1/N) Σ_j (f(B)_j − f₀) (f(A_B^(i))_j − f(A)_j) / V`,
+//!   with the outputs centred on their mean `f₀` over `A` and `B` (`E[f(A_B^(i)) − f(A)] = 0`, so the
+//!   centring changes no expectation, but without it the estimator's variance grows with `f₀²`:
+//!   an output like the mean WOB, 4e5 N with σ = 50 N, gave `S` in the thousands at N = 64);
 //! - total (Jansen 1999): `S_Ti = (1/2N) Σ_j (f(A)_j − f(A_B^(i))_j)² / V`.
 //!
 //! Intervals: percentile bootstrap over the rows `j` (resampled with replacement, the estimators
@@ -54,7 +57,7 @@ pub fn indices_on(out: &SaltelliOutputs, rows: &[usize]) -> Indices {
         let (mut s1, mut st) = (0.0, 0.0);
         for &j in rows {
             let (a, b, ab) = (out.fa[j], out.fb[j], out.fab[i][j]);
-            s1 += b * (ab - a);
+            s1 += (b - mean) * (ab - a);
             st += (a - ab) * (a - ab);
         }
         first[i] = s1 / n / v;
