@@ -375,7 +375,7 @@ fn a_zero_width_distribution_reproduces_the_deterministic_run() {
     let paths = vec!["bit.mu0".to_string(), "damping.beta_s".to_string()];
     let runs = prepare_runs(&doc, &paths, &plan, &samplers, 0..2).unwrap();
     let never = AtomicBool::new(false);
-    let out = run_uq(&nominal, &runs, &req, 0.0, 3, 2, &never, &mut |_, _| {}).unwrap();
+    let out = run_uq(&nominal, &runs, &req, 3, 2, &never, &mut |_, _| {}).unwrap();
     // The deterministic run of the case as written, with β = 0.011 written into it.
     let det_text = text.replace("beta_s = 0.01\n", "beta_s = 0.011\n");
     let (det_case, _) = parse_case("d.toml", &det_text).unwrap();
@@ -400,7 +400,7 @@ fn a_zero_width_distribution_reproduces_the_deterministic_run() {
         seed: 3,
     };
     let runs = prepare_runs(&doc, &paths[..1], &plan, &samplers[..1], 0..2).unwrap();
-    let out = run_uq(&nominal, &runs, &req, 0.0, 3, 1, &never, &mut |_, _| {}).unwrap();
+    let out = run_uq(&nominal, &runs, &req, 3, 1, &never, &mut |_, _| {}).unwrap();
     let det = simulate(&nominal, &req).unwrap();
     for r in &out {
         assert!(r.reused_matrices);
@@ -476,4 +476,41 @@ fn uq_is_bit_identical_for_any_thread_count_and_part_merge() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("missing part(s) 2/2"));
+}
+
+#[test]
+fn an_uncertain_noise_intensity_is_the_runs_noise() {
+    // The case as written has no noise; S₀ drawn on [100, 200] must drive each run: its metrics
+    // equal a run of `mc`'s noise stream of (seed, run) at the drawn S₀, not the deterministic run.
+    let text = case_text(
+        "[[uncertain]]\npath = \"noise.intensity\"\ndistribution = \"uniform\"\nlow = 100.0\nhigh = 200.0\n",
+        1.0,
+    );
+    let (case, source) = parse_case("c.toml", &text).unwrap();
+    let nominal = Model::new(&case).unwrap();
+    let req = RunRequest::from_model(&nominal);
+    let doc = UncertainDoc::new(&source.text, &case.uncertain).unwrap();
+    let samplers: Vec<Sampler> = case
+        .uncertain
+        .iter()
+        .map(|e| Sampler::new(e).unwrap())
+        .collect();
+    let plan = UqPlan {
+        samples: 2,
+        sobol: false,
+        inputs: 1,
+        seed: 9,
+    };
+    let runs = prepare_runs(&doc, &["noise.intensity".into()], &plan, &samplers, 0..2).unwrap();
+    let never = AtomicBool::new(false);
+    let out = run_uq(&nominal, &runs, &req, 9, 2, &never, &mut |_, _| {}).unwrap();
+    let det = simulate(&nominal, &req).unwrap();
+    for r in &out {
+        let s0 = r.inputs[0];
+        assert!((100.0..=200.0).contains(&s0));
+        let mut noise = drillsim::monte_carlo::WhiteNoise::new(s0, req.dt, 9, r.index);
+        let with = drillsim::simulation::simulate_with_noise(&nominal, &req, &mut noise).unwrap();
+        assert_eq!(r.metrics.as_ref(), with.windows.first());
+        assert_ne!(r.metrics.as_ref(), det.windows.first());
+    }
 }

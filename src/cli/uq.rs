@@ -205,7 +205,6 @@ pub fn run(args: UqArgs) -> Result<(), CliError> {
         &model,
         &prepared,
         &req,
-        s0,
         seed,
         threads,
         &never,

@@ -234,15 +234,16 @@ pub enum UqError {
     },
 }
 
-/// Makes run `p` with the request `req` (one window) and the noise intensity `s0`.
+/// Makes run `p` with the request `req` (one window) and the noise intensity of its drawn case
+/// (which may itself be uncertain).
 fn run_one(
     nominal: &Model,
     scheme: &mut Option<FixedStep>,
     p: &PreparedRun,
     req: &RunRequest,
-    s0: f64,
     seed: u64,
 ) -> Result<UqRun, String> {
+    let s0 = p.case.noise.intensity;
     let reuse = structure_equals(&p.case, &nominal.case);
     let model = if reuse {
         Model::reusing_matrices(&p.case, nominal)
@@ -341,15 +342,14 @@ fn run_one(
 }
 
 /// Makes the runs `runs` (from [`prepare_runs`]) of the nominal model `nominal` on `threads`
-/// worker threads with the request `req` (its first window is the metrics window) and noise
-/// intensity `s0`; `progress(done, total)` is called on the calling thread a few times a second.
+/// worker threads with the request `req` (its first window is the metrics window), each with the
+/// noise intensity of its drawn case; `progress(done, total)` is called on the calling thread a few times a second.
 /// Results are in run order and do not depend on `threads`; raising `stop` ends the runs early
 /// (the result then holds the runs finished in order before the first one not made).
 pub fn run_uq(
     nominal: &Model,
     runs: &[PreparedRun],
     req: &RunRequest,
-    s0: f64,
     seed: u64,
     threads: usize,
     stop: &AtomicBool,
@@ -373,7 +373,7 @@ pub fn run_uq(
                     if k >= total {
                         break;
                     }
-                    let r = run_one(nominal, &mut scheme, &runs[k as usize], req, s0, seed);
+                    let r = run_one(nominal, &mut scheme, &runs[k as usize], req, seed);
                     if r.is_err() {
                         failed.store(true, Ordering::Relaxed);
                     }
