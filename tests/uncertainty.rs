@@ -476,6 +476,27 @@ fn uq_is_bit_identical_for_any_thread_count_and_part_merge() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("missing part(s) 2/2"));
+    // The figures and the report of the merged folder: three figures at their size, not blank.
+    let o = drillsim().arg("report").arg(t.join("m")).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (name, size) in [
+        ("uq_histograms", (1400, 700)),
+        ("uq_scatter", (1200, 800)),
+        ("uq_sobol", (1200, 800)),
+    ] {
+        let img = image::open(t.join("m/plots").join(format!("{name}.png")))
+            .unwrap()
+            .to_rgb8();
+        assert_eq!(img.dimensions(), size, "{name}");
+        let dark = img
+            .pixels()
+            .filter(|p| p.0.iter().all(|&c| c < 100))
+            .count();
+        assert!(dark > 1000, "{name} looks blank");
+    }
+    let html = std::fs::read_to_string(t.join("m/report.html")).unwrap();
+    assert!(html.contains("Probability of stick-slip"));
+    assert!(html.contains("Sobol indices"));
 }
 
 #[test]
