@@ -11,7 +11,6 @@ use drillsim::uncertainty::files::{
 };
 use drillsim::uncertainty::{UqPlan, distributions, prepare_runs, run_uq};
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 /// Name of the case used when none is given.
@@ -199,7 +198,7 @@ pub fn run(args: UqArgs) -> Result<(), CliError> {
         fmt_num(window.t1),
     );
     let mut progress = super::progress::Progress::new("drillsim uq", prepared.len() as u64, "runs");
-    let never = AtomicBool::new(false);
+    let interrupt = super::durable::Interrupt::install()?;
     let start = Instant::now();
     let runs = run_uq(
         &model,
@@ -207,11 +206,20 @@ pub fn run(args: UqArgs) -> Result<(), CliError> {
         &req,
         seed,
         threads,
-        &never,
+        interrupt.flag(),
         &mut |done, _| progress.update(done),
     )
     .map_err(|e| CliError::Failure(miette::miette!("{e}")))?;
     progress.finish();
+    if interrupt.raised() {
+        let done = runs.len();
+        dir.discard();
+        return Err(interrupt.error(format!(
+            "{done} of {} runs had finished; nothing was written to {} (run the command again)",
+            prepared.len(),
+            args.out.display()
+        )));
+    }
     let wall = start.elapsed().as_secs_f64();
     let reused = runs.iter().filter(|r| r.reused_matrices).count();
     let fail = |e: std::io::Error| {
