@@ -16,6 +16,7 @@ pub mod report;
 pub mod run;
 pub mod static_cmd;
 pub mod tune;
+pub mod uq;
 
 use clap::{Parser, Subcommand};
 use drillsim::case::validate::PathSeg;
@@ -58,6 +59,12 @@ pub enum Command {
     Plot(plot::PlotArgs),
     /// Write `DIR/report.html`: case, static state, window metrics, verdict and every figure.
     Report(report::ReportArgs),
+    /// Uncertain case values (`[[uncertain]]`): probability of stick-slip and bit bounce, spread
+    /// of the window metrics, Sobol indices with --sobol: `samples.csv` and `summary.json`.
+    Uq(uq::UqArgs),
+    /// Merge the parts of a split uncertain-parameter run (`uq --part K/P`), bit-identical to a
+    /// single run.
+    UqMerge(uq::UqMergeArgs),
     /// Write a commented case file (the paper case by default) to start a case of your own.
     Init(init::InitArgs),
     /// Soft-torque tuning of a PI top-drive speed controller: gains, reflection, stick-slip growth.
@@ -444,5 +451,7 @@ pub fn main_with(cli: Cli) -> Result<(), CliError> {
         Command::Report(args) => report::run(args),
         Command::Init(args) => init::run(args),
         Command::Tune(args) => tune::run(args),
+        Command::Uq(args) => uq::run(args),
+        Command::UqMerge(args) => uq::run_merge(args),
     }
 }
