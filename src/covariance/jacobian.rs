@@ -104,6 +104,9 @@ pub fn bit_rock_gradient(
     if x < s || raw <= 0.0 {
         return BitRockGradient::default();
     }
+    if op.off_bottom {
+        return BitRockGradient::default();
+    }
     let (k, c) = (rock.stiffness, rock.damping);
     let dwob = [
         k,

@@ -38,25 +38,24 @@
 //! and the cost is about 2.5 ms per step for the 213 states (12 s per 10 s simulated). It is
 //! therefore not wired to the command line.
 
+pub mod discrete;
 pub mod jacobian;
 pub mod ltv;
 
-use crate::case::IntegratorKind;
+use crate::case::{GeometricStiffness, IntegratorKind};
 use crate::model::Model;
-use crate::monte_carlo::{MC_CHANNELS, McWindow, rows_in_window};
+use crate::monte_carlo::{McWindow, rows_in_window};
 use crate::output::Window;
 use crate::simulation::{RunError, RunRequest, check_request, initial_velocity};
 use crate::solvers::stability::StabilityLimits;
 use crate::solvers::{FixedStep, NoNoise, StaticState, StepView, solve_static};
+use discrete::{Recursion, TangentMap};
 use faer::{Mat, c64};
 use jacobian::{ForceJacobian, bit_rock_gradient, force_jacobian};
-use ltv::{EigenBasis, LowRankSystem, LtvError, Propagator};
+use ltv::LtvError;
 use serde::{Deserialize, Serialize};
 use std::ops::ControlFlow;
 use std::time::Instant;
-
-/// Largest covariance step by default [s] (1/100 of a revolution at 30 rad/s).
-pub const DEFAULT_MAX_STEP: f64 = 2e-3;
 
 /// A linear-covariance run.
 #[derive(Debug, Clone, PartialEq)]
@@ -67,8 +66,6 @@ pub struct CovarianceRequest {
     pub s0: f64,
     /// The periodic steady state at the final operating point instead of the transient.
     pub stationary: bool,
-    /// Largest covariance step [s].
-    pub max_step: f64,
 }
 
 /// Why a covariance run failed.
@@ -138,7 +135,7 @@ pub struct CovarianceResult {
     pub limits: StabilityLimits,
     /// Output times [s].
     pub times: Vec<f64>,
-    /// Deterministic response per (row, channel) of [`MC_CHANNELS`] (the mean to first order).
+    /// Deterministic response per (row, channel) of [`crate::monte_carlo::MC_CHANNELS`] (the mean to first order).
     pub mean: Vec<f64>,
     /// Linear standard deviation per (row, channel).
     pub std: Vec<f64>,
@@ -160,138 +157,6 @@ pub struct CovarianceResult {
     pub covariance_time_s: f64,
 }
 
-/// The state-space pieces of the linearised drill string that do not depend on time.
-#[derive(Debug, Clone)]
-pub struct Linearisation {
-    /// DOFs.
-    pub n: usize,
-    /// States `2n + 1`.
-    pub m: usize,
-    /// `A` without the force Jacobians.
-    pub a_lin: Mat<f64>,
-    /// `M⁻¹`.
-    pub m_inv: Mat<f64>,
-    /// Noise input `b`.
-    pub b: Vec<f64>,
-}
-
-impl Linearisation {
-    /// The linear part of `A` and `b` of `model` (docs/model.md §19).
-    pub fn new(model: &Model) -> Result<Self, CovarianceError> {
-        let n = model.n_dofs();
-        let m = 2 * n + 1;
-        let mass = model.matrices.mass.to_dense();
-        let llt = mass
-            .llt(faer::Side::Lower)
-            .map_err(|_| RunError::Numerical("the mass matrix is not positive definite".into()))?;
-        use faer::linalg::solvers::Solve;
-        let m_inv = llt.solve(Mat::<f64>::identity(n, n));
-        let k = model.matrices.stiffness.to_dense();
-        let c = model.matrices.damping.to_dense();
-        let mk = &m_inv * &k;
-        let mc = &m_inv * &c;
-        let mut a = Mat::<f64>::zeros(m, m);
-        for i in 0..n {
-            a[(i, n + i)] = 1.0;
-            for j in 0..n {
-                a[(n + i, j)] = -mk[(i, j)];
-                a[(n + i, n + j)] = -mc[(i, j)];
-            }
-        }
-        let td = &model.top_drive;
-        let kn = td.torque_constant();
-        if let Some(top) = model.dofs.top_theta {
-            for i in 0..n {
-                a[(n + i, 2 * n)] = m_inv[(i, top)] * kn;
-            }
-            a[(2 * n, n + top)] = -kn / td.inductance;
-        }
-        a[(2 * n, 2 * n)] = -td.resistance / td.inductance;
-        let mut b = vec![0.0; m];
-        for i in 0..n {
-            b[n + i] = m_inv[(i, model.dofs.bit_theta)];
-        }
-        Ok(Self {
-            n,
-            m,
-            a_lin: a,
-            m_inv,
-            b,
-        })
-    }
-
-    /// The system `A₀ = A_lin + B_R Ḡ S` with `Ḡ` (row-major `r × 2r`) on the nonlinear DOFs
-    /// `dofs`: rows `F_d`, reads `q_d` then `q̇_d`.
-    pub fn system(&self, dofs: &[usize], g_mean: &[f64]) -> LowRankSystem {
-        let (n, m, r) = (self.n, self.m, dofs.len());
-        let mut inputs = Mat::<f64>::zeros(m, r);
-        for (k, &d) in dofs.iter().enumerate() {
-            for i in 0..n {
-                inputs[(n + i, k)] = self.m_inv[(i, d)];
-            }
-        }
-        let reads: Vec<usize> = dofs
-            .iter()
-            .copied()
-            .chain(dofs.iter().map(|d| n + d))
-            .collect();
-        let mut a0 = self.a_lin.clone();
-        for k in 0..r {
-            for (l, &col) in reads.iter().enumerate() {
-                let g = g_mean[k * 2 * r + l];
-                if g != 0.0 {
-                    for i in 0..m {
-                        a0[(i, col)] += inputs[(i, k)] * g;
-                    }
-                }
-            }
-        }
-        LowRankSystem {
-            a0,
-            b: self.b.clone(),
-            inputs,
-            reads,
-        }
-    }
-}
-
-/// The DOFs the force Jacobians read and write: the bit's `u` and `θu`, the `v`, `w`, `θu` of
-/// every unbalanced stabilizer, and those of the lateral nodes in `touched`.
-fn nonlinear_dofs(model: &Model, touched: &[usize]) -> Vec<usize> {
-    let mut d = vec![model.dofs.bit_u, model.dofs.bit_theta];
-    for s in &model.unbalances {
-        d.extend([s.dofs.v, s.dofs.w, s.dofs.theta]);
-    }
-    for &k in touched {
-        let l = model.lateral_nodes[k];
-        d.extend([l.v, l.w, l.theta]);
-    }
-    let mut seen = std::collections::HashSet::new();
-    d.retain(|x| seen.insert(*x));
-    d
-}
-
-/// The DOFs whose values the Jacobians need: the bit's, the unbalanced stabilizers' and every
-/// lateral node's.
-fn watched_dofs(model: &Model) -> Vec<usize> {
-    let mut d = nonlinear_dofs(model, &[]);
-    for l in &model.lateral_nodes {
-        d.extend([l.v, l.w, l.theta]);
-    }
-    let mut seen = std::collections::HashSet::new();
-    d.retain(|x| seen.insert(*x));
-    d
-}
-
-/// The covariance step: the largest multiple `j` of the run's step `dt` that divides the output
-/// interval (`every` steps) with `j dt ≤ max_step` (at least one step).
-pub fn covariance_stride(dt: f64, every: u64, max_step: f64) -> u64 {
-    (1..=every)
-        .rev()
-        .find(|j| every.is_multiple_of(*j) && *j as f64 * dt <= max_step * (1.0 + 1e-9))
-        .unwrap_or(1)
-}
-
 /// Per-window counters of the deterministic response's switching.
 #[derive(Debug, Clone, Copy, Default)]
 struct Counts {
@@ -301,53 +166,190 @@ struct Counts {
     wall: u64,
 }
 
-/// Runs the linear covariance of `model` (docs/model.md §19).
+/// The dense static geometric stiffness `K_G` of operating point `op` (row-major `n × n`): the
+/// force law `−K_G q` is linear in `q`, so its columns are the force of the unit vectors.
+fn static_geometric_stiffness(model: &Model, static_wob: f64) -> Vec<f64> {
+    let n = model.n_dofs();
+    let mut k = vec![0.0; n * n];
+    let mut e = vec![0.0; n];
+    let mut f = vec![0.0; n];
+    for j in 0..n {
+        e[j] = 1.0;
+        f.fill(0.0);
+        model.geometric.add_to(static_wob, &e, &mut f);
+        e[j] = 0.0;
+        for i in 0..n {
+            k[i * n + j] = -f[i];
+        }
+    }
+    k
+}
+
+/// Checks that the covariance can follow `run` on `model` (the paper integrator; no dynamic
+/// geometric stiffness; a static one only at a constant hook load).
+pub fn check_covariance_request(model: &Model, run: &RunRequest) -> Result<(), CovarianceError> {
+    if run.integrator != IntegratorKind::Paper {
+        return Err(CovarianceError::Integrator(format!(
+            "integrator `{}`: the linear covariance is the tangent map of the paper scheme \
+             (docs/model.md §19); use --integrator paper (the Monte Carlo to compare with must \
+             use it too)",
+            run.integrator.name()
+        )));
+    }
+    match model.geometric.mode() {
+        GeometricStiffness::Off => {}
+        GeometricStiffness::Dynamic => {
+            return Err(CovarianceError::Integrator(
+                "geometric_stiffness = \"dynamic\": its Jacobian couples every lateral and axial \
+                 DOF of the collar at every step, which the covariance does not propagate; use \
+                 \"static\" or \"off\""
+                    .into(),
+            ));
+        }
+        GeometricStiffness::Static => {
+            let w0 = model.schedule.initial().static_wob;
+            if model.schedule.points().iter().any(|p| p.static_wob != w0)
+                || model.schedule.has_ramps()
+            {
+                return Err(CovarianceError::Integrator(
+                    "geometric_stiffness = \"static\" with a change of the hook load: the \
+                     covariance keeps K_G of the initial set point; use a constant hook load"
+                        .into(),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The Jacobian of step `step` into `g` (row-major `writes × reads`, minus `g_const`).
+#[allow(clippy::too_many_arguments)]
+fn jacobian_block(
+    model: &Model,
+    op: &crate::operation::OperatingPoint,
+    q: &[f64],
+    q_dot: &[f64],
+    jac: &mut ForceJacobian,
+    wpos: &[usize],
+    rpos: &[usize],
+    n: usize,
+    s: usize,
+    g_const: &[f64],
+    g: &mut [f64],
+) {
+    force_jacobian(model, op, q, q_dot, jac);
+    g.copy_from_slice(g_const);
+    for v in g.iter_mut() {
+        *v = -*v;
+    }
+    for &(i, j, val) in &jac.dq {
+        let (a, b) = (wpos[i], rpos[j]);
+        debug_assert!(a != usize::MAX && b != usize::MAX);
+        g[a * s + b] += val;
+    }
+    for &(i, j, val) in &jac.dv {
+        let (a, b) = (wpos[i], rpos[2 * n + j]);
+        debug_assert!(a != usize::MAX && b != usize::MAX);
+        g[a * s + b] += val;
+    }
+}
+
+/// The output maps of the channels of [`crate::monte_carlo::MC_CHANNELS`] at a state of the deterministic run, as
+/// (state, coefficient) lists of the tangent state (`δq` at `d`, `δq̇` at `2n + d`).
+fn output_maps(
+    model: &Model,
+    op: &crate::operation::OperatingPoint,
+    q: &[f64],
+    q_dot: &[f64],
+    out: &mut [Vec<(usize, f64)>; 7],
+) {
+    let n = model.n_dofs();
+    let d = model.dofs;
+    for o in out.iter_mut() {
+        o.clear();
+    }
+    out[0].push((2 * n + d.bit_theta, 1.0));
+    if let Some(t) = d.top_theta {
+        out[1].push((2 * n + t, 1.0));
+    }
+    out[2].push((d.bit_u, 1.0));
+    if let Some((a, b)) = d.bit_lateral {
+        out[3].push((a, 1.0));
+        out[4].push((b, 1.0));
+    }
+    let g = if op.off_bottom {
+        jacobian::BitRockGradient::default()
+    } else {
+        bit_rock_gradient(
+            model,
+            op,
+            q[d.bit_u],
+            q_dot[d.bit_u],
+            q[d.bit_theta],
+            q_dot[d.bit_theta],
+        )
+    };
+    let idx = [d.bit_u, 2 * n + d.bit_u, d.bit_theta, 2 * n + d.bit_theta];
+    for (ch, grad) in [(5, g.dwob), (6, g.dtob)] {
+        for (&i, c) in idx.iter().zip(grad) {
+            if c != 0.0 {
+                out[ch].push((i, c));
+            }
+        }
+    }
+}
+
+/// Runs the linear covariance of `model` (docs/model.md §19): the exact covariance recursion of
+/// the paper scheme's tangent map along the deterministic run ([`discrete`]).
 pub fn run_covariance(
     model: &Model,
     req: &CovarianceRequest,
 ) -> Result<CovarianceResult, CovarianceError> {
     let run = &req.run;
-    if run.integrator == IntegratorKind::Dopri45 {
-        return Err(CovarianceError::Integrator(
-            "the covariance follows a fixed-step deterministic run: use the paper or central \
-             integrator"
-                .into(),
-        ));
-    }
+    check_covariance_request(model, run)?;
     let limits = check_request(model, run)?;
     let static_state = solve_static(model, model.schedule.initial())
         .map_err(|e| RunError::Numerical(e.to_string()))?;
-    let lin = Linearisation::new(model)?;
-    let n = lin.n;
+    let n = model.n_dofs();
     let q_dot0 = initial_velocity(model);
     let n_steps = run.n_steps();
     let every = run.output_every();
-    let stride = covariance_stride(run.dt, every, req.max_step);
-    let h = stride as f64 * run.dt;
-    let watched = watched_dofs(model);
-    let nw = watched.len();
-    let n_sub = (n_steps / stride) as usize + 1;
     let rows = (n_steps / every) as usize + 1;
-    // Recorded along the deterministic run: watched q and q̇ and the set point at each
-    // covariance step, the channels at each output time, the switching counts per window.
-    let mut rec_q = vec![0.0; n_sub * nw];
-    let mut rec_v = vec![0.0; n_sub * nw];
-    let mut rec_op = vec![0usize; n_sub];
-    let mut mean = vec![0.0; rows * MC_CHANNELS.len()];
-    let mut touched = vec![false; model.lateral_nodes.len()];
-    let mut counts = vec![Counts::default(); run.windows.len()];
+    let d = model.dofs;
+    let clearance = model.wall.clearance;
     let omega_end: Vec<f64> = run
         .windows
         .iter()
         .map(|w| model.schedule.at(w.t1).desired_speed)
         .collect();
-    let d = model.dofs;
-    let clearance = model.wall.clearance;
-    let mut last_step = 0u64;
+    let integrate = |observer: &mut dyn FnMut(&StepView<'_>)| -> Result<(), CovarianceError> {
+        let mut obs = |v: &StepView<'_>| {
+            observer(v);
+            ControlFlow::Continue(())
+        };
+        FixedStep::new(run.integrator, model, run.dt)
+            .map_err(|e| RunError::Numerical(e.to_string()))?
+            .run(
+                model,
+                &static_state.q0,
+                &q_dot0,
+                n_steps,
+                &mut NoNoise,
+                &mut obs,
+            )
+            .map(|_| ())
+            .map_err(|div| CovarianceError::Diverged(div.to_string()))
+    };
+
+    // Pass 1: the deterministic response, its switching, and the pattern of the Jacobians.
     let start = Instant::now();
-    let mut observer = |v: &StepView<'_>| {
-        let step = v.step;
-        last_step = step;
+    let mut mean = vec![0.0; rows * 7];
+    let mut touched = vec![false; model.lateral_nodes.len()];
+    let mut counts = vec![Counts::default(); run.windows.len()];
+    let mut pattern = std::collections::BTreeSet::new();
+    let mut jac = ForceJacobian::new();
+    let mut g_const_bit = (0.0, 0.0);
+    integrate(&mut |v: &StepView<'_>| {
         let mut wall = false;
         for (k, l) in model.lateral_nodes.iter().enumerate() {
             if v.q[l.v].hypot(v.q[l.w]) >= clearance {
@@ -365,16 +367,22 @@ pub fn run_covariance(
                 c.wall += u64::from(wall);
             }
         }
-        if step.is_multiple_of(stride) {
-            let k = (step / stride) as usize;
-            for (j, &dof) in watched.iter().enumerate() {
-                rec_q[k * nw + j] = v.q[dof];
-                rec_v[k * nw + j] = v.q_dot[dof];
-            }
-            rec_op[k] = v.operating_point;
+        let op = model.schedule.point(v.operating_point);
+        force_jacobian(model, &op, v.q, v.q_dot, &mut jac);
+        for &(i, j, _) in &jac.dq {
+            pattern.insert((i, j));
         }
-        if step.is_multiple_of(every) {
-            let r = (step / every) as usize;
+        for &(i, j, _) in &jac.dv {
+            pattern.insert((i, 2 * n + j));
+        }
+        if v.step == 0 {
+            let g = bit_rock_gradient(model, &op, v.q[d.bit_u], v.q_dot[d.bit_u], 0.0, 0.0);
+            if g.in_contact && !op.off_bottom {
+                g_const_bit = (-model.rock.stiffness, -model.rock.damping);
+            }
+        }
+        if v.step.is_multiple_of(every) {
+            let r = (v.step / every) as usize;
             let (bv, bw) = d.bit_lateral.map_or((0.0, 0.0), |(a, b)| (v.q[a], v.q[b]));
             mean[r * 7..(r + 1) * 7].copy_from_slice(&[
                 v.q_dot[d.bit_theta],
@@ -386,179 +394,150 @@ pub fn run_covariance(
                 v.forces.tob,
             ]);
         }
-        ControlFlow::Continue(())
-    };
-    let outcome = FixedStep::new(run.integrator, model, run.dt)
-        .map_err(|e| RunError::Numerical(e.to_string()))?
-        .run(
-            model,
-            &static_state.q0,
-            &q_dot0,
-            n_steps,
-            &mut NoNoise,
-            &mut observer,
-        );
-    if let Err(div) = outcome {
-        return Err(CovarianceError::Diverged(div.to_string()));
-    }
-    debug_assert_eq!(last_step, n_steps);
+    })?;
     let deterministic_time_s = start.elapsed().as_secs_f64();
+
+    // The tangent map: writes and reads of the time-varying Jacobian (always the bit's u, θ).
     let start = Instant::now();
-
-    // The nonlinear DOFs and the Jacobian block G(t) at every covariance step.
-    let touched_nodes: Vec<usize> = (0..touched.len()).filter(|&k| touched[k]).collect();
-    let dofs = nonlinear_dofs(model, &touched_nodes);
-    let r = dofs.len();
-    let s = 2 * r;
-    let mut pos = vec![usize::MAX; n];
-    for (k, &dof) in dofs.iter().enumerate() {
-        pos[dof] = k;
-    }
-    let mut gseq = vec![0.0; n_sub * r * s];
-    let mut q = vec![0.0; n];
-    let mut qd = vec![0.0; n];
-    let mut jac = ForceJacobian::new();
-    let ops = model.schedule.points();
-    for k in 0..n_sub {
-        for (j, &dof) in watched.iter().enumerate() {
-            q[dof] = rec_q[k * nw + j];
-            qd[dof] = rec_v[k * nw + j];
+    let mut writes: Vec<usize> = vec![d.bit_u, d.bit_theta];
+    let mut reads: Vec<usize> = vec![d.bit_u, 2 * n + d.bit_u, d.bit_theta, 2 * n + d.bit_theta];
+    for &(i, j) in &pattern {
+        if !writes.contains(&i) {
+            writes.push(i);
         }
-        force_jacobian(model, &ops[rec_op[k]], &q, &qd, &mut jac);
-        let g = &mut gseq[k * r * s..(k + 1) * r * s];
-        for &(i, j, val) in &jac.dq {
-            g[pos[i] * s + pos[j]] += val;
-        }
-        for &(i, j, val) in &jac.dv {
-            g[pos[i] * s + r + pos[j]] += val;
+        if !reads.contains(&j) {
+            reads.push(j);
         }
     }
-    // Ḡ: the average over the final revolution at the final set point.
-    let omega = ops[rec_op[n_sub - 1]].desired_speed.abs().max(1e-9);
-    let per_rev = ((std::f64::consts::TAU / omega / h).round() as usize).clamp(1, n_sub);
-    let mut g_mean = vec![0.0; r * s];
-    for k in n_sub - per_rev..n_sub {
-        for (a, b) in g_mean.iter_mut().zip(&gseq[k * r * s..(k + 1) * r * s]) {
-            *a += b / per_rev as f64;
-        }
+    let (r, s) = (writes.len(), reads.len());
+    let mut wpos = vec![usize::MAX; n];
+    for (k, &w) in writes.iter().enumerate() {
+        wpos[w] = k;
     }
-    // The unbalance (a rotating force on the lateral DOFs driven by the twist) has a zero mean
-    // and couples the bending planes to the torsion one way only: it stays wholly in the time
-    // variation, so that A₀ keeps the torsion and the two planes (which share their eigenvalues)
-    // decoupled and diagonalisable apart.
-    let mut is_lateral = vec![false; n];
-    let mut is_twist = vec![false; n];
-    for node in &model.mesh.nodes {
-        for kind in [crate::fe::Dof::V, crate::fe::Dof::W] {
-            if let Some(x) = node.dof(kind) {
-                is_lateral[x] = true;
-            }
-        }
-        if let Some(x) = node.dof(crate::fe::Dof::ThetaU) {
-            is_twist[x] = true;
-        }
+    let mut rpos = vec![usize::MAX; 3 * n + 2];
+    for (k, &x) in reads.iter().enumerate() {
+        rpos[x] = k;
     }
-    for (a, &row) in dofs.iter().enumerate() {
-        for (b, &col) in dofs.iter().enumerate() {
-            if is_lateral[row] && is_twist[col] {
-                g_mean[a * s + b] = 0.0;
-                g_mean[a * s + r + b] = 0.0;
-            }
-        }
-    }
-    for k in 0..n_sub {
-        for (a, b) in gseq[k * r * s..(k + 1) * r * s].iter_mut().zip(&g_mean) {
-            *a -= b;
-        }
-    }
-    let sys = lin.system(&dofs, &g_mean);
-    let basis = EigenBasis::new(&sys)?;
-    let m = basis.m;
-
-    // Output maps at covariance step k, as (state, coefficient) lists per channel.
-    let every_sub = (every / stride) as usize;
-    let at = |k: usize, dof: usize| {
-        let j = watched
-            .iter()
-            .position(|&w| w == dof)
-            .expect("a watched DOF");
-        (rec_q[k * nw + j], rec_v[k * nw + j])
+    let mut g_const = vec![0.0; r * s];
+    g_const[wpos[d.bit_u] * s + rpos[d.bit_u]] = g_const_bit.0;
+    g_const[wpos[d.bit_u] * s + rpos[2 * n + d.bit_u]] = g_const_bit.1;
+    let k_g = if model.geometric.is_off() {
+        Vec::new()
+    } else {
+        static_geometric_stiffness(model, model.schedule.initial().static_wob)
     };
-    let output_map = |k: usize, ch: usize, out: &mut Vec<(usize, f64)>| {
-        out.clear();
-        match ch {
-            0 => out.push((n + d.bit_theta, 1.0)),
-            1 => {
-                if let Some(t) = d.top_theta {
-                    out.push((n + t, 1.0));
-                }
-            }
-            2 => out.push((d.bit_u, 1.0)),
-            3 | 4 => {
-                if let Some((a, b)) = d.bit_lateral {
-                    out.push((if ch == 3 { a } else { b }, 1.0));
-                }
-            }
-            _ => {
-                let (x, xd) = at(k, d.bit_u);
-                let (p, pd) = at(k, d.bit_theta);
-                let g = bit_rock_gradient(model, &ops[rec_op[k]], x, xd, p, pd);
-                let grad = if ch == 5 { g.dwob } else { g.dtob };
-                for (idx, c) in [d.bit_u, n + d.bit_u, d.bit_theta, n + d.bit_theta]
-                    .into_iter()
-                    .zip(grad)
-                {
-                    if c != 0.0 {
-                        out.push((idx, c));
-                    }
-                }
-            }
-        }
-    };
-    let mut hmap = Vec::with_capacity(4);
-    let mut gvec = vec![c64::new(0.0, 0.0); m];
-    let mut sigmas = |k: usize, x: &[c64], out: &mut [f64]| {
-        for (ch, o) in out.iter_mut().enumerate() {
-            output_map(k, ch, &mut hmap);
-            basis.project_output(&hmap, &mut gvec);
-            *o = basis.quadratic(x, &gvec).max(0.0).sqrt();
-        }
-    };
+    let map = TangentMap::new(model, run.dt, writes, reads, g_const.clone(), &k_g)?;
+    let m = map.m;
+    let mut rec = Recursion::new(&map, req.s0);
+    let mut g = vec![0.0; r * s];
+    let mut gproj = vec![c64::new(0.0, 0.0); m];
+    let mut maps: [Vec<(usize, f64)>; 7] = Default::default();
     let mut std = vec![0.0; rows * 7];
-    let mut prop = Propagator::new(&basis, h, req.s0);
-    let block = r * s;
-    let gat = |k: usize| &gseq[k * block..(k + 1) * block];
-    if req.stationary {
-        // The final revolution, steps first ..= n_sub − 1, taken as periodic.
-        let first = n_sub - 1 - per_rev.min(n_sub - 1);
-        let len = n_sub - 1 - first;
-        let mut x = stationary_periodic(&basis, &mut prop, &gseq, block, first, len)?;
-        let mut per_phase = vec![0.0; (len + 1) * 7];
-        for k in first..n_sub {
-            let kk = k - first;
-            sigmas(k, &x, &mut per_phase[kk * 7..kk * 7 + 7]);
-            if k + 1 < n_sub {
-                prop.step(&mut x, gat(k), gat(k + 1));
+    let ops_last = model.schedule.at(run.duration);
+    let omega = ops_last.desired_speed.abs().max(1e-9);
+    let per_rev = ((std::f64::consts::TAU / omega / run.dt).round() as u64).clamp(1, n_steps);
+    let first = n_steps - per_rev;
+
+    if !req.stationary {
+        // Pass 2: the recursion along the deterministic run.
+        integrate(&mut |v: &StepView<'_>| {
+            let op = model.schedule.point(v.operating_point);
+            if v.step.is_multiple_of(every) {
+                let row = (v.step / every) as usize;
+                output_maps(model, &op, v.q, v.q_dot, &mut maps);
+                for ch in 0..7 {
+                    std[row * 7 + ch] = rec.variance(&maps[ch], &mut gproj).sqrt();
+                }
+            }
+            if v.step < n_steps {
+                jacobian_block(
+                    model, &op, v.q, v.q_dot, &mut jac, &wpos, &rpos, n, s, &g_const, &mut g,
+                );
+                rec.step(&g);
+            }
+        })?;
+    } else {
+        // Pass 2: the Jacobians and output maps of the final revolution, taken as periodic.
+        let len = per_rev as usize;
+        let mut gseq = vec![0.0; len * r * s];
+        let mut out_maps: Vec<(u64, [Vec<(usize, f64)>; 7])> = Vec::new();
+        integrate(&mut |v: &StepView<'_>| {
+            if v.step < first {
+                return;
+            }
+            let op = model.schedule.point(v.operating_point);
+            if v.step < n_steps {
+                let k = (v.step - first) as usize;
+                jacobian_block(
+                    model,
+                    &op,
+                    v.q,
+                    v.q_dot,
+                    &mut jac,
+                    &wpos,
+                    &rpos,
+                    n,
+                    s,
+                    &g_const,
+                    &mut gseq[k * r * s..(k + 1) * r * s],
+                );
+            }
+            if v.step.is_multiple_of(every) {
+                output_maps(model, &op, v.q, v.q_dot, &mut maps);
+                out_maps.push((v.step, maps.clone()));
+            }
+        })?;
+        let gat = |k: usize| &gseq[k * r * s..(k + 1) * r * s];
+        // Q_T: the covariance over the revolution from zero (the start column only at t = 0).
+        rec.skip_start();
+        for k in 0..len {
+            rec.step(gat(k));
+        }
+        let q_t = rec.x.clone();
+        // Φ_T: the identity through the noise-free map.
+        let mut phi = vec![c64::new(0.0, 0.0); m * m];
+        for i in 0..m {
+            phi[i * m + i] = c64::new(1.0, 0.0);
+        }
+        for k in 0..len {
+            rec.map_columns(&mut phi, gat(k));
+        }
+        let x = smith(&phi, &q_t, m).map_err(|_| {
+            CovarianceError::Linear(LtvError::Unstable {
+                re: f64::NAN,
+                im: f64::NAN,
+            })
+        })?;
+        rec.x.copy_from_slice(&x);
+        // σ over the revolution, then every output row at the same phase.
+        let mut per_phase: Vec<(u64, [f64; 7])> = Vec::new();
+        let mut next = 0;
+        for k in 0..=len {
+            let step = first + k as u64;
+            if next < out_maps.len() && out_maps[next].0 == step {
+                let mut sig = [0.0; 7];
+                for (ch, sg) in sig.iter_mut().enumerate() {
+                    *sg = rec.variance(&out_maps[next].1[ch], &mut gproj).sqrt();
+                }
+                per_phase.push((k as u64, sig));
+                next += 1;
+            }
+            if k < len {
+                rec.step(gat(k));
             }
         }
         for row in 0..rows {
-            let k = row * every_sub;
-            let kk = if k >= first {
-                k - first
-            } else {
-                (k as i64 - first as i64).rem_euclid(len.max(1) as i64) as usize
-            };
-            std[row * 7..row * 7 + 7].copy_from_slice(&per_phase[kk * 7..kk * 7 + 7]);
-        }
-    } else {
-        let mut x = vec![c64::new(0.0, 0.0); m * m];
-        sigmas(0, &x, &mut std[0..7]);
-        for k in 0..n_sub - 1 {
-            prop.step(&mut x, gat(k), gat(k + 1));
-            if (k + 1).is_multiple_of(every_sub) {
-                let row = (k + 1) / every_sub;
-                sigmas(k + 1, &x, &mut std[row * 7..row * 7 + 7]);
-            }
+            let step = row as u64 * every;
+            let phase = (step as i64 - first as i64).rem_euclid(per_rev as i64) as u64;
+            let best = per_phase
+                .iter()
+                .min_by_key(|(k, _)| {
+                    let dist = k.abs_diff(phase) % per_rev;
+                    dist.min(per_rev - dist)
+                })
+                .map(|p| p.1)
+                .unwrap_or([0.0; 7]);
+            std[row * 7..row * 7 + 7].copy_from_slice(&best);
         }
     }
     let covariance_time_s = start.elapsed().as_secs_f64();
@@ -582,45 +561,11 @@ pub fn run_covariance(
         validity,
         states: m,
         nonlinear_dofs: r,
-        step: h,
-        condition: basis.condition,
+        step: run.dt,
+        condition: map.basis.condition,
         deterministic_time_s,
         covariance_time_s,
     })
-}
-
-/// The periodic steady state at the start of the revolution `first .. first + len` of the
-/// covariance steps: monodromy `Φ_T` (by the same ETD2RK on the columns of the identity) and
-/// `Q_T` (the covariance over the revolution from zero), then Smith's doubling on
-/// `X = Φ X Φᴴ + Q`. Time-invariant systems (`G ≡ 0`) get the Lyapunov solution directly.
-fn stationary_periodic(
-    basis: &EigenBasis,
-    prop: &mut Propagator<'_>,
-    gseq: &[f64],
-    block: usize,
-    first: usize,
-    len: usize,
-) -> Result<Vec<c64>, CovarianceError> {
-    let m = basis.m;
-    let gat = |k: usize| &gseq[k * block..(k + 1) * block];
-    let invariant = (first..=first + len).all(|k| gat(k).iter().all(|&v| v == 0.0));
-    if invariant || len == 0 {
-        return Ok(basis.stationary(prop.s0())?);
-    }
-    // Q_T: the covariance over the revolution from zero.
-    let mut q = vec![c64::new(0.0, 0.0); m * m];
-    for k in first..first + len {
-        prop.step(&mut q, gat(k), gat(k + 1));
-    }
-    // Φ_T: the columns of the identity through the noise-free recursion.
-    let mut phi = vec![c64::new(0.0, 0.0); m * m];
-    for i in 0..m {
-        phi[i * m + i] = c64::new(1.0, 0.0);
-    }
-    for k in first..first + len {
-        prop.step_vectors(&mut phi, gat(k), gat(k + 1));
-    }
-    Ok(smith(&phi, &q, m)?)
 }
 
 /// The solution of the discrete Lyapunov equation `X = Φ X Φᴴ + Q` (row-major `m × m`) by

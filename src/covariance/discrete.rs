@@ -1,0 +1,374 @@
+//! The exact discrete covariance of the paper scheme's tangent map (docs/model.md §19).
+//!
+//! The Monte Carlo integrates the equations of motion with the scheme of §12.1 at its step `Δt`.
+//! Linearised about the deterministic run, one step of that scheme is a linear map of the state
+//! `z_i = (δq_i, δq_{i−1}, δq̇_i, δI_i, δI_{i−1})` (`3n + 2` entries):
+//!
+//! `z_{i+1} = Φ_i z_i + c w_i`, `Φ_i = L + U G_i Vᵀ`,
+//!
+//! with `L` the scheme with the constant part of the force Jacobians (the motor torque, the rock
+//! spring and dashpot `k_c`, `c` on the bit's `u`, a static geometric stiffness `K_G`), `U` the
+//! columns through which a force on a nonlinear DOF enters a step (`Δt² A⁻¹ e_d` into `δq_{i+1}`
+//! and `Δt M⁻¹ e_d` into `δq̇_{i+1}`), `Vᵀ` the reads of `δq_i`, `δq̇_i` the force laws depend on,
+//! `G_i` the rest of the analytic Jacobians at the deterministic state of step `i`, and `w_i` the
+//! bit-torque noise of §10 with variance `2π S₀ / Δt`. The covariance obeys
+//! `P_{i+1} = Φ_i P_i Φ_iᵀ + (2π S₀/Δt) c cᵀ` exactly (the noise at step 0 also enters `q₋₁`
+//! through the scheme's start, which `c` of the first step includes). This is the linear part of
+//! what each Monte Carlo sample computes, so in the linear regime the two agree to sampling error
+//! at any `Δt`, and both converge as the scheme does when `Δt` is refined.
+//!
+//! In the eigenbasis of `L = X Λ X⁻¹` (diagonalised per decoupled block: axial, torsion with the
+//! motor, the two bending planes) a step is `X̃ ← Λ X̃ Λᴴ + Ũ R + Rᴴ Ũᴴ + q c̃ c̃ᴴ` with a few
+//! rows `R` built from the reads: `O(s m²)` per step for `s` reads, parallel over rows.
+
+use super::ltv::{EigenBasis, LowRankSystem, LtvError};
+use crate::model::Model;
+use faer::{Mat, c64};
+use rayon::prelude::*;
+
+/// The tangent map of the paper scheme in the eigenbasis of its constant part.
+#[derive(Debug, Clone)]
+pub struct TangentMap {
+    /// DOFs.
+    pub n: usize,
+    /// States `3n + 2`.
+    pub m: usize,
+    /// Step [s].
+    pub dt: f64,
+    /// DOFs whose force has a time-varying Jacobian (rows of `G`).
+    pub writes: Vec<usize>,
+    /// State entries the time-varying Jacobian reads (columns of `G`): `δq_d` is `d`, `δq̇_d` is
+    /// `2n + d`.
+    pub reads: Vec<usize>,
+    /// The constant part of `G` folded into `L` (row-major `writes × reads`).
+    pub g_const: Vec<f64>,
+    /// `L` in its eigenbasis with `c̃` (`b`), `Ũ` (`u`, the `writes` columns then the start
+    /// column) and the reads `W̃` (`w`).
+    pub basis: EigenBasis,
+}
+
+impl TangentMap {
+    /// The tangent map of `model` at step `dt`; `writes`/`reads` the pattern of the time-varying
+    /// Jacobian, `g_const` its constant part, `k_g` a constant extra stiffness (dense `n × n`,
+    /// row-major; the static geometric stiffness) or empty.
+    pub fn new(
+        model: &Model,
+        dt: f64,
+        writes: Vec<usize>,
+        reads: Vec<usize>,
+        g_const: Vec<f64>,
+        k_g: &[f64],
+    ) -> Result<Self, LtvError> {
+        use faer::linalg::solvers::Solve;
+        let n = model.n_dofs();
+        let m = 3 * n + 2;
+        let (iq, iqp, iv, ii, iip) = (0, n, 2 * n, 3 * n, 3 * n + 1);
+        let mass = model.matrices.mass.to_dense();
+        let c = model.matrices.damping.to_dense();
+        let mut k = model.matrices.stiffness.to_dense();
+        if !k_g.is_empty() {
+            for i in 0..n {
+                for j in 0..n {
+                    k[(i, j)] += k_g[i * n + j];
+                }
+            }
+        }
+        let id = Mat::<f64>::identity(n, n);
+        let m_inv = mass
+            .llt(faer::Side::Lower)
+            .map_err(|_| LtvError::NoConvergence)?
+            .solve(&id);
+        let a = &mass + &c * (0.5 * dt);
+        let a_inv = a
+            .llt(faer::Side::Lower)
+            .map_err(|_| LtvError::NoConvergence)?
+            .solve(&id);
+        let dt2 = dt * dt;
+        let qq = &a_inv * (&mass * 2.0 - &k * dt2);
+        let qp = &a_inv * (&c * (0.5 * dt) - &mass);
+        let vq = &m_inv * &k * (-dt);
+        let vv = &id - &m_inv * &c * dt;
+        let mut l = Mat::<f64>::zeros(m, m);
+        for i in 0..n {
+            for j in 0..n {
+                l[(iq + i, iq + j)] = qq[(i, j)];
+                l[(iq + i, iqp + j)] = qp[(i, j)];
+                l[(iv + i, iq + j)] = vq[(i, j)];
+                l[(iv + i, iv + j)] = vv[(i, j)];
+            }
+            l[(iqp + i, iq + i)] = 1.0;
+        }
+        let td = &model.top_drive;
+        let kn = td.torque_constant();
+        if let Some(top) = model.dofs.top_theta {
+            for i in 0..n {
+                l[(iq + i, ii)] = dt2 * a_inv[(i, top)] * kn;
+                l[(iv + i, ii)] = dt * m_inv[(i, top)] * kn;
+            }
+            l[(ii, iv + top)] = -2.0 * dt * kn / td.inductance;
+        }
+        l[(ii, ii)] = -2.0 * dt * td.resistance / td.inductance;
+        l[(ii, iip)] = 1.0;
+        l[(iip, ii)] = 1.0;
+        // Input columns: a force on DOF d enters δq_{i+1} by Δt² A⁻¹ e_d and δq̇_{i+1} by Δt M⁻¹ e_d.
+        let column = |d: usize| {
+            let mut col = vec![0.0; m];
+            for i in 0..n {
+                col[iq + i] = dt2 * a_inv[(i, d)];
+                col[iv + i] = dt * m_inv[(i, d)];
+            }
+            col
+        };
+        let r = writes.len();
+        let s = reads.len();
+        let mut inputs = Mat::<f64>::zeros(m, r + 1);
+        for (kk, &d) in writes.iter().enumerate() {
+            let col = column(d);
+            for i in 0..m {
+                inputs[(i, kk)] = col[i];
+            }
+        }
+        for (kk, _) in writes.iter().enumerate() {
+            for (ll, &rd) in reads.iter().enumerate() {
+                let g = g_const[kk * s + ll];
+                if g != 0.0 {
+                    for i in 0..m {
+                        l[(i, rd)] += inputs[(i, kk)] * g;
+                    }
+                }
+            }
+        }
+        // The start column: the noise of step 0 also enters q₋₁ = q₀ − Δt q̇₀ + Δt²/2 q̈₀.
+        let bit = model.dofs.bit_theta;
+        for i in 0..n {
+            inputs[(iqp + i, r)] = 0.5 * dt2 * m_inv[(i, bit)];
+        }
+        let b = column(bit);
+        let sys = LowRankSystem {
+            a0: l,
+            b,
+            inputs,
+            reads: reads.clone(),
+        };
+        let basis = EigenBasis::new(&sys)?;
+        Ok(Self {
+            n,
+            m,
+            dt,
+            writes,
+            reads,
+            g_const,
+            basis,
+        })
+    }
+
+    /// Whether every multiplier of `L` lies inside the unit circle.
+    pub fn spectral_radius(&self) -> f64 {
+        self.basis
+            .lambda
+            .iter()
+            .map(|l| l.norm())
+            .fold(0.0, f64::max)
+    }
+}
+
+/// The covariance recursion in the eigenbasis, with its buffers (allocated once).
+#[derive(Debug, Clone)]
+pub struct Recursion<'a> {
+    map: &'a TangentMap,
+    /// Noise variance per step `2π S₀ / Δt`.
+    pub q: f64,
+    /// `X̃` (row-major `m × m`, Hermitian).
+    pub x: Vec<c64>,
+    next: Vec<c64>,
+    yt: Vec<c64>,
+    ug: Vec<c64>,
+    rt: Vec<c64>,
+    t: Vec<c64>,
+    start: Vec<c64>,
+    steps: u64,
+}
+
+impl<'a> Recursion<'a> {
+    /// `P₀ = 0` with noise intensity `s0`.
+    pub fn new(map: &'a TangentMap, s0: f64) -> Self {
+        let m = map.m;
+        let s = map.reads.len();
+        let r = map.writes.len();
+        let bs = &map.basis;
+        // c̃ of step 0: Λ d̃ + b̃ (the reads of d are zero, so G₀ does not act on it).
+        let start = (0..m)
+            .map(|i| bs.lambda[i] * bs.u[i * (r + 1) + r] + bs.b[i])
+            .collect();
+        Self {
+            map,
+            q: 2.0 * std::f64::consts::PI * s0 / map.dt,
+            x: vec![c64::new(0.0, 0.0); m * m],
+            next: vec![c64::new(0.0, 0.0); m * m],
+            yt: vec![c64::new(0.0, 0.0); m * s],
+            ug: vec![c64::new(0.0, 0.0); m * s],
+            rt: vec![c64::new(0.0, 0.0); m * s],
+            t: vec![c64::new(0.0, 0.0); s * s],
+            start,
+            steps: 0,
+        }
+    }
+
+    /// One step `P ← Φ P Φᵀ + q c cᵀ` with the time-varying Jacobian `g` (row-major
+    /// `writes × reads`, without the constant part).
+    pub fn step(&mut self, g: &[f64]) {
+        let map = self.map;
+        let bs = &map.basis;
+        let (m, r, s) = (map.m, map.writes.len(), map.reads.len());
+        let lam = &bs.lambda;
+        let noise: &[c64] = if self.steps == 0 { &self.start } else { &bs.b };
+        let q = self.q;
+        let active = g.iter().any(|&v| v != 0.0);
+        if active {
+            let x = &self.x;
+            // Yᵀ: Y_kj = (W̃ X̃)_kj = conj(Σ_i X̃_ji conj(W̃_ki)) (X̃ Hermitian).
+            self.yt
+                .par_chunks_mut(s)
+                .zip(x.par_chunks(m))
+                .for_each(|(yj, row)| {
+                    for (k, y) in yj.iter_mut().enumerate() {
+                        let w = &bs.w[k * m..(k + 1) * m];
+                        let mut acc = c64::new(0.0, 0.0);
+                        for (xv, wv) in row.iter().zip(w) {
+                            acc += xv * wv.conj();
+                        }
+                        *y = acc.conj();
+                    }
+                });
+            // Ũ G (m × s).
+            for i in 0..m {
+                for kk in 0..s {
+                    let mut acc = c64::new(0.0, 0.0);
+                    for l in 0..r {
+                        let gv = g[l * s + kk];
+                        if gv != 0.0 {
+                            acc += bs.u[i * (r + 1) + l] * gv;
+                        }
+                    }
+                    self.ug[i * s + kk] = acc;
+                }
+            }
+            // T = Y W̃ᴴ (s × s).
+            for k in 0..s {
+                for l in 0..s {
+                    let w = &bs.w[l * m..(l + 1) * m];
+                    let mut acc = c64::new(0.0, 0.0);
+                    for j in 0..m {
+                        acc += self.yt[j * s + k] * w[j].conj();
+                    }
+                    self.t[k * s + l] = acc;
+                }
+            }
+            // Rᵀ_jk = Y_kj conj(λ_j) + ½ Σ_l T_kl conj(Ug_jl).
+            for j in 0..m {
+                for k in 0..s {
+                    let mut acc = self.yt[j * s + k] * lam[j].conj();
+                    for l in 0..s {
+                        acc += self.t[k * s + l] * self.ug[j * s + l].conj() * 0.5;
+                    }
+                    self.rt[j * s + k] = acc;
+                }
+            }
+            let (ug, rt) = (&self.ug, &self.rt);
+            self.next
+                .par_chunks_mut(m)
+                .zip(x.par_chunks(m))
+                .enumerate()
+                .for_each(|(i, (out, row))| {
+                    let li = lam[i];
+                    let ni = noise[i] * q;
+                    let ugi = &ug[i * s..(i + 1) * s];
+                    let rti = &rt[i * s..(i + 1) * s];
+                    for j in 0..m {
+                        let ugj = &ug[j * s..(j + 1) * s];
+                        let rtj = &rt[j * s..(j + 1) * s];
+                        let mut a = c64::new(0.0, 0.0);
+                        let mut b = c64::new(0.0, 0.0);
+                        for k in 0..s {
+                            a += ugi[k] * rtj[k];
+                            b += ugj[k] * rti[k];
+                        }
+                        out[j] = li * row[j] * lam[j].conj() + a + b.conj() + ni * noise[j].conj();
+                    }
+                });
+        } else {
+            let x = &self.x;
+            self.next
+                .par_chunks_mut(m)
+                .zip(x.par_chunks(m))
+                .enumerate()
+                .for_each(|(i, (out, row))| {
+                    let li = lam[i];
+                    let ni = noise[i] * q;
+                    for j in 0..m {
+                        out[j] = li * row[j] * lam[j].conj() + ni * noise[j].conj();
+                    }
+                });
+        }
+        std::mem::swap(&mut self.x, &mut self.next);
+        self.steps += 1;
+    }
+
+    /// `Φ F` for the columns of `f` (row-major `m × m` in the eigenbasis): the noise-free map.
+    pub fn map_columns(&mut self, f: &mut [c64], g: &[f64]) {
+        let map = self.map;
+        let bs = &map.basis;
+        let (m, r, s) = (map.m, map.writes.len(), map.reads.len());
+        // Reads of every column: Y = W̃ F (s × m).
+        let mut y = vec![c64::new(0.0, 0.0); s * m];
+        for k in 0..s {
+            let w = &bs.w[k * m..(k + 1) * m];
+            for (i, wi) in w.iter().enumerate() {
+                if *wi != c64::new(0.0, 0.0) {
+                    let row = &f[i * m..(i + 1) * m];
+                    let yk = &mut y[k * m..(k + 1) * m];
+                    for (a, b) in yk.iter_mut().zip(row) {
+                        *a += wi * b;
+                    }
+                }
+            }
+        }
+        let mut ug = vec![c64::new(0.0, 0.0); m * s];
+        for i in 0..m {
+            for kk in 0..s {
+                let mut acc = c64::new(0.0, 0.0);
+                for l in 0..r {
+                    acc += bs.u[i * (r + 1) + l] * g[l * s + kk];
+                }
+                ug[i * s + kk] = acc;
+            }
+        }
+        f.par_chunks_mut(m).enumerate().for_each(|(i, row)| {
+            let li = bs.lambda[i];
+            for (j, v) in row.iter_mut().enumerate() {
+                let mut acc = li * *v;
+                for k in 0..s {
+                    acc += ug[i * s + k] * y[k * m + j];
+                }
+                *v = acc;
+            }
+        });
+    }
+
+    /// The variance `hᵀ P h` of a real output map `h` (entries `(state, coefficient)`).
+    pub fn variance(&self, h: &[(usize, f64)], g: &mut [c64]) -> f64 {
+        self.map.basis.project_output(h, g);
+        self.map.basis.quadratic(&self.x, g).max(0.0)
+    }
+
+    /// Marks the start of the run as past: every later step injects the noise through `c` alone
+    /// (for a recursion that starts in the middle of a run).
+    pub fn skip_start(&mut self) {
+        self.steps = self.steps.max(1);
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+}
