@@ -2,6 +2,7 @@
 
 pub mod buckling;
 pub mod campbell;
+pub mod covariance;
 pub mod durable;
 pub mod init;
 pub mod map;
@@ -42,6 +43,9 @@ pub enum Command {
     /// Merge the parts of a split Monte Carlo run (`mc --part K/P`) into `stats.csv` and
     /// `summary.json`, bit-identical to a single run.
     McMerge(mc_merge::McMergeArgs),
+    /// Random response by linearisation (no sampling): σ of every Monte Carlo channel into
+    /// `stats.csv` and `summary.json` in the Monte Carlo's format.
+    Covariance(covariance::CovarianceArgs),
     /// List the natural frequencies and mode kinds of a case, and ω_max.
     Modes(modes::ModesArgs),
     /// Linear buckling under the weight on bit: critical WOB, whether the case is buckled, modes.
@@ -419,6 +423,7 @@ pub fn main_with(cli: Cli) -> Result<(), CliError> {
         Command::Static(args) => static_cmd::run(args),
         Command::Mc(args) => mc::run(args),
         Command::McMerge(args) => mc_merge::run(args),
+        Command::Covariance(args) => covariance::run(args),
         Command::Modes(args) => modes::run(args),
         Command::Map(args) => map::run(args),
         Command::Buckling(args) => buckling::run(args),

@@ -185,6 +185,7 @@ pub struct Recursion<'a> {
     ug: Vec<c64>,
     rt: Vec<c64>,
     t: Vec<c64>,
+    yf: Vec<c64>,
     start: Vec<c64>,
     steps: u64,
 }
@@ -209,6 +210,7 @@ impl<'a> Recursion<'a> {
             ug: vec![c64::new(0.0, 0.0); m * s],
             rt: vec![c64::new(0.0, 0.0); m * s],
             t: vec![c64::new(0.0, 0.0); s * s],
+            yf: vec![c64::new(0.0, 0.0); s * m],
             start,
             steps: 0,
         }
@@ -320,7 +322,8 @@ impl<'a> Recursion<'a> {
         let bs = &map.basis;
         let (m, r, s) = (map.m, map.writes.len(), map.reads.len());
         // Reads of every column: Y = W̃ F (s × m).
-        let mut y = vec![c64::new(0.0, 0.0); s * m];
+        let y = &mut self.yf;
+        y.fill(c64::new(0.0, 0.0));
         for k in 0..s {
             let w = &bs.w[k * m..(k + 1) * m];
             for (i, wi) in w.iter().enumerate() {
@@ -333,7 +336,7 @@ impl<'a> Recursion<'a> {
                 }
             }
         }
-        let mut ug = vec![c64::new(0.0, 0.0); m * s];
+        let ug = &mut self.ug;
         for i in 0..m {
             for kk in 0..s {
                 let mut acc = c64::new(0.0, 0.0);
@@ -343,6 +346,7 @@ impl<'a> Recursion<'a> {
                 ug[i * s + kk] = acc;
             }
         }
+        let (y, ug) = (&*y, &*ug);
         f.par_chunks_mut(m).enumerate().for_each(|(i, row)| {
             let li = bs.lambda[i];
             for (j, v) in row.iter_mut().enumerate() {

@@ -729,3 +729,54 @@ fn validity(
         note,
     }
 }
+
+/// `summary.json` of `drillsim covariance`: the Monte Carlo's fields (so `plot` and `report` read
+/// it as one, with `samples` 0 and standard errors 0) and the method, its validity and timings.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CovarianceSummary {
+    /// The Monte Carlo's `summary.json` fields.
+    #[serde(flatten)]
+    pub mc: crate::monte_carlo::files::McSummary,
+    /// `"linear-covariance"`.
+    pub method: String,
+    /// Whether σ is the periodic steady state of the final operating point (`--stationary`).
+    pub stationary: bool,
+    /// Where the linearisation is doubtful.
+    pub validity: Validity,
+    /// States of the tangent map (`3n + 2`).
+    pub states: usize,
+    /// DOFs whose force laws are nonlinear along the run.
+    pub nonlinear_dofs: usize,
+    /// Condition number of the eigenvectors of the tangent map's constant part.
+    pub eigenvector_condition: f64,
+    /// Wall-clock time of the deterministic pass [s].
+    pub deterministic_time_s: f64,
+    /// Wall-clock time of the covariance (and second deterministic) pass [s].
+    pub covariance_time_s: f64,
+}
+
+/// The value of `method` in a covariance `summary.json`.
+pub const METHOD: &str = "linear-covariance";
+
+/// Writes `stats.csv` of a covariance run in the Monte Carlo's columns
+/// ([`crate::monte_carlo::files::stats_columns`]): mean (the deterministic response), σ, and
+/// standard errors 0.
+pub fn write_stats_csv(path: &std::path::Path, res: &CovarianceResult) -> std::io::Result<()> {
+    use std::io::Write;
+    let cols = crate::monte_carlo::files::stats_columns(&crate::monte_carlo::MC_CHANNELS);
+    let tmp = path.with_extension("csv.partial");
+    {
+        let mut w = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
+        writeln!(w, "{}", cols.join(","))?;
+        for (r, &t) in res.times.iter().enumerate() {
+            write!(w, "{t:e}")?;
+            for ch in 0..7 {
+                let (m, s) = (res.mean[r * 7 + ch], res.std[r * 7 + ch]);
+                write!(w, ",{m:e},{s:e},{:e},{:e}", 0.0, 0.0)?;
+            }
+            writeln!(w)?;
+        }
+        w.flush()?;
+    }
+    std::fs::rename(&tmp, path)
+}
