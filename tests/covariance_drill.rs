@@ -22,37 +22,6 @@ fn request(model: &Model, duration: f64, dt: f64, window: (f64, f64)) -> RunRequ
     run
 }
 
-#[test]
-#[ignore]
-fn probe_timing() {
-    let model = example_model("mc-s0-200.toml");
-    let run = request(&model, 0.5, 2e-4, (0.25, 0.5));
-    let req = CovarianceRequest {
-        run,
-        s0: 200.0,
-        stationary: false,
-    };
-    let t = std::time::Instant::now();
-    let res = run_covariance(&model, &req).unwrap();
-    eprintln!(
-        "states {} nonlinear {} cond {:.3e} det {:.2}s cov {:.2}s total {:.2}s",
-        res.states,
-        res.nonlinear_dofs,
-        res.condition,
-        res.deterministic_time_s,
-        res.covariance_time_s,
-        t.elapsed().as_secs_f64()
-    );
-    for row in [10, 25, 50] {
-        eprintln!(
-            "t={} std {:?}",
-            res.times[row],
-            &res.std[row * 7..row * 7 + 7]
-        );
-    }
-    eprintln!("{:?}", res.windows[0]);
-}
-
 /// Drill string, linear regime (S₀ = 2, σ of bit speed ≈ 0.01 rad/s): the covariance σ of bit
 /// speed, bit axial and bit y agree with a plain Monte Carlo of 400 samples within 3 standard
 /// errors. Shortened for CI: 1 s of the paper's S₀ = 200 case (at S₀ = 2) with the window
@@ -105,6 +74,89 @@ fn linear_regime_matches_a_400_sample_monte_carlo() {
         assert!(
             (lin - plain).abs() < 3.0 * se,
             "{name}: linear {lin:e} vs Monte Carlo {plain:e} ± {se:e}"
+        );
+    }
+}
+
+fn covariance(model: &Model, run: &RunRequest, s0: f64) -> drillsim::covariance::CovarianceResult {
+    run_covariance(
+        model,
+        &CovarianceRequest {
+            run: run.clone(),
+            s0,
+            stationary: false,
+        },
+    )
+    .unwrap()
+}
+
+/// Linear theory: P ∝ S₀, so every σ scales with √S₀ exactly (checked at S₀ = 200 and 2000 on
+/// every channel and output time of a short run).
+#[test]
+fn sigma_scales_with_the_square_root_of_s0() {
+    let model = example_model("mc-s0-200.toml");
+    let run = request(&model, 0.2, 2e-4, (0.1, 0.2));
+    let a = covariance(&model, &run, 200.0);
+    let b = covariance(&model, &run, 2000.0);
+    let ratio = 10f64.sqrt();
+    let mut checked = 0;
+    // The top speed (channel 1) is left out: the torsional wave reaches the top after 0.38 s, so
+    // over 0.2 s its σ is the rounding of a cancelling quadratic form, not a response.
+    for ch in [0, 2, 3, 4, 5, 6] {
+        // Values below a hundredth of the channel's largest (the first output times) likewise.
+        let max = a
+            .std
+            .iter()
+            .skip(ch)
+            .step_by(7)
+            .fold(0.0f64, |m, v| m.max(*v));
+        for (x, y) in a.std.iter().zip(&b.std).skip(ch).step_by(7) {
+            if *x > 1e-2 * max {
+                assert!((y / x / ratio - 1.0).abs() < 1e-7, "{y} / {x} is not √10");
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 100, "{checked}");
+    // The deterministic response does not depend on S₀.
+    assert_eq!(a.mean, b.mean);
+}
+
+/// Convergence under step refinement: the window σ of every channel at Δt = 2e-4, 1e-4, 5e-5 s
+/// (0.1–0.2 s of the paper's S₀ = 200 case): the change from the second to the third step is
+/// at most 0.6 of the change from the first to the second (first order or better: the paper
+/// scheme's velocity recursion is forward Euler), and at most 3 % of σ.
+#[test]
+fn sigma_converges_under_step_refinement() {
+    let model = example_model("mc-s0-200.toml");
+    let sig = |dt: f64| {
+        let w = covariance(&model, &request(&model, 0.2, dt, (0.1, 0.2)), 200.0).windows[0];
+        [
+            w.std_bit_speed,
+            w.std_top_speed,
+            w.std_bit_axial_m,
+            w.std_bit_y_m,
+            w.std_bit_z_m,
+            w.std_wob_n,
+            w.std_tob_nm,
+        ]
+    };
+    let (s1, s2, s3) = (sig(2e-4), sig(1e-4), sig(5e-5));
+    for ch in 0..7 {
+        let (d12, d23) = ((s1[ch] - s2[ch]).abs(), (s2[ch] - s3[ch]).abs());
+        eprintln!(
+            "channel {ch}: {:.6e} {:.6e} {:.6e}  changes {:.3e} {:.3e}",
+            s1[ch], s2[ch], s3[ch], d12, d23
+        );
+        assert!(s3[ch] > 0.0);
+        assert!(
+            d23 <= 0.6 * d12 + 1e-12 * s3[ch],
+            "channel {ch}: {d12:e} then {d23:e}"
+        );
+        assert!(
+            d23 <= 0.03 * s3[ch],
+            "channel {ch}: {d23:e} of {:e}",
+            s3[ch]
         );
     }
 }

@@ -437,6 +437,7 @@ pub fn run_covariance(
     let omega = ops_last.desired_speed.abs().max(1e-9);
     let per_rev = ((std::f64::consts::TAU / omega / run.dt).round() as u64).clamp(1, n_steps);
     let first = n_steps - per_rev;
+    let mut deflated = Vec::new();
 
     if !req.stationary {
         // Pass 2: the recursion along the deterministic run.
@@ -502,12 +503,8 @@ pub fn run_covariance(
         for k in 0..len {
             rec.map_columns(&mut phi, gat(k));
         }
-        let x = smith(&phi, &q_t, m).map_err(|_| {
-            CovarianceError::Linear(LtvError::Unstable {
-                re: f64::NAN,
-                im: f64::NAN,
-            })
-        })?;
+        let (x, neutral) = periodic_lyapunov(&phi, &q_t, m)?;
+        deflated = neutral;
         rec.x.copy_from_slice(&x);
         // σ over the revolution, then every output row at the same phase.
         let mut per_phase: Vec<(u64, [f64; 7])> = Vec::new();
@@ -550,7 +547,20 @@ pub fn run_covariance(
         .iter()
         .map(|w| window_figures(&mean, &std, &times, w, run.dt))
         .collect();
-    let validity = validity(model, run, &counts, &mean, &std, &times);
+    let mut validity = validity(model, run, &counts, &mean, &std, &times);
+    if !deflated.is_empty() {
+        validity.note.push_str(&format!(
+            "; stationary: {} neutral multiplier(s) of the final revolution (|μ| = {}) left out — \
+             a drift without restoring force, chiefly the string's mean angle, whose variance \
+             grows without bound; the channels' σ exclude it",
+            deflated.len(),
+            deflated
+                .iter()
+                .map(|m: &f64| format!("{m:.9}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
     Ok(CovarianceResult {
         static_state,
         limits,
@@ -566,6 +576,55 @@ pub fn run_covariance(
         deterministic_time_s,
         covariance_time_s,
     })
+}
+
+/// Multipliers within this distance of the unit circle are neutral (a drift without restoring
+/// force): left out of the periodic steady state.
+pub const NEUTRAL_MULTIPLIER: f64 = 1e-6;
+
+/// The periodic steady state `X = Φ X Φᴴ + Q` (row-major `m × m`) through the eigendecomposition
+/// `Φ = W D W⁻¹`: `X̂_ab = Q̂_ab / (1 − d_a d̄_b)` with `Q̂ = W⁻¹ Q W⁻ᴴ`, the neutral multipliers
+/// (`| |d| − 1 | ≤` [`NEUTRAL_MULTIPLIER`]·10³ and `|d| ≥ 1 −` [`NEUTRAL_MULTIPLIER`]) left out and
+/// their moduli returned. Fails when a multiplier lies clearly outside the unit circle.
+pub fn periodic_lyapunov(
+    phi: &[c64],
+    q: &[c64],
+    m: usize,
+) -> Result<(Vec<c64>, Vec<f64>), CovarianceError> {
+    use faer::linalg::solvers::Solve;
+    let f = Mat::<c64>::from_fn(m, m, |i, j| phi[i * m + j]);
+    let eig = f.eigen().map_err(|_| LtvError::NoConvergence)?;
+    let w = eig.U().to_owned();
+    let d: Vec<c64> = (0..m).map(|i| eig.S()[i]).collect();
+    let mut keep = vec![true; m];
+    let mut neutral = Vec::new();
+    for (a, da) in d.iter().enumerate() {
+        let r = da.norm();
+        if r > 1.0 + 1e3 * NEUTRAL_MULTIPLIER {
+            return Err(CovarianceError::Linear(LtvError::Unstable {
+                re: da.re,
+                im: da.im,
+            }));
+        }
+        if r >= 1.0 - NEUTRAL_MULTIPLIER {
+            keep[a] = false;
+            neutral.push(r);
+        }
+    }
+    let lu = w.as_ref().partial_piv_lu();
+    let qm = Mat::<c64>::from_fn(m, m, |i, j| q[i * m + j]);
+    // Q̂ = W⁻¹ Q W⁻ᴴ = W⁻¹ (W⁻¹ Qᴴ)ᴴ, with Q Hermitian.
+    let t = lu.solve(&qm);
+    let qh = lu.solve(t.adjoint().to_owned());
+    let xh = Mat::<c64>::from_fn(m, m, |a, b| {
+        if keep[a] && keep[b] {
+            qh[(a, b)] / (c64::new(1.0, 0.0) - d[a] * d[b].conj())
+        } else {
+            c64::new(0.0, 0.0)
+        }
+    });
+    let x = &w * &xh * w.adjoint();
+    Ok(((0..m * m).map(|k| x[(k / m, k % m)]).collect(), neutral))
 }
 
 /// The solution of the discrete Lyapunov equation `X = Φ X Φᴴ + Q` (row-major `m × m`) by
