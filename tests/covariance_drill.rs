@@ -160,3 +160,43 @@ fn sigma_converges_under_step_refinement() {
         );
     }
 }
+
+/// Control-variate Monte Carlo on the paper's S₀ = 200 case with 100 samples: the standard error
+/// of σ of bit speed is at least 3× smaller than plain sampling's (both from the same samples'
+/// fourth moments), and the two estimates agree within 3 plain standard errors. Shortened for
+/// CI: 1 s with the window 0.5–1 s instead of 80 s with 40–80 s.
+#[test]
+fn control_variate_cuts_the_standard_error_of_sigma() {
+    let model = example_model("mc-s0-200.toml");
+    let run = request(&model, 1.0, 2e-4, (0.5, 1.0));
+    let req = McRequest {
+        run,
+        samples: 100,
+        s0: 200.0,
+        seed: 2013,
+        threads: 2,
+        keep_paths: 0,
+    };
+    let cv = drillsim::covariance::control::run_control_variate(&model, &req).unwrap();
+    let w = &cv.summary.windows[0];
+    let bit = &w.channels[0];
+    eprintln!("{bit:?}");
+    assert!(bit.se_std_cv > 0.0);
+    assert!(
+        bit.se_std_plain >= 3.0 * bit.se_std_cv,
+        "SE plain {:e} vs control variate {:e}",
+        bit.se_std_plain,
+        bit.se_std_cv
+    );
+    assert!(
+        (bit.std_cv - bit.std_plain).abs() <= 3.0 * bit.se_std_plain,
+        "{} vs {} ± {}",
+        bit.std_cv,
+        bit.std_plain,
+        bit.se_std_plain
+    );
+    // The plain σ is the Monte Carlo's: the same samples (seed, sample index) as `drillsim mc`.
+    let mc = run_monte_carlo(&model, &req, &mut |_, _| {}).unwrap();
+    let rel = (mc.windows[0].std_bit_speed / bit.std_plain - 1.0).abs();
+    assert!(rel < 1e-9, "plain σ {} vs mc {}", bit.std_plain, mc.windows[0].std_bit_speed);
+}

@@ -38,6 +38,7 @@
 //! and the cost is about 2.5 ms per step for the 213 states (12 s per 10 s simulated). It is
 //! therefore not wired to the command line.
 
+pub mod control;
 pub mod discrete;
 pub mod jacobian;
 pub mod ltv;
@@ -224,7 +225,7 @@ pub fn check_covariance_request(model: &Model, run: &RunRequest) -> Result<(), C
 
 /// The Jacobian of step `step` into `g` (row-major `writes × reads`, minus `g_const`).
 #[allow(clippy::too_many_arguments)]
-fn jacobian_block(
+pub(crate) fn jacobian_block(
     model: &Model,
     op: &crate::operation::OperatingPoint,
     q: &[f64],
@@ -256,7 +257,7 @@ fn jacobian_block(
 
 /// The output maps of the channels of [`crate::monte_carlo::MC_CHANNELS`] at a state of the deterministic run, as
 /// (state, coefficient) lists of the tangent state (`δq` at `d`, `δq̇` at `2n + d`).
-fn output_maps(
+pub(crate) fn output_maps(
     model: &Model,
     op: &crate::operation::OperatingPoint,
     q: &[f64],
@@ -299,19 +300,63 @@ fn output_maps(
     }
 }
 
-/// Runs the linear covariance of `model` (docs/model.md §19): the exact covariance recursion of
-/// the paper scheme's tangent map along the deterministic run ([`discrete`]).
-pub fn run_covariance(
+/// What the deterministic pass gives the covariance and the control variate: the response, its
+/// switching, and the tangent map with the pattern of its time-varying Jacobian.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    /// The static state.
+    pub static_state: StaticState,
+    /// The scheme's stability limits.
+    pub limits: StabilityLimits,
+    /// Deterministic channels per (row, channel).
+    pub mean: Vec<f64>,
+    counts: Vec<Counts>,
+    /// The tangent map.
+    pub map: TangentMap,
+    /// Row of `G` of each DOF (`usize::MAX` if none).
+    pub wpos: Vec<usize>,
+    /// Column of `G` of each tangent-state entry (`usize::MAX` if none).
+    pub rpos: Vec<usize>,
+    /// The constant part of `G` folded into the map.
+    pub g_const: Vec<f64>,
+    /// Wall-clock time of the deterministic pass [s].
+    pub deterministic_time_s: f64,
+}
+
+/// Runs the deterministic response of `model` under `run` from the static state, calling
+/// `observer` at every step.
+pub fn integrate_deterministic(
     model: &Model,
-    req: &CovarianceRequest,
-) -> Result<CovarianceResult, CovarianceError> {
-    let run = &req.run;
+    run: &RunRequest,
+    static_state: &StaticState,
+    observer: &mut dyn FnMut(&StepView<'_>),
+) -> Result<(), CovarianceError> {
+    let q_dot0 = initial_velocity(model);
+    let mut obs = |v: &StepView<'_>| {
+        observer(v);
+        ControlFlow::Continue(())
+    };
+    FixedStep::new(run.integrator, model, run.dt)
+        .map_err(|e| RunError::Numerical(e.to_string()))?
+        .run(
+            model,
+            &static_state.q0,
+            &q_dot0,
+            run.n_steps(),
+            &mut NoNoise,
+            &mut obs,
+        )
+        .map(|_| ())
+        .map_err(|div| CovarianceError::Diverged(div.to_string()))
+}
+
+/// The deterministic pass and the tangent map of `model` under `run` (docs/model.md §19).
+pub fn setup(model: &Model, run: &RunRequest) -> Result<Setup, CovarianceError> {
     check_covariance_request(model, run)?;
     let limits = check_request(model, run)?;
     let static_state = solve_static(model, model.schedule.initial())
         .map_err(|e| RunError::Numerical(e.to_string()))?;
     let n = model.n_dofs();
-    let q_dot0 = initial_velocity(model);
     let n_steps = run.n_steps();
     let every = run.output_every();
     let rows = (n_steps / every) as usize + 1;
@@ -322,25 +367,9 @@ pub fn run_covariance(
         .iter()
         .map(|w| model.schedule.at(w.t1).desired_speed)
         .collect();
-    let integrate = |observer: &mut dyn FnMut(&StepView<'_>)| -> Result<(), CovarianceError> {
-        let mut obs = |v: &StepView<'_>| {
-            observer(v);
-            ControlFlow::Continue(())
-        };
-        FixedStep::new(run.integrator, model, run.dt)
-            .map_err(|e| RunError::Numerical(e.to_string()))?
-            .run(
-                model,
-                &static_state.q0,
-                &q_dot0,
-                n_steps,
-                &mut NoNoise,
-                &mut obs,
-            )
-            .map(|_| ())
-            .map_err(|div| CovarianceError::Diverged(div.to_string()))
+    let integrate = |observer: &mut dyn FnMut(&StepView<'_>)| {
+        integrate_deterministic(model, run, &static_state, observer)
     };
-
     // Pass 1: the deterministic response, its switching, and the pattern of the Jacobians.
     let start = Instant::now();
     let mut mean = vec![0.0; rows * 7];
@@ -398,7 +427,6 @@ pub fn run_covariance(
     let deterministic_time_s = start.elapsed().as_secs_f64();
 
     // The tangent map: writes and reads of the time-varying Jacobian (always the bit's u, θ).
-    let start = Instant::now();
     let mut writes: Vec<usize> = vec![d.bit_u, d.bit_theta];
     let mut reads: Vec<usize> = vec![d.bit_u, 2 * n + d.bit_u, d.bit_theta, 2 * n + d.bit_theta];
     for &(i, j) in &pattern {
@@ -427,6 +455,47 @@ pub fn run_covariance(
         static_geometric_stiffness(model, model.schedule.initial().static_wob)
     };
     let map = TangentMap::new(model, run.dt, writes, reads, g_const.clone(), &k_g)?;
+    Ok(Setup {
+        static_state,
+        limits,
+        mean,
+        counts,
+        map,
+        wpos,
+        rpos,
+        g_const,
+        deterministic_time_s,
+    })
+}
+
+/// Runs the linear covariance of `model` (docs/model.md §19): the exact covariance recursion of
+/// the paper scheme's tangent map along the deterministic run ([`discrete`]).
+pub fn run_covariance(
+    model: &Model,
+    req: &CovarianceRequest,
+) -> Result<CovarianceResult, CovarianceError> {
+    let run = &req.run;
+    let Setup {
+        static_state,
+        limits,
+        mean,
+        counts,
+        map,
+        wpos,
+        rpos,
+        g_const,
+        deterministic_time_s,
+    } = setup(model, run)?;
+    let start = Instant::now();
+    let integrate = |observer: &mut dyn FnMut(&StepView<'_>)| {
+        integrate_deterministic(model, run, &static_state, observer)
+    };
+    let n = model.n_dofs();
+    let n_steps = run.n_steps();
+    let every = run.output_every();
+    let rows = (n_steps / every) as usize + 1;
+    let (r, s) = (map.writes.len(), map.reads.len());
+    let mut jac = ForceJacobian::new();
     let m = map.m;
     let mut rec = Recursion::new(&map, req.s0);
     let mut g = vec![0.0; r * s];
