@@ -198,5 +198,10 @@ fn control_variate_cuts_the_standard_error_of_sigma() {
     // The plain σ is the Monte Carlo's: the same samples (seed, sample index) as `drillsim mc`.
     let mc = run_monte_carlo(&model, &req, &mut |_, _| {}).unwrap();
     let rel = (mc.windows[0].std_bit_speed / bit.std_plain - 1.0).abs();
-    assert!(rel < 1e-9, "plain σ {} vs mc {}", bit.std_plain, mc.windows[0].std_bit_speed);
+    assert!(
+        rel < 1e-9,
+        "plain σ {} vs mc {}",
+        bit.std_plain,
+        mc.windows[0].std_bit_speed
+    );
 }

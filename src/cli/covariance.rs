@@ -183,6 +183,7 @@ pub fn run(args: CovarianceArgs) -> Result<(), CliError> {
                 &model.schedule,
                 req.run.duration,
             ),
+            control_variate: None,
         },
         method: METHOD.to_string(),
         stationary: args.stationary,

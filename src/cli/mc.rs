@@ -85,6 +85,12 @@ pub struct McArgs {
     /// Overrides the case's `[model] geometric_stiffness`.
     #[arg(long, value_enum)]
     pub geometric_stiffness: Option<super::GeometricArg>,
+    /// Also run every sample's linearised response on the same noise and report the
+    /// control-variate estimators of mean and σ, their standard errors and the variance
+    /// reduction per channel (docs/model.md §19) in `summary.json` and on the console. The plain
+    /// statistics (`stats.csv`) are unchanged. Needs the paper integrator.
+    #[arg(long)]
+    pub control_variate: bool,
 }
 
 use drillsim::case::validate::MAX_SAMPLES;
@@ -220,6 +226,18 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
             source.name
         )));
     }
+    if args.control_variate && integrator != IntegratorKind::Paper {
+        return Err(input_error(format!(
+            "--control-variate: the linearised samples are the tangent map of the paper scheme \
+             (docs/model.md §19); integrator \"{}\" is in force: use --integrator paper",
+            integrator.name()
+        )));
+    }
+    if args.control_variate && args.part.is_some() {
+        return Err(input_error(
+            "--control-variate with --part: the control variate needs every sample in one run",
+        ));
+    }
     let model = super::build_model(&case, &source)?;
 
     // The request: the case's settings with the command line's overrides.
@@ -300,6 +318,10 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
     };
     // Refuse before any work: windows, the stability limit, memory and disk.
     check_mc_request(&model, &req).map_err(|e| refusal(e, &args, &source))?;
+    if args.control_variate {
+        drillsim::covariance::check_covariance_request(&model, &req.run)
+            .map_err(|e| input_error(format!("--control-variate: {e}")))?;
+    }
     let part_blocks = range
         .as_ref()
         .map_or(0, |r| (r.end - r.start).div_ceil(BLOCK));
@@ -558,7 +580,18 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
             &model.schedule,
             req.run.duration,
         ),
+        control_variate: None,
     };
+    let mut cv_summary = None;
+    if args.control_variate && range.is_none() && matches!(ens.status, EnsembleStatus::Ok) {
+        eprintln!(
+            "drillsim mc: control variate: the linear covariance and the paired linear samples"
+        );
+        let cv = drillsim::covariance::control::run_control_variate(&model, &req)
+            .map_err(|e| CliError::Failure(miette::miette!("--control-variate: {e}")))?;
+        summary.control_variate = serde_json::to_value(&cv.summary).ok();
+        cv_summary = Some(cv.summary);
+    }
     let commit = |dir: drillsim::output::staging::OutputDir| {
         let _ = std::fs::remove_dir_all(&ckdir);
         dir.commit().map_err(|e| {
@@ -627,6 +660,9 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
         args.out.display()
     );
     print_windows(&result.windows);
+    if let Some(cv) = &cv_summary {
+        print_control_variate(cv);
+    }
     if args.plots {
         super::plot::write_plots(&args.out, &drillsim::plot::PlotOptions::default())?;
     }
@@ -708,5 +744,31 @@ impl EnsembleHooks for Checkpointer<'_> {
 
     fn stop_requested(&self) -> bool {
         self.interrupt.raised()
+    }
+}
+
+/// The console lines of the control-variate estimators.
+pub fn print_control_variate(cv: &drillsim::covariance::control::CvSummary) {
+    for w in &cv.windows {
+        println!(
+            "control variate, window {}–{} s ({} samples, {:.2} s):",
+            fmt_num(w.t0),
+            fmt_num(w.t1),
+            cv.samples,
+            cv.wall_time_s
+        );
+        for c in &w.channels {
+            println!(
+                "  {}: σ {:.4e} ± {:.2e} (plain {:.4e} ± {:.2e}, linear {:.4e}; plain − linear {:+.1} %), variance reduction {:.1}×",
+                c.channel,
+                c.std_cv,
+                c.se_std_cv,
+                c.std_plain,
+                c.se_std_plain,
+                c.std_linear,
+                100.0 * c.plain_vs_linear,
+                c.variance_reduction
+            );
+        }
     }
 }

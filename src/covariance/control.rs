@@ -263,7 +263,11 @@ pub fn run_control_variate(model: &Model, req: &McRequest) -> Result<CvResult, C
             let var_cv = lin * lin + vx - vl;
             let (sp, sc) = (vx.max(0.0).sqrt(), var_cv.max(0.0).sqrt());
             let se_of = |se_var: f64, sigma: f64| {
-                if sigma > 0.0 { se_var / (2.0 * sigma) } else { 0.0 }
+                if sigma > 0.0 {
+                    se_var / (2.0 * sigma)
+                } else {
+                    0.0
+                }
             };
             cells[row * 7 + ch] = [
                 lin,
@@ -285,7 +289,8 @@ pub fn run_control_variate(model: &Model, req: &McRequest) -> Result<CvResult, C
         .map(|w| {
             let rr = rows_in_window(&times, w, run.dt);
             let k = rr.len().max(1) as f64;
-            let avg = |ch: usize, j: usize| rr.clone().map(|r| cells[r * 7 + ch][j]).sum::<f64>() / k;
+            let avg =
+                |ch: usize, j: usize| rr.clone().map(|r| cells[r * 7 + ch][j]).sum::<f64>() / k;
             CvWindow {
                 t0: w.t0,
                 t1: w.t1,
@@ -300,8 +305,16 @@ pub fn run_control_variate(model: &Model, req: &McRequest) -> Result<CvResult, C
                             se_std_plain: sep,
                             std_cv: avg(ch, 3),
                             se_std_cv: sec,
-                            variance_reduction: if sec > 0.0 { (sep / sec).powi(2) } else { f64::INFINITY },
-                            plain_vs_linear: if lin > 0.0 { (avg(ch, 1) - lin) / lin } else { 0.0 },
+                            variance_reduction: if sec > 0.0 {
+                                (sep / sec).powi(2)
+                            } else {
+                                f64::INFINITY
+                            },
+                            plain_vs_linear: if lin > 0.0 {
+                                (avg(ch, 1) - lin) / lin
+                            } else {
+                                0.0
+                            },
                             mean_plain: avg(ch, 5),
                             se_mean_plain: avg(ch, 6),
                             mean_cv: avg(ch, 7),

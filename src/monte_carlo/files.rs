@@ -142,6 +142,9 @@ pub struct McSummary {
     /// The case's set-point changes (drawn on the time figures).
     #[serde(default)]
     pub set_point_changes: Vec<crate::output::files::SetPointChange>,
+    /// The control-variate estimators (`mc --control-variate`, docs/model.md §19), when asked.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub control_variate: Option<serde_json::Value>,
 }
 
 /// The `format` of `partial.json` (2: blocks and file carry SHA-256 checksums).
