@@ -205,3 +205,77 @@ fn control_variate_cuts_the_standard_error_of_sigma() {
         mc.windows[0].std_bit_speed
     );
 }
+
+fn drillsim(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_drillsim"))
+        .args(args)
+        .output()
+        .expect("drillsim runs")
+}
+
+/// `drillsim covariance` writes `stats.csv` in the Monte Carlo's columns (standard errors 0) and a
+/// `summary.json` with `"method": "linear-covariance"` and the validity; `plot` reads the folder
+/// as a Monte Carlo's.
+#[test]
+fn cli_writes_the_monte_carlo_format() {
+    let dir = std::env::temp_dir().join(format!("drillsim-cov-cli-{}", std::process::id()));
+    let out = dir.to_str().unwrap();
+    let o = drillsim(&[
+        "covariance",
+        "--duration",
+        "0.06",
+        "--window",
+        "0.03:0.06",
+        "--out",
+        out,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stats = std::fs::read_to_string(dir.join("stats.csv")).unwrap();
+    let mut lines = stats.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let expected = drillsim::monte_carlo::files::stats_columns(&drillsim::monte_carlo::MC_CHANNELS);
+    assert_eq!(header, expected);
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 7);
+    for r in &rows {
+        for ch in 0..7 {
+            assert_eq!(r[1 + 4 * ch + 2], 0.0);
+            assert_eq!(r[1 + 4 * ch + 3], 0.0);
+        }
+    }
+    assert!(rows[6][2] > 0.0, "σ of bit speed at the end");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["method"], "linear-covariance");
+    assert_eq!(summary["windows"][0]["t0"], 0.03);
+    assert_eq!(summary["windows"][0]["se_std_bit_speed"], 0.0);
+    assert!(summary["validity"]["windows"][0]["linear"].is_boolean());
+    let p = drillsim(&["plot", out]);
+    assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Refusals before any work, exit 2 naming the flag: a negative `--s0`; `--control-variate` with
+/// a scheme other than the paper's.
+#[test]
+fn cli_refuses_bad_input() {
+    let o = drillsim(&["covariance", "--s0", "-1", "--out", "/nonexistent/x"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--s0 = -1"));
+    let o = drillsim(&[
+        "mc",
+        "--control-variate",
+        "--integrator",
+        "central",
+        "--out",
+        "/nonexistent/x",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--control-variate") && err.contains("central"),
+        "{err}"
+    );
+}

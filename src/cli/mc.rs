@@ -590,6 +590,8 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
         let cv = drillsim::covariance::control::run_control_variate(&model, &req)
             .map_err(|e| CliError::Failure(miette::miette!("--control-variate: {e}")))?;
         summary.control_variate = serde_json::to_value(&cv.summary).ok();
+        drillsim::covariance::write_stats_csv(&staging.join("linear_stats.csv"), &cv.covariance)
+            .map_err(fail)?;
         cv_summary = Some(cv.summary);
     }
     let commit = |dir: drillsim::output::staging::OutputDir| {

@@ -91,6 +91,8 @@ pub struct CvResult {
     pub cells: Vec<[f64; 9]>,
     /// Window figures.
     pub summary: CvSummary,
+    /// The linear covariance it used.
+    pub covariance: super::CovarianceResult,
 }
 
 /// The linear response of one sample: `x̃_{i+1} = Λ x̃_i + Ũ G_i W̃ x̃_i + c̃ w_i`.
@@ -283,6 +285,7 @@ pub fn run_control_variate(model: &Model, req: &McRequest) -> Result<CvResult, C
         }
     }
     let times = cov.times.clone();
+    let covariance = cov;
     let windows = run
         .windows
         .iter()
@@ -334,5 +337,6 @@ pub fn run_control_variate(model: &Model, req: &McRequest) -> Result<CvResult, C
             windows,
             wall_time_s: started.elapsed().as_secs_f64(),
         },
+        covariance,
     })
 }

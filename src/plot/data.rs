@@ -122,6 +122,9 @@ pub struct McOutput {
     pub stats: Table,
     /// `paths.csv`, one table per kept sample (empty when no paths were kept).
     pub paths: Vec<(u64, Table)>,
+    /// `linear_stats.csv` (`mc --control-variate`): the linear covariance in the columns of
+    /// `stats.csv`, drawn beside the sampled σ.
+    pub linear: Option<Table>,
 }
 
 /// A stability map's folder, read.
@@ -250,6 +253,14 @@ pub fn read_output(dir: &Path) -> Result<Output, PlotError> {
             summary,
             stats,
             paths,
+            linear: {
+                let p = dir.join("linear_stats.csv");
+                if p.is_file() {
+                    Some(read_table(&p)?)
+                } else {
+                    None
+                }
+            },
         }))
     } else {
         let summary: RunSummary =

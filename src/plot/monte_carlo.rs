@@ -114,6 +114,14 @@ impl Quantity {
 
 fn ensemble_line(mc: &McOutput) -> String {
     let s = &mc.summary;
+    if s.samples == 0 {
+        // `drillsim covariance`: σ without sampling (standard errors 0).
+        return format!(
+            "S₀ = {} (N·m)²·s, linear covariance (no sampling; mean = the deterministic run), Δt = {} s",
+            s.s0,
+            crate::output::format::fmt_step(s.dt)
+        );
+    }
     let mut line = format!(
         "S₀ = {} (N·m)²·s, N = {} samples{}, seed {}, Δt = {} s",
         s.s0,
@@ -433,10 +441,27 @@ impl Figure for McStats<'_> {
             }
         };
         let label = self.q.label();
-        let panels = vec![
+        let mut panels = vec![
             panel(mean, se_mean, BLUE, &format!("mean {label}")),
             panel(std, se_std, PURPLE, &format!("σ of {label}")),
         ];
+        // The linear covariance's σ (`mc --control-variate`), on the σ panel's scale.
+        let linear = self
+            .mc
+            .linear
+            .as_ref()
+            .and_then(|l| Some((l.col("time_s").ok()?, l.col(&format!("{ch}_std")).ok()?)));
+        if let Some((tl, sl)) = linear {
+            let (scale, _) = self.q.scale(max_abs(std.iter().copied()));
+            panels[1].curves.push(Curve {
+                t: tl,
+                y: sl.iter().map(|v| v * scale).collect(),
+                colour: BLACK,
+                alpha: 1.0,
+                width: 2,
+                stroke: Stroke::Dashed,
+            });
+        }
         let title = format!(
             "{} — mean and standard deviation of the {label}",
             self.mc.summary.title
@@ -456,7 +481,15 @@ impl Figure for McStats<'_> {
                     "standard deviation σ (divisor N − 1)".to_string(),
                 ),
                 (LegendMark::Box(PURPLE, 0.25), "± σ/√(2(N − 1))".to_string()),
-            ],
+            ]
+            .into_iter()
+            .chain(linear.map(|_| {
+                (
+                    LegendMark::Line(BLACK, 3, Stroke::Dashed),
+                    "σ of the linear covariance".to_string(),
+                )
+            }))
+            .collect::<Vec<_>>(),
         )?;
         draw_columns(
             &body.margin(0, 4, 8, 8),
