@@ -96,6 +96,7 @@ pub struct CvResult {
 }
 
 /// The linear response of one sample: `x̃_{i+1} = Λ x̃_i + Ũ G_i W̃ x̃_i + c̃ w_i`.
+#[allow(clippy::needless_range_loop)]
 fn linear_step(map: &TangentMap, x: &mut [c64], g: &[f64], w: f64, first: bool, start: &[c64]) {
     let bs = &map.basis;
     let (m, r, s) = (map.m, map.writes.len(), map.reads.len());

@@ -218,6 +218,7 @@ impl<'a> Recursion<'a> {
 
     /// One step `P ← Φ P Φᵀ + q c cᵀ` with the time-varying Jacobian `g` (row-major
     /// `writes × reads`, without the constant part).
+    #[allow(clippy::needless_range_loop)]
     pub fn step(&mut self, g: &[f64]) {
         let map = self.map;
         let bs = &map.basis;

@@ -1,42 +1,25 @@
 //! Random response without sampling: the linearised covariance of docs/model.md §19.
 //!
-//! The equations of motion are linearised about the deterministic response `x̄(t)` (`S₀ = 0`) of
-//! the case, state `x = (q, q̇, I)` (displacements, velocities, motor current):
-//! `δẋ = A(t) δx + b w(t)` with
+//! The Monte Carlo integrates the paper scheme (§12.1) at the case's step; [`run_covariance`]
+//! propagates the exact covariance of that scheme's tangent map along the deterministic run
+//! (`S₀ = 0`), `P_{i+1} = Φ_i P_i Φ_iᵀ + (2π S₀/Δt) c cᵀ` ([`discrete`]), with the analytic
+//! Jacobians of every force law ([`jacobian`]: bit–rock with the formation term, unbalance, wall
+//! contact, the DC motor's current, a static geometric stiffness). So in the linear regime it
+//! agrees with the Monte Carlo to sampling error at any step, converges as the scheme does under
+//! step refinement (first order), and scales σ ∝ √S₀ exactly (tests/covariance_drill.rs).
+//! The deterministic run is integrated twice: first for its switching (stick, bounce, wall: the
+//! [`Validity`] of `summary.json`) and the pattern of the time-varying Jacobian, then alongside
+//! the recursion. Cost: `O(s m²)` per step for the `m = 3n + 2` states and `s` reads (2.3 ms per
+//! step in the paper case, 320 states): seconds for a short run, minutes for the paper's 80 s.
 //!
-//! `A = [0, I, 0; M⁻¹(J_q − K), M⁻¹(J_v − C), M⁻¹ K_m n e_top; 0, −(K_m n/L) e_topᵀ, −R_m/L]`,
+//! `--stationary` ([`CovarianceRequest::stationary`]): the final revolution of the bit is taken
+//! as periodic; its monodromy `Φ_T` and noise covariance `Q_T` give `P = Φ_T P Φ_Tᵀ + Q_T`,
+//! solved through the eigendecomposition of `Φ_T` ([`periodic_lyapunov`]; neutral multipliers,
+//! the string's mean-angle drift, left out). About 10 s for the paper case.
 //!
-//! `J_q`, `J_v` the analytic Jacobians of the force laws at `x̄(t)` ([`jacobian`]), and
-//! `b = [0; M⁻¹ e_φ; 0]` the bit-torque noise of §10. The covariance obeys
-//! `Ṗ = A P + P Aᵀ + 2π S₀ b bᵀ`, `P(0) = 0`; a channel's σ is `√(hᵀ P h)`, `h` its linearised
-//! output map (WOB and TOB through their gradients, the others a single state).
-//!
-//! How it is made cheap ([`ltv`]): the Jacobians are nonzero only on a few DOFs (the bit's `u`,
-//! `θu`, `v`, `w`, and any node that touches the wall), so `A(t) = A₀ + B_R G(t) S` with `A₀`
-//! constant (the linearisation averaged over the final revolution of the bit) and a low-rank time
-//! variation. In the eigenbasis of `A₀` the constant part is integrated exactly and the low-rank
-//! part by the exponential Runge–Kutta scheme ETD2RK: `O(r m²)` per step for `m` states and `r`
-//! nonlinear DOFs, second order in the step, with no stability limit from the stiff modes (the
-//! rock contact, the high, heavily Rayleigh-damped modes). No modes are truncated: the full state
-//! is kept, so there is no modal truncation error to bound. The step is a whole number of the
-//! deterministic run's steps that divides the output interval, at most [`DEFAULT_MAX_STEP`].
-//!
-//! `--stationary` ([`CovarianceRequest::stationary`]): the periodic steady state at the final
-//! operating point, with the final revolution of `x̄` taken as periodic: the monodromy `Φ_T` of
-//! that revolution and its noise covariance `Q_T` give the discrete Lyapunov equation
-//! `P = Φ_T P Φ_Tᴴ + Q_T`, solved by Smith's doubling `P ← P + Φ P Φᴴ`, `Φ ← Φ²`; for a
-//! time-invariant linearisation this is the Lyapunov equation `A P + P Aᵀ + 2π S₀ b bᵀ = 0`,
-//! solved directly in the eigenbasis.
-//!
-//! **Status (issue 11, work in progress).** The core ([`ltv`]) is exact for time-invariant
-//! systems and second order for time-varying ones (tests/covariance.rs); the Jacobians are
-//! checked against central differences of [`Model::forces`]. For the paper case, however,
-//! [`run_covariance`] is not yet usable: the σ of bit speed still changes by up to 30 % at single
-//! output times between the steps 2e-3 s and 4e-4 s (the formation-surface coupling
-//! `∂WOB/∂φ = −k_c s₀ cos φ` is treated explicitly against the stiff rock contact), the WOB/TOB σ
-//! are dominated by cancellation (`k_c δx − k_c s₀ cos φ δφ`) and come out zero or inconsistent,
-//! and the cost is about 2.5 ms per step for the 213 states (12 s per 10 s simulated). It is
-//! therefore not wired to the command line.
+//! [`control`]: the control-variate Monte Carlo, every sample paired with its linear response on
+//! the same noise. [`ltv`] keeps the continuous-time low-rank core (eigenbasis, ETD2RK, Lyapunov)
+//! with its closed-form tests (tests/covariance.rs); the drill-string driver no longer uses it.
 
 pub mod control;
 pub mod discrete;
@@ -254,6 +237,9 @@ pub(crate) fn jacobian_block(
         g[a * s + b] += val;
     }
 }
+
+/// Output maps of the seven channels: (state, coefficient) lists.
+pub(crate) type ChannelMaps = [Vec<(usize, f64)>; 7];
 
 /// The output maps of the channels of [`crate::monte_carlo::MC_CHANNELS`] at a state of the deterministic run, as
 /// (state, coefficient) lists of the tangent state (`δq` at `d`, `δq̇` at `2n + d`).
@@ -530,7 +516,7 @@ pub fn run_covariance(
         // Pass 2: the Jacobians and output maps of the final revolution, taken as periodic.
         let len = per_rev as usize;
         let mut gseq = vec![0.0; len * r * s];
-        let mut out_maps: Vec<(u64, [Vec<(usize, f64)>; 7])> = Vec::new();
+        let mut out_maps: Vec<(u64, ChannelMaps)> = Vec::new();
         integrate(&mut |v: &StepView<'_>| {
             if v.step < first {
                 return;
