@@ -279,3 +279,47 @@ fn cli_refuses_bad_input() {
         "{err}"
     );
 }
+
+/// The periodic steady state of `--stationary`: the eigendecomposition solution of
+/// `X = Φ X Φᴴ + Q` against Smith's doubling (an independent algorithm) on a stable 6 × 6 map,
+/// and a neutral multiplier (|μ| = 1) left out: `Φ = diag(1, ½)`, `Q = I` gives
+/// `X = diag(0, 1/(1 − ¼))` with the neutral modulus reported.
+#[test]
+fn periodic_lyapunov_matches_smith_and_leaves_out_neutral_modes() {
+    use drillsim::covariance::{periodic_lyapunov, smith};
+    use faer::c64;
+    let m = 6;
+    let mut seed = 7u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let phi: Vec<c64> = (0..m * m).map(|_| c64::new(0.3 * rnd(), 0.0)).collect();
+    let b: Vec<f64> = (0..m).map(|_| rnd()).collect();
+    let q: Vec<c64> = (0..m * m)
+        .map(|k| {
+            c64::new(
+                b[k / m] * b[k % m] + if k / m == k % m { 0.1 } else { 0.0 },
+                0.0,
+            )
+        })
+        .collect();
+    let (x, neutral) = periodic_lyapunov(&phi, &q, m).unwrap();
+    let y = smith(&phi, &q, m).unwrap();
+    assert!(neutral.is_empty());
+    let scale = y.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    for (a, b) in x.iter().zip(&y) {
+        assert!((a - b).norm() < 1e-10 * scale, "{a} vs {b}");
+    }
+    let phi = [1.0, 0.0, 0.0, 0.5].map(|v| c64::new(v, 0.0));
+    let q = [1.0, 0.0, 0.0, 1.0].map(|v| c64::new(v, 0.0));
+    let (x, neutral) = periodic_lyapunov(&phi, &q, 2).unwrap();
+    assert_eq!(neutral.len(), 1);
+    assert!((neutral[0] - 1.0).abs() < 1e-12);
+    let expected = [0.0, 0.0, 0.0, 1.0 / 0.75];
+    for (a, e) in x.iter().zip(expected) {
+        assert!((a - c64::new(e, 0.0)).norm() < 1e-12, "{a} vs {e}");
+    }
+}
