@@ -77,6 +77,12 @@ fn ready(cluster: &Cluster, args: &McArgs) -> Result<Ready, CliError> {
              (without mpirun)",
         ));
     }
+    if args.control_variate {
+        return Err(input_error(
+            "--control-variate: a run over MPI does not run the linearised samples; run it \
+             without mpirun",
+        ));
+    }
     let prepared = prepare(args)?;
     let req = &prepared.req;
     rank_range(req.samples, rank, ranks).map_err(input_error)?;

@@ -1,62 +1,45 @@
 //! Random response without sampling: the linearised covariance of docs/model.md §19.
 //!
-//! The equations of motion are linearised about the deterministic response `x̄(t)` (`S₀ = 0`) of
-//! the case, state `x = (q, q̇, I)` (displacements, velocities, motor current):
-//! `δẋ = A(t) δx + b w(t)` with
+//! The Monte Carlo integrates the paper scheme (§12.1) at the case's step; [`run_covariance`]
+//! propagates the exact covariance of that scheme's tangent map along the deterministic run
+//! (`S₀ = 0`), `P_{i+1} = Φ_i P_i Φ_iᵀ + (2π S₀/Δt) c cᵀ` ([`discrete`]), with the analytic
+//! Jacobians of every force law ([`jacobian`]: bit–rock with the formation term, unbalance, wall
+//! contact, the DC motor's current, a static geometric stiffness). So in the linear regime it
+//! agrees with the Monte Carlo to sampling error at any step, converges as the scheme does under
+//! step refinement (first order), and scales σ ∝ √S₀ exactly (tests/covariance_drill.rs).
+//! The deterministic run is integrated twice: first for its switching (stick, bounce, wall: the
+//! [`Validity`] of `summary.json`) and the pattern of the time-varying Jacobian, then alongside
+//! the recursion. Cost: `O(s m²)` per step for the `m = 3n + 2` states and `s` reads (2.3 ms per
+//! step in the paper case, 320 states): seconds for a short run, minutes for the paper's 80 s.
 //!
-//! `A = [0, I, 0; M⁻¹(J_q − K), M⁻¹(J_v − C), M⁻¹ K_m n e_top; 0, −(K_m n/L) e_topᵀ, −R_m/L]`,
+//! `--stationary` ([`CovarianceRequest::stationary`]): the final revolution of the bit is taken
+//! as periodic; its monodromy `Φ_T` and noise covariance `Q_T` give `P = Φ_T P Φ_Tᵀ + Q_T`,
+//! solved through the eigendecomposition of `Φ_T` ([`periodic_lyapunov`]; neutral multipliers,
+//! the string's mean-angle drift, left out). About 10 s for the paper case.
 //!
-//! `J_q`, `J_v` the analytic Jacobians of the force laws at `x̄(t)` ([`jacobian`]), and
-//! `b = [0; M⁻¹ e_φ; 0]` the bit-torque noise of §10. The covariance obeys
-//! `Ṗ = A P + P Aᵀ + 2π S₀ b bᵀ`, `P(0) = 0`; a channel's σ is `√(hᵀ P h)`, `h` its linearised
-//! output map (WOB and TOB through their gradients, the others a single state).
-//!
-//! How it is made cheap ([`ltv`]): the Jacobians are nonzero only on a few DOFs (the bit's `u`,
-//! `θu`, `v`, `w`, and any node that touches the wall), so `A(t) = A₀ + B_R G(t) S` with `A₀`
-//! constant (the linearisation averaged over the final revolution of the bit) and a low-rank time
-//! variation. In the eigenbasis of `A₀` the constant part is integrated exactly and the low-rank
-//! part by the exponential Runge–Kutta scheme ETD2RK: `O(r m²)` per step for `m` states and `r`
-//! nonlinear DOFs, second order in the step, with no stability limit from the stiff modes (the
-//! rock contact, the high, heavily Rayleigh-damped modes). No modes are truncated: the full state
-//! is kept, so there is no modal truncation error to bound. The step is a whole number of the
-//! deterministic run's steps that divides the output interval, at most [`DEFAULT_MAX_STEP`].
-//!
-//! `--stationary` ([`CovarianceRequest::stationary`]): the periodic steady state at the final
-//! operating point, with the final revolution of `x̄` taken as periodic: the monodromy `Φ_T` of
-//! that revolution and its noise covariance `Q_T` give the discrete Lyapunov equation
-//! `P = Φ_T P Φ_Tᴴ + Q_T`, solved by Smith's doubling `P ← P + Φ P Φᴴ`, `Φ ← Φ²`; for a
-//! time-invariant linearisation this is the Lyapunov equation `A P + P Aᵀ + 2π S₀ b bᵀ = 0`,
-//! solved directly in the eigenbasis.
-//!
-//! **Status (issue 11, work in progress).** The core ([`ltv`]) is exact for time-invariant
-//! systems and second order for time-varying ones (tests/covariance.rs); the Jacobians are
-//! checked against central differences of [`Model::forces`]. For the paper case, however,
-//! [`run_covariance`] is not yet usable: the σ of bit speed still changes by up to 30 % at single
-//! output times between the steps 2e-3 s and 4e-4 s (the formation-surface coupling
-//! `∂WOB/∂φ = −k_c s₀ cos φ` is treated explicitly against the stiff rock contact), the WOB/TOB σ
-//! are dominated by cancellation (`k_c δx − k_c s₀ cos φ δφ`) and come out zero or inconsistent,
-//! and the cost is about 2.5 ms per step for the 213 states (12 s per 10 s simulated). It is
-//! therefore not wired to the command line.
+//! [`control`]: the control-variate Monte Carlo, every sample paired with its linear response on
+//! the same noise. [`ltv`] keeps the continuous-time low-rank core (eigenbasis, ETD2RK, Lyapunov)
+//! with its closed-form tests (tests/covariance.rs); the drill-string driver no longer uses it.
 
+pub mod control;
+pub mod discrete;
 pub mod jacobian;
 pub mod ltv;
 
-use crate::case::IntegratorKind;
+use crate::case::{GeometricStiffness, IntegratorKind};
 use crate::model::Model;
-use crate::monte_carlo::{MC_CHANNELS, McWindow, rows_in_window};
+use crate::monte_carlo::{McWindow, rows_in_window};
 use crate::output::Window;
 use crate::simulation::{RunError, RunRequest, check_request, initial_velocity};
 use crate::solvers::stability::StabilityLimits;
 use crate::solvers::{FixedStep, NoNoise, StaticState, StepView, solve_static};
+use discrete::{Recursion, TangentMap};
 use faer::{Mat, c64};
 use jacobian::{ForceJacobian, bit_rock_gradient, force_jacobian};
-use ltv::{EigenBasis, LowRankSystem, LtvError, Propagator};
+use ltv::LtvError;
 use serde::{Deserialize, Serialize};
 use std::ops::ControlFlow;
 use std::time::Instant;
-
-/// Largest covariance step by default [s] (1/100 of a revolution at 30 rad/s).
-pub const DEFAULT_MAX_STEP: f64 = 2e-3;
 
 /// A linear-covariance run.
 #[derive(Debug, Clone, PartialEq)]
@@ -67,8 +50,6 @@ pub struct CovarianceRequest {
     pub s0: f64,
     /// The periodic steady state at the final operating point instead of the transient.
     pub stationary: bool,
-    /// Largest covariance step [s].
-    pub max_step: f64,
 }
 
 /// Why a covariance run failed.
@@ -138,7 +119,7 @@ pub struct CovarianceResult {
     pub limits: StabilityLimits,
     /// Output times [s].
     pub times: Vec<f64>,
-    /// Deterministic response per (row, channel) of [`MC_CHANNELS`] (the mean to first order).
+    /// Deterministic response per (row, channel) of [`crate::monte_carlo::MC_CHANNELS`] (the mean to first order).
     pub mean: Vec<f64>,
     /// Linear standard deviation per (row, channel).
     pub std: Vec<f64>,
@@ -160,145 +141,6 @@ pub struct CovarianceResult {
     pub covariance_time_s: f64,
 }
 
-/// The state-space pieces of the linearised drill string that do not depend on time.
-#[derive(Debug, Clone)]
-pub struct Linearisation {
-    /// DOFs.
-    pub n: usize,
-    /// States `2n + 1`.
-    pub m: usize,
-    /// `A` without the force Jacobians.
-    pub a_lin: Mat<f64>,
-    /// `M⁻¹`.
-    pub m_inv: Mat<f64>,
-    /// Noise input `b`.
-    pub b: Vec<f64>,
-}
-
-impl Linearisation {
-    /// The linear part of `A` and `b` of `model` (docs/model.md §19).
-    pub fn new(model: &Model) -> Result<Self, CovarianceError> {
-        if model.top_drive.speed_control.is_some() {
-            return Err(CovarianceError::Integrator(
-                "the linear covariance linearises the DC motor of docs/model.md §9 only; the PI \
-                 speed controller of §18 (`control = \"pi_speed\"`) is not supported"
-                    .to_string(),
-            ));
-        }
-        let n = model.n_dofs();
-        let m = 2 * n + 1;
-        let mass = model.matrices.mass.to_dense();
-        let llt = mass
-            .llt(faer::Side::Lower)
-            .map_err(|_| RunError::Numerical("the mass matrix is not positive definite".into()))?;
-        use faer::linalg::solvers::Solve;
-        let m_inv = llt.solve(Mat::<f64>::identity(n, n));
-        let k = model.matrices.stiffness.to_dense();
-        let c = model.matrices.damping.to_dense();
-        let mk = &m_inv * &k;
-        let mc = &m_inv * &c;
-        let mut a = Mat::<f64>::zeros(m, m);
-        for i in 0..n {
-            a[(i, n + i)] = 1.0;
-            for j in 0..n {
-                a[(n + i, j)] = -mk[(i, j)];
-                a[(n + i, n + j)] = -mc[(i, j)];
-            }
-        }
-        let td = &model.top_drive;
-        let kn = td.torque_constant();
-        if let Some(top) = model.dofs.top_theta {
-            for i in 0..n {
-                a[(n + i, 2 * n)] = m_inv[(i, top)] * kn;
-            }
-            a[(2 * n, n + top)] = -kn / td.inductance;
-        }
-        a[(2 * n, 2 * n)] = -td.resistance / td.inductance;
-        let mut b = vec![0.0; m];
-        for i in 0..n {
-            b[n + i] = m_inv[(i, model.dofs.bit_theta)];
-        }
-        Ok(Self {
-            n,
-            m,
-            a_lin: a,
-            m_inv,
-            b,
-        })
-    }
-
-    /// The system `A₀ = A_lin + B_R Ḡ S` with `Ḡ` (row-major `r × 2r`) on the nonlinear DOFs
-    /// `dofs`: rows `F_d`, reads `q_d` then `q̇_d`.
-    pub fn system(&self, dofs: &[usize], g_mean: &[f64]) -> LowRankSystem {
-        let (n, m, r) = (self.n, self.m, dofs.len());
-        let mut inputs = Mat::<f64>::zeros(m, r);
-        for (k, &d) in dofs.iter().enumerate() {
-            for i in 0..n {
-                inputs[(n + i, k)] = self.m_inv[(i, d)];
-            }
-        }
-        let reads: Vec<usize> = dofs
-            .iter()
-            .copied()
-            .chain(dofs.iter().map(|d| n + d))
-            .collect();
-        let mut a0 = self.a_lin.clone();
-        for k in 0..r {
-            for (l, &col) in reads.iter().enumerate() {
-                let g = g_mean[k * 2 * r + l];
-                if g != 0.0 {
-                    for i in 0..m {
-                        a0[(i, col)] += inputs[(i, k)] * g;
-                    }
-                }
-            }
-        }
-        LowRankSystem {
-            a0,
-            b: self.b.clone(),
-            inputs,
-            reads,
-        }
-    }
-}
-
-/// The DOFs the force Jacobians read and write: the bit's `u` and `θu`, the `v`, `w`, `θu` of
-/// every unbalanced stabilizer, and those of the lateral nodes in `touched`.
-fn nonlinear_dofs(model: &Model, touched: &[usize]) -> Vec<usize> {
-    let mut d = vec![model.dofs.bit_u, model.dofs.bit_theta];
-    for s in &model.unbalances {
-        d.extend([s.dofs.v, s.dofs.w, s.dofs.theta]);
-    }
-    for &k in touched {
-        let l = model.lateral_nodes[k];
-        d.extend([l.v, l.w, l.theta]);
-    }
-    let mut seen = std::collections::HashSet::new();
-    d.retain(|x| seen.insert(*x));
-    d
-}
-
-/// The DOFs whose values the Jacobians need: the bit's, the unbalanced stabilizers' and every
-/// lateral node's.
-fn watched_dofs(model: &Model) -> Vec<usize> {
-    let mut d = nonlinear_dofs(model, &[]);
-    for l in &model.lateral_nodes {
-        d.extend([l.v, l.w, l.theta]);
-    }
-    let mut seen = std::collections::HashSet::new();
-    d.retain(|x| seen.insert(*x));
-    d
-}
-
-/// The covariance step: the largest multiple `j` of the run's step `dt` that divides the output
-/// interval (`every` steps) with `j dt ≤ max_step` (at least one step).
-pub fn covariance_stride(dt: f64, every: u64, max_step: f64) -> u64 {
-    (1..=every)
-        .rev()
-        .find(|j| every.is_multiple_of(*j) && *j as f64 * dt <= max_step * (1.0 + 1e-9))
-        .unwrap_or(1)
-}
-
 /// Per-window counters of the deterministic response's switching.
 #[derive(Debug, Clone, Copy, Default)]
 struct Counts {
@@ -308,53 +150,228 @@ struct Counts {
     wall: u64,
 }
 
-/// Runs the linear covariance of `model` (docs/model.md §19).
-pub fn run_covariance(
-    model: &Model,
-    req: &CovarianceRequest,
-) -> Result<CovarianceResult, CovarianceError> {
-    let run = &req.run;
-    if run.integrator == IntegratorKind::Dopri45 {
+/// The dense static geometric stiffness `K_G` of operating point `op` (row-major `n × n`): the
+/// force law `−K_G q` is linear in `q`, so its columns are the force of the unit vectors.
+fn static_geometric_stiffness(model: &Model, static_wob: f64) -> Vec<f64> {
+    let n = model.n_dofs();
+    let mut k = vec![0.0; n * n];
+    let mut e = vec![0.0; n];
+    let mut f = vec![0.0; n];
+    for j in 0..n {
+        e[j] = 1.0;
+        f.fill(0.0);
+        model.geometric.add_to(static_wob, &e, &mut f);
+        e[j] = 0.0;
+        for i in 0..n {
+            k[i * n + j] = -f[i];
+        }
+    }
+    k
+}
+
+/// Checks that the covariance can follow `run` on `model` (the paper integrator; no dynamic
+/// geometric stiffness; a static one only at a constant hook load).
+pub fn check_covariance_request(model: &Model, run: &RunRequest) -> Result<(), CovarianceError> {
+    if model.top_drive.speed_control.is_some() {
         return Err(CovarianceError::Integrator(
-            "the covariance follows a fixed-step deterministic run: use the paper or central \
-             integrator"
-                .into(),
+            "the linear covariance linearises the DC motor of docs/model.md §9 only; the PI \
+             speed controller of §18 (`control = \"pi_speed\"`) is not supported"
+                .to_string(),
         ));
     }
+    if run.integrator != IntegratorKind::Paper {
+        return Err(CovarianceError::Integrator(format!(
+            "integrator `{}`: the linear covariance is the tangent map of the paper scheme \
+             (docs/model.md §19); use --integrator paper (the Monte Carlo to compare with must \
+             use it too)",
+            run.integrator.name()
+        )));
+    }
+    match model.geometric.mode() {
+        GeometricStiffness::Off => {}
+        GeometricStiffness::Dynamic => {
+            return Err(CovarianceError::Integrator(
+                "geometric_stiffness = \"dynamic\": its Jacobian couples every lateral and axial \
+                 DOF of the collar at every step, which the covariance does not propagate; use \
+                 \"static\" or \"off\""
+                    .into(),
+            ));
+        }
+        GeometricStiffness::Static => {
+            let w0 = model.schedule.initial().static_wob;
+            if model.schedule.points().iter().any(|p| p.static_wob != w0)
+                || model.schedule.has_ramps()
+            {
+                return Err(CovarianceError::Integrator(
+                    "geometric_stiffness = \"static\" with a change of the hook load: the \
+                     covariance keeps K_G of the initial set point; use a constant hook load"
+                        .into(),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The Jacobian of step `step` into `g` (row-major `writes × reads`, minus `g_const`).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn jacobian_block(
+    model: &Model,
+    op: &crate::operation::OperatingPoint,
+    q: &[f64],
+    q_dot: &[f64],
+    jac: &mut ForceJacobian,
+    wpos: &[usize],
+    rpos: &[usize],
+    n: usize,
+    s: usize,
+    g_const: &[f64],
+    g: &mut [f64],
+) {
+    force_jacobian(model, op, q, q_dot, jac);
+    g.copy_from_slice(g_const);
+    for v in g.iter_mut() {
+        *v = -*v;
+    }
+    for &(i, j, val) in &jac.dq {
+        let (a, b) = (wpos[i], rpos[j]);
+        debug_assert!(a != usize::MAX && b != usize::MAX);
+        g[a * s + b] += val;
+    }
+    for &(i, j, val) in &jac.dv {
+        let (a, b) = (wpos[i], rpos[2 * n + j]);
+        debug_assert!(a != usize::MAX && b != usize::MAX);
+        g[a * s + b] += val;
+    }
+}
+
+/// Output maps of the seven channels: (state, coefficient) lists.
+pub(crate) type ChannelMaps = [Vec<(usize, f64)>; 7];
+
+/// The output maps of the channels of [`crate::monte_carlo::MC_CHANNELS`] at a state of the deterministic run, as
+/// (state, coefficient) lists of the tangent state (`δq` at `d`, `δq̇` at `2n + d`).
+pub(crate) fn output_maps(
+    model: &Model,
+    op: &crate::operation::OperatingPoint,
+    q: &[f64],
+    q_dot: &[f64],
+    out: &mut [Vec<(usize, f64)>; 7],
+) {
+    let n = model.n_dofs();
+    let d = model.dofs;
+    for o in out.iter_mut() {
+        o.clear();
+    }
+    out[0].push((2 * n + d.bit_theta, 1.0));
+    if let Some(t) = d.top_theta {
+        out[1].push((2 * n + t, 1.0));
+    }
+    out[2].push((d.bit_u, 1.0));
+    if let Some((a, b)) = d.bit_lateral {
+        out[3].push((a, 1.0));
+        out[4].push((b, 1.0));
+    }
+    let g = if op.off_bottom {
+        jacobian::BitRockGradient::default()
+    } else {
+        bit_rock_gradient(
+            model,
+            op,
+            q[d.bit_u],
+            q_dot[d.bit_u],
+            q[d.bit_theta],
+            q_dot[d.bit_theta],
+        )
+    };
+    let idx = [d.bit_u, 2 * n + d.bit_u, d.bit_theta, 2 * n + d.bit_theta];
+    for (ch, grad) in [(5, g.dwob), (6, g.dtob)] {
+        for (&i, c) in idx.iter().zip(grad) {
+            if c != 0.0 {
+                out[ch].push((i, c));
+            }
+        }
+    }
+}
+
+/// What the deterministic pass gives the covariance and the control variate: the response, its
+/// switching, and the tangent map with the pattern of its time-varying Jacobian.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    /// The static state.
+    pub static_state: StaticState,
+    /// The scheme's stability limits.
+    pub limits: StabilityLimits,
+    /// Deterministic channels per (row, channel).
+    pub mean: Vec<f64>,
+    counts: Vec<Counts>,
+    /// The tangent map.
+    pub map: TangentMap,
+    /// Row of `G` of each DOF (`usize::MAX` if none).
+    pub wpos: Vec<usize>,
+    /// Column of `G` of each tangent-state entry (`usize::MAX` if none).
+    pub rpos: Vec<usize>,
+    /// The constant part of `G` folded into the map.
+    pub g_const: Vec<f64>,
+    /// Wall-clock time of the deterministic pass [s].
+    pub deterministic_time_s: f64,
+}
+
+/// Runs the deterministic response of `model` under `run` from the static state, calling
+/// `observer` at every step.
+pub fn integrate_deterministic(
+    model: &Model,
+    run: &RunRequest,
+    static_state: &StaticState,
+    observer: &mut dyn FnMut(&StepView<'_>),
+) -> Result<(), CovarianceError> {
+    let q_dot0 = initial_velocity(model);
+    let mut obs = |v: &StepView<'_>| {
+        observer(v);
+        ControlFlow::Continue(())
+    };
+    FixedStep::new(run.integrator, model, run.dt)
+        .map_err(|e| RunError::Numerical(e.to_string()))?
+        .run(
+            model,
+            &static_state.q0,
+            &q_dot0,
+            run.n_steps(),
+            &mut NoNoise,
+            &mut obs,
+        )
+        .map(|_| ())
+        .map_err(|div| CovarianceError::Diverged(div.to_string()))
+}
+
+/// The deterministic pass and the tangent map of `model` under `run` (docs/model.md §19).
+pub fn setup(model: &Model, run: &RunRequest) -> Result<Setup, CovarianceError> {
+    check_covariance_request(model, run)?;
     let limits = check_request(model, run)?;
     let static_state = solve_static(model, model.schedule.initial())
         .map_err(|e| RunError::Numerical(e.to_string()))?;
-    let lin = Linearisation::new(model)?;
-    let n = lin.n;
-    let q_dot0 = initial_velocity(model);
+    let n = model.n_dofs();
     let n_steps = run.n_steps();
     let every = run.output_every();
-    let stride = covariance_stride(run.dt, every, req.max_step);
-    let h = stride as f64 * run.dt;
-    let watched = watched_dofs(model);
-    let nw = watched.len();
-    let n_sub = (n_steps / stride) as usize + 1;
     let rows = (n_steps / every) as usize + 1;
-    // Recorded along the deterministic run: watched q and q̇ and the set point at each
-    // covariance step, the channels at each output time, the switching counts per window.
-    let mut rec_q = vec![0.0; n_sub * nw];
-    let mut rec_v = vec![0.0; n_sub * nw];
-    let mut rec_op = vec![0usize; n_sub];
-    let mut mean = vec![0.0; rows * MC_CHANNELS.len()];
-    let mut touched = vec![false; model.lateral_nodes.len()];
-    let mut counts = vec![Counts::default(); run.windows.len()];
+    let d = model.dofs;
+    let clearance = model.wall.clearance;
     let omega_end: Vec<f64> = run
         .windows
         .iter()
         .map(|w| model.schedule.at(w.t1).desired_speed)
         .collect();
-    let d = model.dofs;
-    let clearance = model.wall.clearance;
-    let mut last_step = 0u64;
+    let integrate = |observer: &mut dyn FnMut(&StepView<'_>)| {
+        integrate_deterministic(model, run, &static_state, observer)
+    };
+    // Pass 1: the deterministic response, its switching, and the pattern of the Jacobians.
     let start = Instant::now();
-    let mut observer = |v: &StepView<'_>| {
-        let step = v.step;
-        last_step = step;
+    let mut mean = vec![0.0; rows * 7];
+    let mut touched = vec![false; model.lateral_nodes.len()];
+    let mut counts = vec![Counts::default(); run.windows.len()];
+    let mut pattern = std::collections::BTreeSet::new();
+    let mut jac = ForceJacobian::new();
+    let mut g_const_bit = (0.0, 0.0);
+    integrate(&mut |v: &StepView<'_>| {
         let mut wall = false;
         for (k, l) in model.lateral_nodes.iter().enumerate() {
             if v.q[l.v].hypot(v.q[l.w]) >= clearance {
@@ -372,16 +389,22 @@ pub fn run_covariance(
                 c.wall += u64::from(wall);
             }
         }
-        if step.is_multiple_of(stride) {
-            let k = (step / stride) as usize;
-            for (j, &dof) in watched.iter().enumerate() {
-                rec_q[k * nw + j] = v.q[dof];
-                rec_v[k * nw + j] = v.q_dot[dof];
-            }
-            rec_op[k] = v.operating_point;
+        let op = model.schedule.point(v.operating_point);
+        force_jacobian(model, &op, v.q, v.q_dot, &mut jac);
+        for &(i, j, _) in &jac.dq {
+            pattern.insert((i, j));
         }
-        if step.is_multiple_of(every) {
-            let r = (step / every) as usize;
+        for &(i, j, _) in &jac.dv {
+            pattern.insert((i, 2 * n + j));
+        }
+        if v.step == 0 {
+            let g = bit_rock_gradient(model, &op, v.q[d.bit_u], v.q_dot[d.bit_u], 0.0, 0.0);
+            if g.in_contact && !op.off_bottom {
+                g_const_bit = (-model.rock.stiffness, -model.rock.damping);
+            }
+        }
+        if v.step.is_multiple_of(every) {
+            let r = (v.step / every) as usize;
             let (bv, bw) = d.bit_lateral.map_or((0.0, 0.0), |(a, b)| (v.q[a], v.q[b]));
             mean[r * 7..(r + 1) * 7].copy_from_slice(&[
                 v.q_dot[d.bit_theta],
@@ -393,179 +416,187 @@ pub fn run_covariance(
                 v.forces.tob,
             ]);
         }
-        ControlFlow::Continue(())
-    };
-    let outcome = FixedStep::new(run.integrator, model, run.dt)
-        .map_err(|e| RunError::Numerical(e.to_string()))?
-        .run(
-            model,
-            &static_state.q0,
-            &q_dot0,
-            n_steps,
-            &mut NoNoise,
-            &mut observer,
-        );
-    if let Err(div) = outcome {
-        return Err(CovarianceError::Diverged(div.to_string()));
-    }
-    debug_assert_eq!(last_step, n_steps);
+    })?;
     let deterministic_time_s = start.elapsed().as_secs_f64();
+
+    // The tangent map: writes and reads of the time-varying Jacobian (always the bit's u, θ).
+    let mut writes: Vec<usize> = vec![d.bit_u, d.bit_theta];
+    let mut reads: Vec<usize> = vec![d.bit_u, 2 * n + d.bit_u, d.bit_theta, 2 * n + d.bit_theta];
+    for &(i, j) in &pattern {
+        if !writes.contains(&i) {
+            writes.push(i);
+        }
+        if !reads.contains(&j) {
+            reads.push(j);
+        }
+    }
+    let (r, s) = (writes.len(), reads.len());
+    let mut wpos = vec![usize::MAX; n];
+    for (k, &w) in writes.iter().enumerate() {
+        wpos[w] = k;
+    }
+    let mut rpos = vec![usize::MAX; 3 * n + 2];
+    for (k, &x) in reads.iter().enumerate() {
+        rpos[x] = k;
+    }
+    let mut g_const = vec![0.0; r * s];
+    g_const[wpos[d.bit_u] * s + rpos[d.bit_u]] = g_const_bit.0;
+    g_const[wpos[d.bit_u] * s + rpos[2 * n + d.bit_u]] = g_const_bit.1;
+    let k_g = if model.geometric.is_off() {
+        Vec::new()
+    } else {
+        static_geometric_stiffness(model, model.schedule.initial().static_wob)
+    };
+    let map = TangentMap::new(model, run.dt, writes, reads, g_const.clone(), &k_g)?;
+    Ok(Setup {
+        static_state,
+        limits,
+        mean,
+        counts,
+        map,
+        wpos,
+        rpos,
+        g_const,
+        deterministic_time_s,
+    })
+}
+
+/// Runs the linear covariance of `model` (docs/model.md §19): the exact covariance recursion of
+/// the paper scheme's tangent map along the deterministic run ([`discrete`]).
+pub fn run_covariance(
+    model: &Model,
+    req: &CovarianceRequest,
+) -> Result<CovarianceResult, CovarianceError> {
+    let run = &req.run;
+    let Setup {
+        static_state,
+        limits,
+        mean,
+        counts,
+        map,
+        wpos,
+        rpos,
+        g_const,
+        deterministic_time_s,
+    } = setup(model, run)?;
     let start = Instant::now();
-
-    // The nonlinear DOFs and the Jacobian block G(t) at every covariance step.
-    let touched_nodes: Vec<usize> = (0..touched.len()).filter(|&k| touched[k]).collect();
-    let dofs = nonlinear_dofs(model, &touched_nodes);
-    let r = dofs.len();
-    let s = 2 * r;
-    let mut pos = vec![usize::MAX; n];
-    for (k, &dof) in dofs.iter().enumerate() {
-        pos[dof] = k;
-    }
-    let mut gseq = vec![0.0; n_sub * r * s];
-    let mut q = vec![0.0; n];
-    let mut qd = vec![0.0; n];
+    let integrate = |observer: &mut dyn FnMut(&StepView<'_>)| {
+        integrate_deterministic(model, run, &static_state, observer)
+    };
+    let n = model.n_dofs();
+    let n_steps = run.n_steps();
+    let every = run.output_every();
+    let rows = (n_steps / every) as usize + 1;
+    let (r, s) = (map.writes.len(), map.reads.len());
     let mut jac = ForceJacobian::new();
-    let ops = model.schedule.points();
-    for k in 0..n_sub {
-        for (j, &dof) in watched.iter().enumerate() {
-            q[dof] = rec_q[k * nw + j];
-            qd[dof] = rec_v[k * nw + j];
-        }
-        force_jacobian(model, &ops[rec_op[k]], &q, &qd, &mut jac);
-        let g = &mut gseq[k * r * s..(k + 1) * r * s];
-        for &(i, j, val) in &jac.dq {
-            g[pos[i] * s + pos[j]] += val;
-        }
-        for &(i, j, val) in &jac.dv {
-            g[pos[i] * s + r + pos[j]] += val;
-        }
-    }
-    // Ḡ: the average over the final revolution at the final set point.
-    let omega = ops[rec_op[n_sub - 1]].desired_speed.abs().max(1e-9);
-    let per_rev = ((std::f64::consts::TAU / omega / h).round() as usize).clamp(1, n_sub);
-    let mut g_mean = vec![0.0; r * s];
-    for k in n_sub - per_rev..n_sub {
-        for (a, b) in g_mean.iter_mut().zip(&gseq[k * r * s..(k + 1) * r * s]) {
-            *a += b / per_rev as f64;
-        }
-    }
-    // The unbalance (a rotating force on the lateral DOFs driven by the twist) has a zero mean
-    // and couples the bending planes to the torsion one way only: it stays wholly in the time
-    // variation, so that A₀ keeps the torsion and the two planes (which share their eigenvalues)
-    // decoupled and diagonalisable apart.
-    let mut is_lateral = vec![false; n];
-    let mut is_twist = vec![false; n];
-    for node in &model.mesh.nodes {
-        for kind in [crate::fe::Dof::V, crate::fe::Dof::W] {
-            if let Some(x) = node.dof(kind) {
-                is_lateral[x] = true;
-            }
-        }
-        if let Some(x) = node.dof(crate::fe::Dof::ThetaU) {
-            is_twist[x] = true;
-        }
-    }
-    for (a, &row) in dofs.iter().enumerate() {
-        for (b, &col) in dofs.iter().enumerate() {
-            if is_lateral[row] && is_twist[col] {
-                g_mean[a * s + b] = 0.0;
-                g_mean[a * s + r + b] = 0.0;
-            }
-        }
-    }
-    for k in 0..n_sub {
-        for (a, b) in gseq[k * r * s..(k + 1) * r * s].iter_mut().zip(&g_mean) {
-            *a -= b;
-        }
-    }
-    let sys = lin.system(&dofs, &g_mean);
-    let basis = EigenBasis::new(&sys)?;
-    let m = basis.m;
-
-    // Output maps at covariance step k, as (state, coefficient) lists per channel.
-    let every_sub = (every / stride) as usize;
-    let at = |k: usize, dof: usize| {
-        let j = watched
-            .iter()
-            .position(|&w| w == dof)
-            .expect("a watched DOF");
-        (rec_q[k * nw + j], rec_v[k * nw + j])
-    };
-    let output_map = |k: usize, ch: usize, out: &mut Vec<(usize, f64)>| {
-        out.clear();
-        match ch {
-            0 => out.push((n + d.bit_theta, 1.0)),
-            1 => {
-                if let Some(t) = d.top_theta {
-                    out.push((n + t, 1.0));
-                }
-            }
-            2 => out.push((d.bit_u, 1.0)),
-            3 | 4 => {
-                if let Some((a, b)) = d.bit_lateral {
-                    out.push((if ch == 3 { a } else { b }, 1.0));
-                }
-            }
-            _ => {
-                let (x, xd) = at(k, d.bit_u);
-                let (p, pd) = at(k, d.bit_theta);
-                let g = bit_rock_gradient(model, &ops[rec_op[k]], x, xd, p, pd);
-                let grad = if ch == 5 { g.dwob } else { g.dtob };
-                for (idx, c) in [d.bit_u, n + d.bit_u, d.bit_theta, n + d.bit_theta]
-                    .into_iter()
-                    .zip(grad)
-                {
-                    if c != 0.0 {
-                        out.push((idx, c));
-                    }
-                }
-            }
-        }
-    };
-    let mut hmap = Vec::with_capacity(4);
-    let mut gvec = vec![c64::new(0.0, 0.0); m];
-    let mut sigmas = |k: usize, x: &[c64], out: &mut [f64]| {
-        for (ch, o) in out.iter_mut().enumerate() {
-            output_map(k, ch, &mut hmap);
-            basis.project_output(&hmap, &mut gvec);
-            *o = basis.quadratic(x, &gvec).max(0.0).sqrt();
-        }
-    };
+    let m = map.m;
+    let mut rec = Recursion::new(&map, req.s0);
+    let mut g = vec![0.0; r * s];
+    let mut gproj = vec![c64::new(0.0, 0.0); m];
+    let mut maps: [Vec<(usize, f64)>; 7] = Default::default();
     let mut std = vec![0.0; rows * 7];
-    let mut prop = Propagator::new(&basis, h, req.s0);
-    let block = r * s;
-    let gat = |k: usize| &gseq[k * block..(k + 1) * block];
-    if req.stationary {
-        // The final revolution, steps first ..= n_sub − 1, taken as periodic.
-        let first = n_sub - 1 - per_rev.min(n_sub - 1);
-        let len = n_sub - 1 - first;
-        let mut x = stationary_periodic(&basis, &mut prop, &gseq, block, first, len)?;
-        let mut per_phase = vec![0.0; (len + 1) * 7];
-        for k in first..n_sub {
-            let kk = k - first;
-            sigmas(k, &x, &mut per_phase[kk * 7..kk * 7 + 7]);
-            if k + 1 < n_sub {
-                prop.step(&mut x, gat(k), gat(k + 1));
+    let ops_last = model.schedule.at(run.duration);
+    let omega = ops_last.desired_speed.abs().max(1e-9);
+    let per_rev = ((std::f64::consts::TAU / omega / run.dt).round() as u64).clamp(1, n_steps);
+    let first = n_steps - per_rev;
+    let mut deflated = Vec::new();
+
+    if !req.stationary {
+        // Pass 2: the recursion along the deterministic run.
+        integrate(&mut |v: &StepView<'_>| {
+            let op = model.schedule.point(v.operating_point);
+            if v.step.is_multiple_of(every) {
+                let row = (v.step / every) as usize;
+                output_maps(model, &op, v.q, v.q_dot, &mut maps);
+                for ch in 0..7 {
+                    std[row * 7 + ch] = rec.variance(&maps[ch], &mut gproj).sqrt();
+                }
+            }
+            if v.step < n_steps {
+                jacobian_block(
+                    model, &op, v.q, v.q_dot, &mut jac, &wpos, &rpos, n, s, &g_const, &mut g,
+                );
+                rec.step(&g);
+            }
+        })?;
+    } else {
+        // Pass 2: the Jacobians and output maps of the final revolution, taken as periodic.
+        let len = per_rev as usize;
+        let mut gseq = vec![0.0; len * r * s];
+        let mut out_maps: Vec<(u64, ChannelMaps)> = Vec::new();
+        integrate(&mut |v: &StepView<'_>| {
+            if v.step < first {
+                return;
+            }
+            let op = model.schedule.point(v.operating_point);
+            if v.step < n_steps {
+                let k = (v.step - first) as usize;
+                jacobian_block(
+                    model,
+                    &op,
+                    v.q,
+                    v.q_dot,
+                    &mut jac,
+                    &wpos,
+                    &rpos,
+                    n,
+                    s,
+                    &g_const,
+                    &mut gseq[k * r * s..(k + 1) * r * s],
+                );
+            }
+            if v.step.is_multiple_of(every) {
+                output_maps(model, &op, v.q, v.q_dot, &mut maps);
+                out_maps.push((v.step, maps.clone()));
+            }
+        })?;
+        let gat = |k: usize| &gseq[k * r * s..(k + 1) * r * s];
+        // Q_T: the covariance over the revolution from zero (the start column only at t = 0).
+        rec.skip_start();
+        for k in 0..len {
+            rec.step(gat(k));
+        }
+        let q_t = rec.x.clone();
+        // Φ_T: the identity through the noise-free map.
+        let mut phi = vec![c64::new(0.0, 0.0); m * m];
+        for i in 0..m {
+            phi[i * m + i] = c64::new(1.0, 0.0);
+        }
+        for k in 0..len {
+            rec.map_columns(&mut phi, gat(k));
+        }
+        let (x, neutral) = periodic_lyapunov(&phi, &q_t, m)?;
+        deflated = neutral;
+        rec.x.copy_from_slice(&x);
+        // σ over the revolution, then every output row at the same phase.
+        let mut per_phase: Vec<(u64, [f64; 7])> = Vec::new();
+        let mut next = 0;
+        for k in 0..=len {
+            let step = first + k as u64;
+            if next < out_maps.len() && out_maps[next].0 == step {
+                let mut sig = [0.0; 7];
+                for (ch, sg) in sig.iter_mut().enumerate() {
+                    *sg = rec.variance(&out_maps[next].1[ch], &mut gproj).sqrt();
+                }
+                per_phase.push((k as u64, sig));
+                next += 1;
+            }
+            if k < len {
+                rec.step(gat(k));
             }
         }
         for row in 0..rows {
-            let k = row * every_sub;
-            let kk = if k >= first {
-                k - first
-            } else {
-                (k as i64 - first as i64).rem_euclid(len.max(1) as i64) as usize
-            };
-            std[row * 7..row * 7 + 7].copy_from_slice(&per_phase[kk * 7..kk * 7 + 7]);
-        }
-    } else {
-        let mut x = vec![c64::new(0.0, 0.0); m * m];
-        sigmas(0, &x, &mut std[0..7]);
-        for k in 0..n_sub - 1 {
-            prop.step(&mut x, gat(k), gat(k + 1));
-            if (k + 1).is_multiple_of(every_sub) {
-                let row = (k + 1) / every_sub;
-                sigmas(k + 1, &x, &mut std[row * 7..row * 7 + 7]);
-            }
+            let step = row as u64 * every;
+            let phase = (step as i64 - first as i64).rem_euclid(per_rev as i64) as u64;
+            let best = per_phase
+                .iter()
+                .min_by_key(|(k, _)| {
+                    let dist = k.abs_diff(phase) % per_rev;
+                    dist.min(per_rev - dist)
+                })
+                .map(|p| p.1)
+                .unwrap_or([0.0; 7]);
+            std[row * 7..row * 7 + 7].copy_from_slice(&best);
         }
     }
     let covariance_time_s = start.elapsed().as_secs_f64();
@@ -578,7 +609,20 @@ pub fn run_covariance(
         .iter()
         .map(|w| window_figures(&mean, &std, &times, w, run.dt))
         .collect();
-    let validity = validity(model, run, &counts, &mean, &std, &times);
+    let mut validity = validity(model, run, &counts, &mean, &std, &times);
+    if !deflated.is_empty() {
+        validity.note.push_str(&format!(
+            "; stationary: {} neutral multiplier(s) of the final revolution (|μ| = {}) left out — \
+             a drift without restoring force, chiefly the string's mean angle, whose variance \
+             grows without bound; the channels' σ exclude it",
+            deflated.len(),
+            deflated
+                .iter()
+                .map(|m: &f64| format!("{m:.9}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
     Ok(CovarianceResult {
         static_state,
         limits,
@@ -589,45 +633,60 @@ pub fn run_covariance(
         validity,
         states: m,
         nonlinear_dofs: r,
-        step: h,
-        condition: basis.condition,
+        step: run.dt,
+        condition: map.basis.condition,
         deterministic_time_s,
         covariance_time_s,
     })
 }
 
-/// The periodic steady state at the start of the revolution `first .. first + len` of the
-/// covariance steps: monodromy `Φ_T` (by the same ETD2RK on the columns of the identity) and
-/// `Q_T` (the covariance over the revolution from zero), then Smith's doubling on
-/// `X = Φ X Φᴴ + Q`. Time-invariant systems (`G ≡ 0`) get the Lyapunov solution directly.
-fn stationary_periodic(
-    basis: &EigenBasis,
-    prop: &mut Propagator<'_>,
-    gseq: &[f64],
-    block: usize,
-    first: usize,
-    len: usize,
-) -> Result<Vec<c64>, CovarianceError> {
-    let m = basis.m;
-    let gat = |k: usize| &gseq[k * block..(k + 1) * block];
-    let invariant = (first..=first + len).all(|k| gat(k).iter().all(|&v| v == 0.0));
-    if invariant || len == 0 {
-        return Ok(basis.stationary(prop.s0())?);
+/// Multipliers within this distance of the unit circle are neutral (a drift without restoring
+/// force): left out of the periodic steady state.
+pub const NEUTRAL_MULTIPLIER: f64 = 1e-6;
+
+/// The periodic steady state `X = Φ X Φᴴ + Q` (row-major `m × m`) through the eigendecomposition
+/// `Φ = W D W⁻¹`: `X̂_ab = Q̂_ab / (1 − d_a d̄_b)` with `Q̂ = W⁻¹ Q W⁻ᴴ`, the neutral multipliers
+/// (`| |d| − 1 | ≤` [`NEUTRAL_MULTIPLIER`]·10³ and `|d| ≥ 1 −` [`NEUTRAL_MULTIPLIER`]) left out and
+/// their moduli returned. Fails when a multiplier lies clearly outside the unit circle.
+pub fn periodic_lyapunov(
+    phi: &[c64],
+    q: &[c64],
+    m: usize,
+) -> Result<(Vec<c64>, Vec<f64>), CovarianceError> {
+    use faer::linalg::solvers::Solve;
+    let f = Mat::<c64>::from_fn(m, m, |i, j| phi[i * m + j]);
+    let eig = f.eigen().map_err(|_| LtvError::NoConvergence)?;
+    let w = eig.U().to_owned();
+    let d: Vec<c64> = (0..m).map(|i| eig.S()[i]).collect();
+    let mut keep = vec![true; m];
+    let mut neutral = Vec::new();
+    for (a, da) in d.iter().enumerate() {
+        let r = da.norm();
+        if r > 1.0 + 1e3 * NEUTRAL_MULTIPLIER {
+            return Err(CovarianceError::Linear(LtvError::Unstable {
+                re: da.re,
+                im: da.im,
+            }));
+        }
+        if r >= 1.0 - NEUTRAL_MULTIPLIER {
+            keep[a] = false;
+            neutral.push(r);
+        }
     }
-    // Q_T: the covariance over the revolution from zero.
-    let mut q = vec![c64::new(0.0, 0.0); m * m];
-    for k in first..first + len {
-        prop.step(&mut q, gat(k), gat(k + 1));
-    }
-    // Φ_T: the columns of the identity through the noise-free recursion.
-    let mut phi = vec![c64::new(0.0, 0.0); m * m];
-    for i in 0..m {
-        phi[i * m + i] = c64::new(1.0, 0.0);
-    }
-    for k in first..first + len {
-        prop.step_vectors(&mut phi, gat(k), gat(k + 1));
-    }
-    Ok(smith(&phi, &q, m)?)
+    let lu = w.as_ref().partial_piv_lu();
+    let qm = Mat::<c64>::from_fn(m, m, |i, j| q[i * m + j]);
+    // Q̂ = W⁻¹ Q W⁻ᴴ = W⁻¹ (W⁻¹ Qᴴ)ᴴ, with Q Hermitian.
+    let t = lu.solve(&qm);
+    let qh = lu.solve(t.adjoint().to_owned());
+    let xh = Mat::<c64>::from_fn(m, m, |a, b| {
+        if keep[a] && keep[b] {
+            qh[(a, b)] / (c64::new(1.0, 0.0) - d[a] * d[b].conj())
+        } else {
+            c64::new(0.0, 0.0)
+        }
+    });
+    let x = &w * &xh * w.adjoint();
+    Ok(((0..m * m).map(|k| x[(k / m, k % m)]).collect(), neutral))
 }
 
 /// The solution of the discrete Lyapunov equation `X = Φ X Φᴴ + Q` (row-major `m × m`) by
@@ -790,4 +849,55 @@ fn validity(
         linear,
         note,
     }
+}
+
+/// `summary.json` of `drillsim covariance`: the Monte Carlo's fields (so `plot` and `report` read
+/// it as one, with `samples` 0 and standard errors 0) and the method, its validity and timings.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CovarianceSummary {
+    /// The Monte Carlo's `summary.json` fields.
+    #[serde(flatten)]
+    pub mc: crate::monte_carlo::files::McSummary,
+    /// `"linear-covariance"`.
+    pub method: String,
+    /// Whether σ is the periodic steady state of the final operating point (`--stationary`).
+    pub stationary: bool,
+    /// Where the linearisation is doubtful.
+    pub validity: Validity,
+    /// States of the tangent map (`3n + 2`).
+    pub states: usize,
+    /// DOFs whose force laws are nonlinear along the run.
+    pub nonlinear_dofs: usize,
+    /// Condition number of the eigenvectors of the tangent map's constant part.
+    pub eigenvector_condition: f64,
+    /// Wall-clock time of the deterministic pass [s].
+    pub deterministic_time_s: f64,
+    /// Wall-clock time of the covariance (and second deterministic) pass [s].
+    pub covariance_time_s: f64,
+}
+
+/// The value of `method` in a covariance `summary.json`.
+pub const METHOD: &str = "linear-covariance";
+
+/// Writes `stats.csv` of a covariance run in the Monte Carlo's columns
+/// ([`crate::monte_carlo::files::stats_columns`]): mean (the deterministic response), σ, and
+/// standard errors 0.
+pub fn write_stats_csv(path: &std::path::Path, res: &CovarianceResult) -> std::io::Result<()> {
+    use std::io::Write;
+    let cols = crate::monte_carlo::files::stats_columns(&crate::monte_carlo::MC_CHANNELS);
+    let tmp = path.with_extension("csv.partial");
+    {
+        let mut w = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
+        writeln!(w, "{}", cols.join(","))?;
+        for (r, &t) in res.times.iter().enumerate() {
+            write!(w, "{t:e}")?;
+            for ch in 0..7 {
+                let (m, s) = (res.mean[r * 7 + ch], res.std[r * 7 + ch]);
+                write!(w, ",{m:e},{s:e},{:e},{:e}", 0.0, 0.0)?;
+            }
+            writeln!(w)?;
+        }
+        w.flush()?;
+    }
+    std::fs::rename(&tmp, path)
 }
