@@ -130,6 +130,7 @@ fn map_request(duration: f64) -> MapRequest {
         integrator: IntegratorKind::Central,
         dt: None,
         threads: 2,
+        gains: None,
     }
 }
 
