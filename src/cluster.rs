@@ -11,6 +11,10 @@
 //! the running total and one block in flight. Communication per rank: one block summary per 16
 //! samples, plus a 16-byte progress message per second.
 //!
+//! [`run_items_mpi`] is the same transport for a job of independent work items (the runs of
+//! `drillsim uq`, the points of `drillsim map`): contiguous shares ([`share`]), the same progress
+//! and silence limit, and the items gathered on rank 0 in rank order.
+//!
 //! Failure: a rank that fails (divergence, a bad block, a silent rank) ends the whole job through
 //! the caller's `fatal` (which prints and calls `MPI_Abort`); rank 0 waits for a rank that is still
 //! running at most the silence limit between two of its messages, so a stopped or hung rank ends
@@ -32,6 +36,10 @@ use std::time::{Duration, Instant};
 const TAG_PROGRESS: i32 = 11;
 /// Tag of the block summaries (the JSON of a [`CheckedBlock`]).
 const TAG_BLOCK: i32 = 12;
+/// Tag of the result batches of [`run_items_mpi`] (a JSON array of items).
+const TAG_ITEMS: i32 = 13;
+/// Items per result message of [`run_items_mpi`].
+const ITEMS_PER_MESSAGE: usize = 256;
 /// A running rank tells rank 0 its progress at least this often.
 const HEARTBEAT: Duration = Duration::from_secs(1);
 /// Bytes of a fingerprint exchanged by [`Cluster::agree`] (a SHA-256 in hex).
@@ -163,6 +171,17 @@ pub enum ClusterError {
         /// What is wrong.
         what: String,
     },
+    /// Results of [`run_items_mpi`] that do not fit the rank's share.
+    #[error("MPI rank {rank} sent bad results: {what}")]
+    BadItems {
+        /// The sender.
+        rank: u64,
+        /// What is wrong.
+        what: String,
+    },
+    /// This rank's share of a [`run_items_mpi`] job failed.
+    #[error("{0}")]
+    Failed(String),
 }
 
 impl ClusterError {
@@ -207,11 +226,11 @@ pub struct ClusterRun {
 }
 
 /// What the engine thread tells the communicating thread.
-enum Event {
-    /// Samples of the part merged so far.
+enum Event<R> {
+    /// Samples (work items) of the part done so far.
     Done(u64),
     /// The part finished (or failed).
-    Finished(Box<Result<McResult, McError>>),
+    Finished(Box<R>),
 }
 
 /// Runs this rank's share of the Monte Carlo `req` (see the module documentation). The engine
@@ -231,7 +250,7 @@ pub fn run_monte_carlo_mpi(
     let (rank, ranks) = (cluster.rank(), cluster.size());
     let range = rank_range(req.samples, rank, ranks)?;
     let start = Instant::now();
-    let (tx, rx) = mpsc::channel::<Event>();
+    let (tx, rx) = mpsc::channel::<Event<Result<McResult, McError>>>();
     let engine_range = range.clone();
     let (outcome, peers) = std::thread::scope(|s| {
         s.spawn(move || {
@@ -247,9 +266,14 @@ pub fn run_monte_carlo_mpi(
             let r = run_monte_carlo_with(model, req, &plan, &mut NoHooks, &mut report);
             let _ = tx.send(Event::Finished(Box::new(r)));
         });
-        follow_engine(cluster, req, &rx, silence, progress, fatal)
+        let lens = (0..ranks)
+            .map(|r| part_range(req.samples, r, ranks).map_or(0, |p| p.end - p.start))
+            .collect();
+        let peers = Peers::new(lens, silence);
+        let info = (req.samples, req.threads as u64);
+        follow_engine(cluster, info, peers, &rx, progress, fatal)
     });
-    let local = outcome?;
+    let local = outcome.and_then(|r| r.map_err(ClusterError::from))?;
     match &local.ensemble.status {
         EnsembleStatus::Ok => {}
         EnsembleStatus::Diverged { sample, divergence } => {
@@ -277,7 +301,7 @@ pub fn run_monte_carlo_mpi(
         for (i, b) in blocks.iter().enumerate() {
             let bytes = serde_json::to_vec(&CheckedBlock::new(first_block + i as u64, b))
                 .map_err(|e| ClusterError::Stopped(format!("cannot serialise a block: {e}")))?;
-            send_politely(&me, &bytes);
+            send_politely(&me, &bytes, TAG_BLOCK);
         }
         return Ok(ClusterRun {
             local,
@@ -332,9 +356,9 @@ pub fn run_monte_carlo_mpi(
 
 /// Sends `bytes` to `to` as a block summary, testing for completion every few milliseconds
 /// instead of spinning in a blocking send (rank 0 may still be running its own samples).
-fn send_politely(to: &mpi::topology::Process<'_>, bytes: &[u8]) {
+fn send_politely(to: &mpi::topology::Process<'_>, bytes: &[u8], tag: i32) {
     mpi::request::scope(|scope| {
-        let mut req = to.immediate_send_with_tag(scope, bytes, TAG_BLOCK);
+        let mut req = to.immediate_send_with_tag(scope, bytes, tag);
         loop {
             match req.test() {
                 Ok(_) => break,
@@ -361,14 +385,13 @@ struct Peers {
 }
 
 impl Peers {
-    fn new(req: &McRequest, ranks: u64, silence: Duration) -> Self {
-        let n = ranks as usize;
+    /// Peers running `len[r]` samples (work items) each, rank order.
+    fn new(len: Vec<u64>, silence: Duration) -> Self {
+        let n = len.len();
         Self {
             done: vec![0; n],
             threads: vec![0; n],
-            len: (0..ranks)
-                .map(|r| part_range(req.samples, r, ranks).map_or(0, |p| p.end - p.start))
-                .collect(),
+            len,
             heard: vec![Instant::now(); n],
             silence,
         }
@@ -412,17 +435,17 @@ impl Peers {
 
 /// The communicating thread while this rank's engine runs: forwards progress (other ranks) or
 /// collects it (rank 0) until the engine finishes; returns the engine's result and, on rank 0,
-/// what it knows of the others.
-fn follow_engine(
+/// what it knows of the others. `(total, threads)`: the samples (work items) of the whole job and
+/// this rank's worker threads.
+fn follow_engine<R>(
     cluster: &Cluster,
-    req: &McRequest,
-    rx: &mpsc::Receiver<Event>,
-    silence: Duration,
+    (total, threads): (u64, u64),
+    mut peers: Peers,
+    rx: &mpsc::Receiver<Event<R>>,
     progress: &mut dyn FnMut(u64, u64),
     fatal: &dyn Fn(ClusterError) -> Infallible,
-) -> (Result<McResult, ClusterError>, Peers) {
-    let (rank, ranks) = (cluster.rank(), cluster.size());
-    let mut peers = Peers::new(req, ranks, silence);
+) -> (Result<R, ClusterError>, Peers) {
+    let rank = cluster.rank();
     let mut done = 0u64;
     let mut sent: Option<(u64, Instant)> = None;
     let wait = if rank == 0 {
@@ -433,7 +456,7 @@ fn follow_engine(
     loop {
         match rx.recv_timeout(wait) {
             Ok(Event::Done(d)) => done = d,
-            Ok(Event::Finished(r)) => return (r.map_err(ClusterError::from), peers),
+            Ok(Event::Finished(r)) => return (Ok(*r), peers),
             Err(mpsc::RecvTimeoutError::Timeout) => {}
             Err(mpsc::RecvTimeoutError::Disconnected) => {
                 return (
@@ -446,7 +469,7 @@ fn follow_engine(
         }
         if rank == 0 {
             peers.listen(cluster).unwrap_or_else(|e| match fatal(e) {});
-            progress(peers.done_total() + done, req.samples);
+            progress(peers.done_total() + done, total);
         } else {
             let due = sent.is_none_or(|(d, at)| {
                 at.elapsed() >= HEARTBEAT || (d != done && at.elapsed() >= wait)
@@ -455,9 +478,140 @@ fn follow_engine(
                 cluster
                     .world
                     .process_at_rank(0)
-                    .send_with_tag(&[done, req.threads as u64][..], TAG_PROGRESS);
+                    .send_with_tag(&[done, threads][..], TAG_PROGRESS);
                 sent = Some((done, Instant::now()));
             }
         }
     }
+}
+
+/// What [`run_items_mpi`] gives a rank.
+#[derive(Debug)]
+pub struct ItemsRun<T> {
+    /// On rank 0: the items of every rank in rank order (its own first), as one process would
+    /// have made them; on the other ranks: their own.
+    pub items: Vec<T>,
+    /// On rank 0: the worker threads of all ranks together; this rank's otherwise.
+    pub threads: u64,
+    /// Wall-clock time of the run on this rank [s].
+    pub wall_time_s: f64,
+}
+
+/// Runs this rank's share of a job of independent work items (the runs of `drillsim uq`, the
+/// points of `drillsim map`) with the transport of [`run_monte_carlo_mpi`]: `work(report)` makes
+/// this rank's `counts[rank]` items on a thread of its own, calling `report(done)` (from any
+/// thread) as they finish,
+/// while this thread forwards the progress to rank 0 (a heartbeat at least every second); a
+/// finished rank sends rank 0 its items (JSON, whose numbers read back to the same doubles), in
+/// batches of [`ITEMS_PER_MESSAGE`], and rank 0 gathers them in rank order, so its items are those
+/// of one process running all of them in the same order. `counts` (items per rank, rank order)
+/// must be the same on every rank. On rank 0, `progress(done, total)` reports the items done
+/// across all ranks. Failures are handled as in [`run_monte_carlo_mpi`]: `silence` bounds rank 0's
+/// wait for a running rank, and an error that leaves other ranks waiting calls `fatal`.
+#[allow(clippy::too_many_arguments)]
+pub fn run_items_mpi<T, W>(
+    cluster: &Cluster,
+    counts: &[u64],
+    threads: u64,
+    silence: Duration,
+    work: W,
+    progress: &mut dyn FnMut(u64, u64),
+    fatal: &dyn Fn(ClusterError) -> Infallible,
+) -> Result<ItemsRun<T>, ClusterError>
+where
+    T: serde::Serialize + serde::de::DeserializeOwned + Send,
+    W: FnOnce(&(dyn Fn(u64) + Sync)) -> Result<Vec<T>, ClusterError> + Send,
+{
+    let (rank, ranks) = (cluster.rank(), cluster.size());
+    if counts.len() as u64 != ranks {
+        return Err(ClusterError::Failed(format!(
+            "{} shares for {ranks} MPI ranks",
+            counts.len()
+        )));
+    }
+    let mine = counts[rank as usize];
+    let total: u64 = counts.iter().sum();
+    let start = Instant::now();
+    let (tx, rx) = mpsc::channel::<Event<Result<Vec<T>, ClusterError>>>();
+    let (outcome, mut peers) = std::thread::scope(|s| {
+        s.spawn(move || {
+            let done_tx = tx.clone();
+            let report = move |done: u64| {
+                let _ = done_tx.send(Event::Done(done));
+            };
+            let r = work(&report);
+            let _ = tx.send(Event::Finished(Box::new(r)));
+        });
+        let peers = Peers::new(counts.to_vec(), silence);
+        follow_engine(cluster, (total, threads), peers, &rx, progress, fatal)
+    });
+    let mut items = outcome.and_then(|r| r)?;
+    if items.len() as u64 != mine {
+        return Err(ClusterError::Stopped(format!(
+            "{} of {mine} done",
+            items.len()
+        )));
+    }
+    if rank != 0 {
+        let me = cluster.world.process_at_rank(0);
+        me.send_with_tag(&[mine, threads][..], TAG_PROGRESS);
+        for batch in items.chunks(ITEMS_PER_MESSAGE) {
+            let bytes = serde_json::to_vec(batch)
+                .map_err(|e| ClusterError::Failed(format!("cannot serialise the results: {e}")))?;
+            send_politely(&me, &bytes, TAG_ITEMS);
+        }
+        return Ok(ItemsRun {
+            items,
+            threads,
+            wall_time_s: start.elapsed().as_secs_f64(),
+        });
+    }
+    // Rank 0: every other rank's items, in rank order.
+    for r in 1..ranks {
+        let want = counts[r as usize];
+        let mut got = 0u64;
+        while got < want {
+            let from = cluster.world.process_at_rank(r as i32);
+            match from.immediate_matched_probe_with_tag(TAG_ITEMS) {
+                Some(matched) => {
+                    let (bytes, _) = matched.matched_receive_vec::<u8>();
+                    let batch = serde_json::from_slice::<Vec<T>>(&bytes)
+                        .map_err(|e| e.to_string())
+                        .and_then(|b| match b.len() as u64 {
+                            0 => Err("an empty batch".to_string()),
+                            n if got + n > want => {
+                                Err(format!("{} results for a share of {want}", got + n))
+                            }
+                            _ => Ok(b),
+                        })
+                        .unwrap_or_else(|what| {
+                            match fatal(ClusterError::BadItems { rank: r, what }) {}
+                        });
+                    got += batch.len() as u64;
+                    items.extend(batch);
+                }
+                None => {
+                    peers.listen(cluster).unwrap_or_else(|e| match fatal(e) {});
+                    progress(peers.done_total() + mine, total);
+                    std::thread::sleep(Duration::from_millis(2));
+                }
+            }
+        }
+    }
+    progress(total, total);
+    Ok(ItemsRun {
+        items,
+        threads: peers.threads() + threads,
+        wall_time_s: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// The contiguous share of rank `rank` of `ranks` in `n` items: `⌊r n/P⌋ … ⌊(r + 1) n/P⌋ − 1`
+/// (balanced to one item, deterministic); `None` when a rank would have none (`P > n`).
+pub fn share(n: u64, rank: u64, ranks: u64) -> Option<std::ops::Range<u64>> {
+    if ranks == 0 || rank >= ranks || ranks > n {
+        return None;
+    }
+    let (n, r, p) = (n as u128, rank as u128, ranks as u128);
+    Some((r * n / p) as u64..((r + 1) * n / p) as u64)
 }

@@ -233,7 +233,7 @@ pub fn map_warnings(points: &[MapPoint]) -> Vec<String> {
 }
 
 /// A grid point: ω_d, r_h and, for a gain map, `(k_p, k_i)`.
-type GridPoint = (f64, f64, Option<(f64, f64)>);
+pub type GridPoint = (f64, f64, Option<(f64, f64)>);
 
 /// Runs every point of the map; points come back in grid order (speeds outer, ratios inner).
 pub fn run_map(case: &Case, req: &MapRequest) -> Result<Vec<MapPoint>, MapError> {
@@ -269,7 +269,14 @@ pub fn run_map_with_stop(
     progress: &(dyn Fn(usize, usize) + Sync),
     stop: &AtomicBool,
 ) -> Result<Vec<MapPoint>, MapError> {
-    let grid: Vec<GridPoint> = match &req.gains {
+    let jobs = prepare_map_share(case, req, 0..usize::MAX)?;
+    run_map_jobs(&jobs, req, progress, stop)
+}
+
+/// The grid points of a map in grid order (speeds outer, ratios inner; for a gain map `k_p` outer,
+/// `k_i` inner).
+pub fn map_grid(case: &Case, req: &MapRequest) -> Vec<GridPoint> {
+    match &req.gains {
         None => req
             .speeds
             .iter()
@@ -285,7 +292,33 @@ pub fn run_map_with_stop(
                 .flat_map(|&kp| g.ki_nm_rad.iter().map(move |&ki| (s, r, Some((kp, ki)))))
                 .collect()
         }
-    };
+    }
+}
+
+/// The points `share` of a map's grid (clipped to the grid; e.g. one MPI rank's share of
+/// `drillsim map`), each built and checked, ready for [`run_map_jobs`].
+pub struct MapJobs(Vec<(f64, f64, Option<(f64, f64)>, Model, RunRequest)>);
+
+impl MapJobs {
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    /// Whether there is no point.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
+/// Builds and checks the points `share` (indices in grid order, clipped to the grid) of the map
+/// `req` before any run; the settings are checked for the whole grid.
+pub fn prepare_map_share(
+    case: &Case,
+    req: &MapRequest,
+    share: std::ops::Range<usize>,
+) -> Result<MapJobs, MapError> {
+    let grid = map_grid(case, req);
     if grid.is_empty() {
         return Err(MapError::Settings(
             "the grid needs at least one speed and one hook-load ratio".into(),
@@ -300,8 +333,9 @@ pub fn run_map_with_stop(
         ));
     }
     // Build and check every point before any work.
+    let share = share.start.min(grid.len())..share.end.min(grid.len());
     let mut jobs = Vec::new();
-    for &(speed, ratio, gains) in &grid {
+    for &(speed, ratio, gains) in &grid[share] {
         {
             let mut c = case_at(case, speed, ratio, req.duration);
             if let (Some((kp, ki)), Some(g)) = (gains, &req.gains) {
@@ -343,6 +377,18 @@ pub fn run_map_with_stop(
             jobs.push((speed, ratio, gains, model, run));
         }
     }
+    Ok(MapJobs(jobs))
+}
+
+/// Runs the points `jobs` (from [`prepare_map_share`]) of the map `req` on `req.threads` threads;
+/// the points come back in grid order; `progress` and `stop` as in [`run_map_with_stop`].
+pub fn run_map_jobs(
+    jobs: &MapJobs,
+    req: &MapRequest,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    stop: &AtomicBool,
+) -> Result<Vec<MapPoint>, MapError> {
+    let jobs = &jobs.0;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(req.threads)
         .thread_name(|i| format!("drillsim-map-{i}"))

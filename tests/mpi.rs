@@ -280,7 +280,7 @@ mod with_mpi {
         c.arg("static");
         let (o, _) = run_bounded(c, Duration::from_secs(60));
         assert_eq!(o.status.code(), Some(2), "{}", text(&o));
-        let said = "drillsim static: only `drillsim mc` runs over MPI ranks (2 were started)";
+        let said = "drillsim static: only `drillsim mc`, `uq` and `map` run over MPI ranks (2 were started)";
         assert_eq!(text(&o).matches(said).count(), 1, "{}", text(&o));
         assert!(o.stdout.is_empty());
         let mut c = mpirun(&["-n", "1", drillsim()]);
@@ -391,6 +391,242 @@ mod with_mpi {
         nothing_written(&o, &out);
         let staging = tmp.path().join(".out.drillsim-new");
         assert!(!staging.exists(), "staging folder left behind");
+    }
+
+    /// A single run without a launcher, by the default build when `DRILLSIM_NOMPI_BIN` is set.
+    fn single_run(args: &[&str], out: &Path) -> Output {
+        let reference = std::env::var("DRILLSIM_NOMPI_BIN").unwrap_or(drillsim().to_string());
+        let o = Command::new(&reference)
+            .args(args)
+            .arg("--out")
+            .arg(out)
+            .env_remove("OMPI_COMM_WORLD_SIZE")
+            .env_remove("PMIX_RANK")
+            .env_remove("PMI_RANK")
+            .env_remove("PMI_SIZE")
+            .output()
+            .unwrap();
+        ok(o.status, &o);
+        o
+    }
+
+    /// 7 samples (rows) × 1.5 s of the built-in uncertain case: uneven shares over 2 and 3 ranks.
+    const UQ: [&str; 11] = [
+        "uq",
+        "--samples",
+        "7",
+        "--duration",
+        "1.5",
+        "--integrator",
+        "central",
+        "--dt",
+        "auto",
+        "--threads",
+        "1",
+    ];
+
+    #[test]
+    fn uq_on_one_two_and_three_ranks_writes_the_single_run_files_byte_for_byte() {
+        let tmp = tempfile::tempdir().unwrap();
+        for sobol in [false, true] {
+            let mut args = UQ.to_vec();
+            if sobol {
+                // 4 Saltelli rows of d + 2 = 4 runs each: a rank's share is whole rows.
+                args[2] = "4";
+                args.push("--sobol");
+            }
+            let single = tmp.path().join(format!("single-{sobol}"));
+            single_run(&args, &single);
+            let csv = std::fs::read(single.join("samples.csv")).unwrap();
+            let json = std::fs::read(single.join("summary.json")).unwrap();
+            let runs = if sobol { 16 } else { 7 };
+            assert_eq!(csv.iter().filter(|&&b| b == b'\n').count(), runs + 1);
+            for ranks in ["1", "2", "3"] {
+                let out = tmp.path().join(format!("mpi{ranks}-{sobol}"));
+                let mut c = mpirun(&["-n", ranks, drillsim()]);
+                c.args(&args).arg("--out").arg(&out);
+                let (o, _) = run_bounded(c, Duration::from_secs(120));
+                ok(o.status, &o);
+                let what = format!("{ranks} ranks, sobol {sobol}");
+                assert!(
+                    std::fs::read(out.join("samples.csv")).unwrap() == csv,
+                    "{what}: samples.csv differs from the single run"
+                );
+                assert!(
+                    std::fs::read(out.join("summary.json")).unwrap() == json,
+                    "{what}: summary.json differs from the single run"
+                );
+                let stdout = String::from_utf8_lossy(&o.stdout);
+                assert!(
+                    stdout.contains(&format!("{runs} runs in"))
+                        && stdout.contains(&format!("on {ranks} MPI ranks ({ranks} threads")),
+                    "{what}: rank 0 reports the job: {stdout}"
+                );
+                assert_eq!(stdout.matches("P(stick-slip)").count(), 1, "{stdout}");
+            }
+        }
+    }
+
+    #[test]
+    fn uq_refuses_more_ranks_than_rows_and_part_before_any_work() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("out");
+        let mut args = UQ.to_vec();
+        args[2] = "2";
+        let mut c = mpirun(&["-n", "3", drillsim()]);
+        c.args(&args).arg("--out").arg(&out);
+        let (o, _) = run_bounded(c, Duration::from_secs(60));
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        let said = "2 rows (--samples) are fewer than the 3 MPI ranks (every rank needs a row";
+        assert_eq!(text(&o).matches(said).count(), 1, "{}", text(&o));
+        assert!(!out.exists(), "--out was created");
+        let mut c = mpirun(&["-n", "2", drillsim()]);
+        c.args(UQ).args(["--part", "1/2", "--out"]).arg(&out);
+        let (o, _) = run_bounded(c, Duration::from_secs(60));
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        assert!(text(&o).contains("--part: under MPI the ranks split the rows themselves"));
+        assert!(!out.exists(), "--out was created");
+    }
+
+    #[test]
+    fn uq_with_a_killed_rank_ends_the_job_without_output() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("out");
+        // 16 samples × 200 s: several seconds per rank.
+        let mut args = UQ.to_vec();
+        args[2] = "16";
+        args[4] = "200";
+        let mut c = mpirun(&["-n", "2", drillsim()]);
+        c.args(&args).arg("--out").arg(&out);
+        let child = c
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let pid = rank_pid(child.id(), 1);
+        std::thread::sleep(Duration::from_millis(1500));
+        assert!(
+            Command::new("kill")
+                .args(["-9", &pid.to_string()])
+                .status()
+                .unwrap()
+                .success()
+        );
+        let (o, took) = wait_bounded(child, Duration::from_secs(60));
+        assert!(!o.status.success(), "status 0:\n{}", text(&o));
+        assert!(took < Duration::from_secs(60));
+        assert!(
+            String::from_utf8_lossy(&o.stdout).contains("over 2 MPI ranks"),
+            "the run did not start:\n{}",
+            text(&o)
+        );
+        assert!(
+            !String::from_utf8_lossy(&o.stdout).contains("runs in"),
+            "the run finished before the kill: make it longer"
+        );
+        assert!(!out.exists(), "--out was created");
+    }
+
+    /// 3 × 2 points × 2 s of the built-in case.
+    const MAP: [&str; 11] = [
+        "map",
+        "--integrator",
+        "central",
+        "--speeds",
+        "15:30:3",
+        "--hook-load-ratios",
+        "0.6:0.8:2",
+        "--duration",
+        "2",
+        "--threads",
+        "1",
+    ];
+
+    /// A map's summary.json without what depends on the job (threads, wall time).
+    fn map_summary(dir: &Path) -> (serde_json::Value, serde_json::Value) {
+        let mut s = summary(dir);
+        let threads = s["threads"].clone();
+        let o = s.as_object_mut().unwrap();
+        assert!(o.remove("wall_time_s").is_some() && o.remove("threads").is_some());
+        (s, threads)
+    }
+
+    #[test]
+    fn map_on_one_two_and_four_ranks_writes_the_single_run_map_byte_for_byte() {
+        let tmp = tempfile::tempdir().unwrap();
+        let single = tmp.path().join("single");
+        single_run(&MAP, &single);
+        let csv = std::fs::read(single.join("map.csv")).unwrap();
+        assert_eq!(csv.iter().filter(|&&b| b == b'\n').count(), 7);
+        let (s1, _) = map_summary(&single);
+        for ranks in ["1", "2", "4"] {
+            let out = tmp.path().join(format!("mpi{ranks}"));
+            let mut c = mpirun(&["-n", ranks, drillsim()]);
+            c.args(MAP).arg("--out").arg(&out);
+            let (o, _) = run_bounded(c, Duration::from_secs(120));
+            ok(o.status, &o);
+            assert!(
+                std::fs::read(out.join("map.csv")).unwrap() == csv,
+                "{ranks} ranks: map.csv differs from the single run"
+            );
+            let (s, threads) = map_summary(&out);
+            assert_eq!(s, s1, "{ranks} ranks: summary.json");
+            assert_eq!(threads.as_u64(), Some(ranks.parse().unwrap()));
+            assert_eq!(
+                String::from_utf8_lossy(&o.stdout)
+                    .matches("6 points in")
+                    .count(),
+                1
+            );
+        }
+        // More ranks than points: refused before any work, said once.
+        let out = tmp.path().join("seven");
+        let mut c = mpirun(&["-n", "7", drillsim()]);
+        c.args(MAP).arg("--out").arg(&out);
+        let (o, _) = run_bounded(c, Duration::from_secs(60));
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        let said = "the map has 6 points, fewer than the 7 MPI ranks";
+        assert_eq!(text(&o).matches(said).count(), 1, "{}", text(&o));
+        assert!(!out.exists());
+    }
+
+    #[test]
+    fn map_with_a_killed_rank_ends_the_job_without_output() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("out");
+        // 8 points × 200 s: several seconds per rank.
+        let mut args = MAP.to_vec();
+        args[4] = "15:30:4";
+        args[8] = "200";
+        let mut c = mpirun(&["-n", "2", drillsim()]);
+        c.args(&args).arg("--out").arg(&out);
+        let child = c
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let pid = rank_pid(child.id(), 1);
+        std::thread::sleep(Duration::from_millis(1500));
+        assert!(
+            Command::new("kill")
+                .args(["-9", &pid.to_string()])
+                .status()
+                .unwrap()
+                .success()
+        );
+        let (o, took) = wait_bounded(child, Duration::from_secs(60));
+        assert!(!o.status.success(), "status 0:\n{}", text(&o));
+        assert!(took < Duration::from_secs(60));
+        assert!(
+            text(&o).contains("8 points, 200 s each"),
+            "the run did not start:\n{}",
+            text(&o)
+        );
+        assert!(
+            !String::from_utf8_lossy(&o.stdout).contains("points in"),
+            "the map finished before the kill: make it longer"
+        );
+        assert!(!out.exists(), "--out was created");
     }
 }
 

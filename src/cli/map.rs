@@ -104,8 +104,10 @@ fn parse_range(s: &str) -> Result<(f64, f64, usize), String> {
 /// checked before the first one runs.
 pub const MAX_POINTS: usize = 10_000;
 
-/// Runs `drillsim map`.
-pub fn run(args: MapArgs) -> Result<(), CliError> {
+/// The checks of `drillsim map` (bad input: exit 2) and its request.
+pub(super) fn prepare(
+    args: &MapArgs,
+) -> Result<(drillsim::case::Case, drillsim::case::CaseSource, MapRequest), CliError> {
     let (mut case, source) = load_case(args.case.as_ref())?;
     if let Some(g) = args.geometric_stiffness {
         case.model.geometric_stiffness = g.into();
@@ -169,9 +171,6 @@ pub fn run(args: MapArgs) -> Result<(), CliError> {
             args.speeds.2, args.hook_load_ratios.2
         )));
     }
-    // The output folder is checked before any work and filled in a staging folder beside it,
-    // swapped in at the end: an interrupted map leaves the previous result as it was.
-    let dir = super::durable::prepare_output(&args.out, false)?;
     let threads = args.threads.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map_or(1, |n| n.get())
@@ -191,6 +190,27 @@ pub fn run(args: MapArgs) -> Result<(), CliError> {
         threads,
         gains,
     };
+    Ok((case, source, req))
+}
+
+/// A map error as the command reports it: a numerical failure of a run exit 1, the rest exit 2.
+pub(super) fn map_error(e: drillsim::stability_map::MapError) -> CliError {
+    match e {
+        drillsim::stability_map::MapError::Run {
+            source: drillsim::simulation::RunError::Numerical(_),
+            ..
+        } => CliError::Failure(miette::miette!("{e}")),
+        other => input_error(other),
+    }
+}
+
+/// Runs `drillsim map`.
+pub fn run(args: MapArgs) -> Result<(), CliError> {
+    let (case, source, req) = prepare(&args)?;
+    // The output folder is checked before any work and filled in a staging folder beside it,
+    // swapped in at the end: an interrupted map leaves the previous result as it was.
+    let dir = super::durable::prepare_output(&args.out, false)?;
+    let (duration, threads) = (req.duration, req.threads);
     let (nx, ny) = match &req.gains {
         Some(g) => (g.kp_nm_s_rad.len(), g.ki_nm_rad.len()),
         None => (req.speeds.len(), req.hook_load_ratios.len()),
@@ -225,15 +245,25 @@ pub fn run(args: MapArgs) -> Result<(), CliError> {
     let points = points.map_err(|e| {
         // Nothing was written: leave the previous result as it was.
         let _ = std::fs::remove_dir_all(dir.staging());
-        match e {
-            drillsim::stability_map::MapError::Run {
-                source: drillsim::simulation::RunError::Numerical(_),
-                ..
-            } => CliError::Failure(miette::miette!("{e}")),
-            other => input_error(other),
-        }
+        map_error(e)
     })?;
     let wall = start.elapsed().as_secs_f64();
+    finish(&args, &case, &source, &req, points, wall, dir)
+}
+
+/// Writes a map's `map.csv` and `summary.json` (with `req.threads` and `wall`) into `dir`'s
+/// staging folder, the figure with `--plots`, moves them into place and prints the table; a map
+/// with diverged points is written, then reported as a failure.
+pub(super) fn finish(
+    args: &MapArgs,
+    case: &drillsim::case::Case,
+    source: &drillsim::case::CaseSource,
+    req: &MapRequest,
+    points: Vec<MapPoint>,
+    wall: f64,
+    dir: drillsim::output::staging::OutputDir,
+) -> Result<(), CliError> {
+    let (duration, window, threads) = (req.duration, req.window, req.threads);
 
     let staging = dir.staging().to_path_buf();
     let summary_path = args.out.join("summary.json");

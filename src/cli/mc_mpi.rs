@@ -21,7 +21,7 @@ use std::time::Duration;
 const DEFAULT_SILENCE_S: f64 = 120.0;
 
 /// The silence limit: `DRILLSIM_MPI_SILENCE_S` (seconds > 0) or [`DEFAULT_SILENCE_S`].
-fn silence_limit() -> Result<Duration, CliError> {
+pub(super) fn silence_limit() -> Result<Duration, CliError> {
     match std::env::var("DRILLSIM_MPI_SILENCE_S") {
         Err(_) => Ok(Duration::from_secs_f64(DEFAULT_SILENCE_S)),
         Ok(s) => match s.trim().parse::<f64>() {
@@ -37,7 +37,7 @@ fn silence_limit() -> Result<Duration, CliError> {
 /// Ends a job refused before any work: the rank with `message` prints it, every rank waits for
 /// that (a rank that left at once could have the launcher kill the job before it is printed),
 /// then all leave MPI and exit with `code`.
-fn end_together(cluster: Cluster, message: Option<String>, code: i32) -> ! {
+pub(super) fn end_together(cluster: Cluster, message: Option<String>, code: i32) -> ! {
     if let Some(m) = message {
         eprintln!("{m}");
     }
@@ -282,6 +282,7 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
             &model.schedule,
             req.run.duration,
         ),
+        control_variate: None,
     };
     let staging = dir.staging().to_path_buf();
     let written = write_stats_csv(&staging.join("stats.csv"), &result)
@@ -317,6 +318,64 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
     Ok(())
 }
 
+/// The agreement before any work of a command over MPI ranks (`uq`, `map`; `mc` does the same
+/// in [`run`]): every rank's `outcome` of its checks and the fingerprint of its settings are
+/// gathered; if some rank failed, the lowest failing rank prints why (headed `drillsim
+/// {command}: MPI rank r of P` when P > 1) and every rank exits with the worst status; if some
+/// rank's settings differ from rank 0's, rank 0 names them (`differ` says which settings) and the
+/// job exits 2. `discard` undoes a ready rank's preparation (rank 0's staging folder) before it
+/// exits. Returns the ready outcome when every rank is ready on the same settings.
+pub(super) fn all_ready<R>(
+    cluster: &Cluster,
+    command: &str,
+    outcome: Result<R, CliError>,
+    fingerprint: impl Fn(&R) -> String,
+    discard: impl Fn(R),
+    differ: &str,
+) -> Result<R, (Option<String>, i32)> {
+    let (rank, ranks) = (cluster.rank(), cluster.size());
+    let (code, print) = match &outcome {
+        Ok(r) => (0u8, fingerprint(r)),
+        Err(e) => (e.exit_code().clamp(1, 255) as u8, String::new()),
+    };
+    let all = cluster.agree(code, print.as_bytes());
+    if let Some(first) = all.iter().position(|(c, _)| *c != 0) {
+        let worst = all.iter().map(|(c, _)| *c as i32).max().unwrap_or(1);
+        return Err(match outcome {
+            Err(e) if first as u64 == rank => {
+                let head = if ranks > 1 {
+                    format!("drillsim {command}: MPI rank {rank} of {ranks}:\n")
+                } else {
+                    String::new()
+                };
+                (Some(format!("{head}{:?}", e.report())), worst)
+            }
+            Ok(r) => {
+                discard(r);
+                (None, worst)
+            }
+            Err(_) => (None, worst),
+        });
+    }
+    let differing: Vec<String> = all
+        .iter()
+        .enumerate()
+        .filter(|(_, (_, f))| *f != all[0].1)
+        .map(|(r, _)| r.to_string())
+        .collect();
+    let ready = outcome.unwrap_or_else(|_| unreachable!("every rank reported ready"));
+    if !differing.is_empty() {
+        discard(ready);
+        let e = input_error(format!(
+            "MPI rank(s) {} given other settings than rank 0 ({differ} differ); give every rank \
+             the same command",
+            differing.join(", ")
+        ));
+        return Err(((rank == 0).then(|| format!("{:?}", e.report())), 2));
+    }
+    Ok(ready)
+}
+
 /// Under an MPI launcher, a command other than `mc`: with one rank it runs as usual; with more,
 /// every rank would do the same work into the same output, so the job is refused (exit 2, said
 /// once by rank 0) before any work.
@@ -329,8 +388,8 @@ pub fn refuse_other_command(name: &str) -> Result<(), CliError> {
     }
     let message = (cluster.rank() == 0).then(|| {
         let e = input_error(format!(
-            "drillsim {name}: only `drillsim mc` runs over MPI ranks ({ranks} were started); run \
-             `drillsim {name}` without mpirun/srun"
+            "drillsim {name}: only `drillsim mc`, `uq` and `map` run over MPI ranks ({ranks} were \
+             started); run `drillsim {name}` without mpirun/srun"
         ));
         format!("{:?}", e.report())
     });

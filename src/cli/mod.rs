@@ -6,6 +6,8 @@ pub mod covariance;
 pub mod durable;
 pub mod init;
 pub mod map;
+#[cfg(feature = "mpi")]
+pub mod map_mpi;
 pub mod mc;
 pub mod mc_merge;
 #[cfg(feature = "mpi")]
@@ -18,6 +20,8 @@ pub mod run;
 pub mod static_cmd;
 pub mod tune;
 pub mod uq;
+#[cfg(feature = "mpi")]
+pub mod uq_mpi;
 
 use clap::{Parser, Subcommand};
 use drillsim::case::validate::PathSeg;
@@ -431,7 +435,12 @@ pub fn parse_integrator(s: &str) -> Result<drillsim::case::IntegratorKind, Strin
 /// Runs the parsed command line.
 pub fn main_with(cli: Cli) -> Result<(), CliError> {
     #[cfg(feature = "mpi")]
-    if drillsim::cluster::launched_by_mpi() && !matches!(cli.command, Command::Mc(_)) {
+    if drillsim::cluster::launched_by_mpi()
+        && !matches!(
+            cli.command,
+            Command::Mc(_) | Command::Uq(_) | Command::Map(_)
+        )
+    {
         let name = std::env::args().nth(1).unwrap_or_default();
         mc_mpi::refuse_other_command(&name)?;
     }
@@ -449,14 +458,26 @@ pub fn main_with(cli: Cli) -> Result<(), CliError> {
         Command::McMerge(args) => mc_merge::run(args),
         Command::Covariance(args) => covariance::run(args),
         Command::Modes(args) => modes::run(args),
-        Command::Map(args) => map::run(args),
+        Command::Map(args) => {
+            #[cfg(feature = "mpi")]
+            if drillsim::cluster::launched_by_mpi() {
+                return map_mpi::run(args);
+            }
+            map::run(args)
+        }
         Command::Buckling(args) => buckling::run(args),
         Command::Campbell(args) => campbell::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Report(args) => report::run(args),
         Command::Init(args) => init::run(args),
         Command::Tune(args) => tune::run(args),
-        Command::Uq(args) => uq::run(args),
+        Command::Uq(args) => {
+            #[cfg(feature = "mpi")]
+            if drillsim::cluster::launched_by_mpi() {
+                return uq_mpi::run(args);
+            }
+            uq::run(args)
+        }
         Command::UqMerge(args) => uq::run_merge(args),
     }
 }

@@ -104,8 +104,28 @@ fn sha256_hex(text: &str) -> String {
         .collect()
 }
 
-/// Runs `drillsim uq`.
-pub fn run(args: UqArgs) -> Result<(), CliError> {
+/// What `drillsim uq` settles before any run (and before its output folder).
+pub(super) struct UqPrepared {
+    pub source: drillsim::case::CaseSource,
+    pub model: drillsim::model::Model,
+    pub req: drillsim::simulation::RunRequest,
+    pub seed: u64,
+    pub plan: UqPlan,
+    /// The rows this process runs.
+    pub rows: std::ops::Range<u64>,
+    /// The uncertain paths, in the entries' order.
+    pub paths: Vec<String>,
+    /// The drawn runs of `rows`, every one a valid case.
+    pub runs: Vec<drillsim::uncertainty::PreparedRun>,
+    pub threads: usize,
+    pub context: UqContext,
+}
+
+/// The checks of `drillsim uq` and its drawn runs of the rows `rows(plan)` (bad input: exit 2).
+pub(super) fn prepare(
+    args: &UqArgs,
+    rows: impl FnOnce(&UqPlan) -> Result<std::ops::Range<u64>, CliError>,
+) -> Result<UqPrepared, CliError> {
     let (case, source) = match &args.case {
         Some(_) => load_case(args.case.as_ref())?,
         None => parse_case(DEFAULT_CASE_NAME, DEFAULT_CASE_TOML)
@@ -144,15 +164,7 @@ pub fn run(args: UqArgs) -> Result<(), CliError> {
         inputs: case.uncertain.len(),
         seed,
     };
-    let rows = match args.part {
-        None => 0..plan.samples,
-        Some((k, p)) => plan.part_rows(k - 1, p).ok_or_else(|| {
-            input_error(format!(
-                "--part {k}/{p}: there are only {} rows (samples) to split; use at most {} parts",
-                plan.samples, plan.samples
-            ))
-        })?,
-    };
+    let rows = rows(&plan)?;
     let samplers = distributions::samplers(&case.uncertain).map_err(input_error)?;
     let doc = UncertainDoc::new(&source.text, &case.uncertain).map_err(input_error)?;
     let paths: Vec<String> = case.uncertain.iter().map(|u| u.path.clone()).collect();
@@ -161,7 +173,6 @@ pub fn run(args: UqArgs) -> Result<(), CliError> {
     let threads = args
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let dir = super::durable::prepare_output(&args.out, false)?;
     let window = req.windows[0];
     let context = UqContext {
         title: case.title.clone(),
@@ -174,6 +185,45 @@ pub fn run(args: UqArgs) -> Result<(), CliError> {
         duration_s: req.duration,
         window_s: [window.t0, window.t1],
     };
+    Ok(UqPrepared {
+        source,
+        model,
+        req,
+        seed,
+        plan,
+        rows,
+        paths,
+        runs: prepared,
+        threads,
+        context,
+    })
+}
+
+/// Runs `drillsim uq`.
+pub fn run(args: UqArgs) -> Result<(), CliError> {
+    let UqPrepared {
+        source,
+        model,
+        req,
+        seed,
+        plan,
+        rows,
+        paths,
+        runs: prepared,
+        threads,
+        context,
+        ..
+    } = prepare(&args, |plan| match args.part {
+        None => Ok(0..plan.samples),
+        Some((k, p)) => plan.part_rows(k - 1, p).ok_or_else(|| {
+            input_error(format!(
+                "--part {k}/{p}: there are only {} rows (samples) to split; use at most {} parts",
+                plan.samples, plan.samples
+            ))
+        }),
+    })?;
+    let dir = super::durable::prepare_output(&args.out, false)?;
+    let window = req.windows[0];
     println!(
         "drillsim uq: {} — {} inputs ({}), {} {} → {} runs{} of {} s (step {} s, {}), window \
          {}–{} s, seed {seed}, {threads} threads",
@@ -266,7 +316,7 @@ pub fn run(args: UqArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-fn commit(
+pub(super) fn commit(
     dir: drillsim::output::staging::OutputDir,
     out: &std::path::Path,
 ) -> Result<(), CliError> {
