@@ -297,7 +297,10 @@ pub fn map_grid(case: &Case, req: &MapRequest) -> Vec<GridPoint> {
 
 /// The points `share` of a map's grid (clipped to the grid; e.g. one MPI rank's share of
 /// `drillsim map`), each built and checked, ready for [`run_map_jobs`].
-pub struct MapJobs(Vec<(f64, f64, Option<(f64, f64)>, Model, RunRequest)>);
+pub struct MapJobs(Vec<MapJob>);
+
+/// A point ready to run: ω_d, r_h, the gains of a gain map, its model and run request.
+type MapJob = (f64, f64, Option<(f64, f64)>, Model, RunRequest);
 
 impl MapJobs {
     /// Number of points.

@@ -154,7 +154,7 @@ pub(super) fn prepare(
             )));
         }
     }
-    let gains = gain_grid(&args, &case, &source)?;
+    let gains = gain_grid(args, &case, &source)?;
     let points = match &gains {
         Some(g) => g.kp_nm_s_rad.len().saturating_mul(g.ki_nm_rad.len()),
         None => args.speeds.2.saturating_mul(args.hook_load_ratios.2),
