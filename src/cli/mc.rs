@@ -703,7 +703,11 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
         print_control_variate(cv);
     }
     if args.plots {
-        super::plot::write_plots(&args.out, &drillsim::plot::PlotOptions::default())?;
+        let opts = drillsim::plot::PlotOptions {
+            units: args.units.into(),
+            ..Default::default()
+        };
+        super::plot::write_plots(&args.out, &opts)?;
     }
     Ok(())
 }

@@ -20,6 +20,10 @@ pub struct PlotArgs {
     /// Length of the zoomed right-hand column: the last ZOOM seconds of the run.
     #[arg(long, default_value_t = 10.0)]
     pub zoom: f64,
+    /// Units of the figure axes (and of the report's tables): `field` gives rpm, klbf, kft·lbf,
+    /// ft for depths and inches for displacements and clearances; the files stay SI.
+    #[arg(long, value_enum, default_value_t = super::UnitsArg::Si)]
+    pub units: super::UnitsArg,
 }
 
 impl PlotArgs {
@@ -34,6 +38,7 @@ impl PlotArgs {
         Ok(PlotOptions {
             reference: self.reference.clone(),
             zoom_s: self.zoom,
+            units: self.units.into(),
         })
     }
 }

@@ -473,7 +473,11 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         eprintln!("warning: {w}");
     }
     if args.plots {
-        super::plot::write_plots(&args.out, &drillsim::plot::PlotOptions::default())?;
+        let opts = drillsim::plot::PlotOptions {
+            units: units,
+            ..Default::default()
+        };
+        super::plot::write_plots(&args.out, &opts)?;
     }
     Ok(())
 }

@@ -11,6 +11,7 @@ use super::draw::{
     BLUE, DESC_PX, DrawResult, LegendMark, RED, Stroke, TICK_PX, X_LABEL_AREA, Y_LABEL_AREA, de,
     draw_centred, draw_legend, draw_titles, fmt_secs, fmt_sig, fmt_tick, si_scale, text,
 };
+use crate::case::units::DisplayUnits;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -29,6 +30,7 @@ pub struct AlongStringEnvelope<'a> {
     excursion: Vec<f64>,
     contact: Vec<f64>,
     stress: Vec<f64>,
+    units: DisplayUnits,
 }
 
 fn last_window(env: &Table) -> Option<(f64, Vec<usize>)> {
@@ -57,7 +59,33 @@ impl<'a> AlongStringEnvelope<'a> {
             excursion: pick("max_excursion_m")?,
             contact: pick("max_contact_force_n")?,
             stress: pick("max_bending_stress_pa")?,
+            units: DisplayUnits::Si,
         })
+    }
+
+    /// The same figure with its axes in `units` (SI by default).
+    pub fn with_units(mut self, units: DisplayUnits) -> Self {
+        self.units = units;
+        self
+    }
+
+    /// Factor and unit of panel `k` (0 excursion [m], 1 contact force [N], 2 stress [Pa]) for
+    /// values up to `vmax`, in the figure's units.
+    fn panel_scale(&self, k: usize, vmax: f64) -> (f64, String) {
+        match (self.units, k) {
+            (DisplayUnits::Si, 0) => si_scale(vmax, "m"),
+            (DisplayUnits::Si, 1) => si_scale(vmax, "N"),
+            (DisplayUnits::Si, _) => si_scale(vmax, "Pa"),
+            (u, 0) => u.small_length_axis(vmax),
+            (u, 1) => {
+                let (f, n) = u.force_axis();
+                (f, n.to_string())
+            }
+            (u, _) => {
+                let (f, n) = u.stress_axis();
+                (f, n.to_string())
+            }
+        }
     }
 }
 
@@ -91,26 +119,49 @@ impl Figure for AlongStringEnvelope<'_> {
                 .or(a.windows.last())
         });
         let title = format!("{} — along-string envelope", s.title);
-        let at = |d: Option<f64>| d.map_or(String::new(), |d| format!(" at {} m", fmt_sig(d, 4)));
+        let (dsc, du) = self.units.depth_axis();
+        let at = |d: Option<f64>| {
+            d.map_or(String::new(), |d| {
+                format!(" at {} {du}", fmt_sig(d * dsc, 4))
+            })
+        };
+        // Depths in the figure's unit (× 1 in SI).
+        let depth: Vec<f64> = self.depth.iter().map(|d| d * dsc).collect();
         let subtitle = match peak {
-            Some(p) => format!(
-                "window {}–{} s: max excursion {} mm{}, {}, bending stress {} MPa{}",
-                fmt_secs(self.t0),
-                fmt_secs(self.t1),
-                fmt_sig(p.max_excursion_m * 1e3, 3),
-                at(p.max_excursion_depth_m),
-                if p.max_contact_force_n > 0.0 {
-                    format!(
-                        "contact force {} kN{}",
-                        fmt_sig(p.max_contact_force_n / 1e3, 3),
-                        at(p.max_contact_force_depth_m)
-                    )
-                } else {
-                    "no wall contact".to_string()
-                },
-                fmt_sig(p.max_bending_stress_pa / 1e6, 3),
-                at(p.max_bending_stress_depth_m),
-            ),
+            Some(p) => {
+                // SI as it always was (mm, kN, MPa); field: in, klbf, ksi.
+                let field = self.units == DisplayUnits::Field;
+                let (fs, fu) = self.units.force_axis();
+                let (ss, su) = self.units.stress_axis();
+                let xu = if field { "in" } else { "mm" };
+                let excursion = |m: f64| {
+                    if field {
+                        m / super::units::INCH_M
+                    } else {
+                        m * 1e3
+                    }
+                };
+                let force = |n: f64| if field { n * fs } else { n / 1e3 };
+                let stress = |pa: f64| if field { pa * ss } else { pa / 1e6 };
+                format!(
+                    "window {}–{} s: max excursion {} {xu}{}, {}, bending stress {} {su}{}",
+                    fmt_secs(self.t0),
+                    fmt_secs(self.t1),
+                    fmt_sig(excursion(p.max_excursion_m), 3),
+                    at(p.max_excursion_depth_m),
+                    if p.max_contact_force_n > 0.0 {
+                        format!(
+                            "contact force {} {fu}{}",
+                            fmt_sig(force(p.max_contact_force_n), 3),
+                            at(p.max_contact_force_depth_m)
+                        )
+                    } else {
+                        "no wall contact".to_string()
+                    },
+                    fmt_sig(stress(p.max_bending_stress_pa), 3),
+                    at(p.max_bending_stress_depth_m),
+                )
+            }
             None => format!("window {}–{} s", fmt_secs(self.t0), fmt_secs(self.t1)),
         };
         let body = draw_titles(root, &title, &subtitle)?;
@@ -131,9 +182,9 @@ impl Figure for AlongStringEnvelope<'_> {
         draw_legend(&legend_area, &legend)?;
 
         // Depth range: the nodes that move laterally or bend, else all.
-        let lateral: Vec<f64> = (0..self.depth.len())
+        let lateral: Vec<f64> = (0..depth.len())
             .filter(|&i| self.excursion[i] > 0.0 || self.stress[i] > 0.0)
-            .map(|i| self.depth[i])
+            .map(|i| depth[i])
             .collect();
         let range_of = |v: &[f64]| {
             v.iter()
@@ -144,7 +195,7 @@ impl Figure for AlongStringEnvelope<'_> {
         let (mut d0, mut d1) = if lateral.len() >= 2 {
             range_of(&lateral)
         } else {
-            range_of(&self.depth)
+            range_of(&depth)
         };
         if !(d1 > d0) {
             d0 -= 1.0;
@@ -166,7 +217,8 @@ impl Figure for AlongStringEnvelope<'_> {
             ("wall contact force", &self.contact, "N", BLUE, None),
             ("bending stress E r_o |κ|", &self.stress, "Pa", BLUE, None),
         ];
-        for (k, (part, (name, values, unit, colour, line))) in parts.iter().zip(panels).enumerate()
+        for (k, (part, (name, values, _si_unit, colour, line))) in
+            parts.iter().zip(panels).enumerate()
         {
             let (head, area) = part.split_vertically(34);
             draw_centred(&head, name, super::draw::SUBTITLE_PX)?;
@@ -179,7 +231,7 @@ impl Figure for AlongStringEnvelope<'_> {
             // the axis fits the excursion and the clearance is written in the panel instead.
             let line_drawn = line.filter(|g| data_max >= 0.25 * g || data_max == 0.0);
             let vmax = data_max.max(line_drawn.unwrap_or(0.0));
-            let (scale, unit_s) = si_scale(vmax, unit);
+            let (scale, unit_s) = self.panel_scale(k, vmax);
             let x1 = if vmax > 0.0 { 1.08 * vmax * scale } else { 1.0 };
             let y_area = if k == 0 { Y_LABEL_AREA } else { 40 };
             let mut chart = ChartBuilder::on(&area)
@@ -211,11 +263,11 @@ impl Figure for AlongStringEnvelope<'_> {
                 .x_label_formatter(&xf)
                 .y_label_formatter(&yf);
             if k == 0 {
-                mesh.y_desc("depth [m]");
+                mesh.y_desc(format!("depth [{du}]"));
             }
             mesh.draw().map_err(de)?;
             if let (Some(g), None) = (line, line_drawn) {
-                let (gs, gu) = si_scale(g, unit);
+                let (gs, gu) = self.panel_scale(k, g);
                 chart
                     .draw_series(std::iter::once(
                         EmptyElement::at((x1, y1))
@@ -242,8 +294,7 @@ impl Figure for AlongStringEnvelope<'_> {
                     ))
                     .map_err(de)?;
             }
-            let pts: Vec<(f64, f64)> = self
-                .depth
+            let pts: Vec<(f64, f64)> = depth
                 .iter()
                 .zip(values.iter())
                 .filter(|(d, v)| v.is_finite() && -**d >= y0 && -**d <= y1)

@@ -39,6 +39,7 @@ pub mod stress;
 pub mod time_series;
 pub mod trajectory;
 pub mod uncertainty;
+pub mod units;
 
 pub use data::{
     BucklingOutput, CampbellOutput, MapOutput, McOutput, Output, RunOutput, Table, read_output,
@@ -130,6 +131,8 @@ pub struct PlotOptions {
     pub reference: Option<PathBuf>,
     /// Length of the zoomed column at the end of the run [s] (the "last 10 s").
     pub zoom_s: f64,
+    /// Units of the axes (`--units`); the files stay SI.
+    pub units: crate::case::units::DisplayUnits,
 }
 
 impl Default for PlotOptions {
@@ -137,6 +140,7 @@ impl Default for PlotOptions {
         Self {
             reference: None,
             zoom_s: 10.0,
+            units: crate::case::units::DisplayUnits::Si,
         }
     }
 }
@@ -267,14 +271,15 @@ pub fn plot_output(
         // A run that diverged before its second output row has no curve to draw.
         Output::Run(run) if run.series.rows() < 2 => {}
         Output::Run(run) => {
-            let fig = time_series::TimeResponse::new(run, opts.zoom_s);
+            let fig = time_series::TimeResponse::new(run, opts.zoom_s).with_units(opts.units);
             emit(render(&fig, &plots)?, &mut written);
             if let Some(fig) = stress::StressHeatmap::new(run) {
                 emit(render(&fig, &plots)?, &mut written);
             }
-            let fig = trajectory::BitTrajectory::new(run)?;
+            let fig = trajectory::BitTrajectory::new(run)?.with_units(opts.units);
             emit(render(&fig, &plots)?, &mut written);
             if let Some(fig) = envelope::AlongStringEnvelope::new(run) {
+                let fig = fig.with_units(opts.units);
                 emit(render(&fig, &plots)?, &mut written);
             }
         }
@@ -305,11 +310,12 @@ pub fn plot_output(
                 None => None,
             };
             if !mc.paths.is_empty() {
-                let fig = monte_carlo::McPaths::new(mc, reference.as_ref(), opts.zoom_s)?;
+                let fig = monte_carlo::McPaths::new(mc, reference.as_ref(), opts.zoom_s)?
+                    .with_units(opts.units);
                 emit(render(&fig, &plots)?, &mut written);
             }
             for q in monte_carlo::Quantity::ALL {
-                let fig = monte_carlo::McStats::new(mc, q, opts.zoom_s)?;
+                let fig = monte_carlo::McStats::new(mc, q, opts.zoom_s)?.with_units(opts.units);
                 emit(render(&fig, &plots)?, &mut written);
             }
         }

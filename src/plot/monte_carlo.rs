@@ -7,8 +7,9 @@ use super::draw::{
     BLUE, Band, Curve, DrawResult, LegendMark, MEAN_GREY, PATH_COLOURS, PURPLE, Panel, RED, Stroke,
     columns, draw_column, draw_columns, draw_legend, draw_titles, fmt_secs, max_abs, si_scale,
 };
-use super::time_series::set_point_events;
+use super::time_series::{set_point_events, set_point_events_in};
 use super::{Figure, PlotError};
+use crate::case::units::DisplayUnits;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -103,11 +104,17 @@ impl Quantity {
         }
     }
 
-    /// Display factor and unit for values of magnitude `m` (speeds stay in rad/s).
-    fn scale(self, m: f64) -> (f64, String) {
-        match self {
-            Quantity::BitSpeed => (1.0, "rad/s".to_string()),
-            _ => si_scale(m, "m"),
+    /// Display factor and unit for values of magnitude `m` in `units`: SI keeps speeds in rad/s
+    /// and gives lengths an SI prefix of m; field: rpm and inches.
+    pub fn scale_in(self, m: f64, units: DisplayUnits) -> (f64, String) {
+        match (self, units) {
+            (Quantity::BitSpeed, DisplayUnits::Si) => (1.0, "rad/s".to_string()),
+            (_, DisplayUnits::Si) => si_scale(m, "m"),
+            (Quantity::BitSpeed, u) => {
+                let (f, n) = u.speed_axis();
+                (f, n.to_string())
+            }
+            (_, u) => u.small_length_axis(m),
         }
     }
 }
@@ -146,6 +153,7 @@ pub struct McPaths<'a> {
     mc: &'a McOutput,
     reference: Option<&'a Table>,
     zoom_s: f64,
+    units: DisplayUnits,
 }
 
 impl<'a> McPaths<'a> {
@@ -170,7 +178,14 @@ impl<'a> McPaths<'a> {
             mc,
             reference,
             zoom_s,
+            units: DisplayUnits::Si,
         })
+    }
+
+    /// The same figure with its axes in `units` (SI by default).
+    pub fn with_units(mut self, units: DisplayUnits) -> Self {
+        self.units = units;
+        self
     }
 }
 
@@ -236,7 +251,7 @@ impl Figure for McPaths<'_> {
             for (_, y) in &paths {
                 m = m.max(max_abs(y.iter().copied()));
             }
-            let (scale, unit) = q.scale(m);
+            let (scale, unit) = q.scale_in(m, self.units);
             let line = |tt, y: &[f64], scale: f64, colour, width, stroke| Curve {
                 t: tt,
                 y: y.iter().map(|v| v * scale).collect(),
@@ -267,7 +282,7 @@ impl Figure for McPaths<'_> {
                 .chain(ref_dev.iter())
                 .map(|d| max_abs(d.iter().copied()))
                 .fold(0.0, f64::max);
-            let (dscale, dunit) = q.scale(dm);
+            let (dscale, dunit) = q.scale_in(dm, self.units);
             let mut curves = vec![line(
                 t,
                 &vec![0.0; t.len()],
@@ -377,6 +392,7 @@ pub struct McStats<'a> {
     mc: &'a McOutput,
     q: Quantity,
     zoom_s: f64,
+    units: DisplayUnits,
 }
 
 impl<'a> McStats<'a> {
@@ -386,7 +402,18 @@ impl<'a> McStats<'a> {
         for suffix in ["mean", "std", "se_mean", "se_std"] {
             mc.stats.col(&format!("{}_{suffix}", q.channel()))?;
         }
-        Ok(Self { mc, q, zoom_s })
+        Ok(Self {
+            mc,
+            q,
+            zoom_s,
+            units: DisplayUnits::Si,
+        })
+    }
+
+    /// The same figure with its axes in `units` (SI by default).
+    pub fn with_units(mut self, units: DisplayUnits) -> Self {
+        self.units = units;
+        self
     }
 }
 
@@ -418,7 +445,7 @@ impl Figure for McStats<'_> {
         let (mean, std, se_mean, se_std) =
             (col("mean")?, col("std")?, col("se_mean")?, col("se_std")?);
         let panel = |value: &[f64], se: &[f64], colour: RGBColor, desc: &str| {
-            let (scale, unit) = self.q.scale(max_abs(value.iter().copied()));
+            let (scale, unit) = self.q.scale_in(max_abs(value.iter().copied()), self.units);
             Panel {
                 y_desc: format!("{desc} [{unit}]"),
                 bands: vec![Band {
@@ -437,7 +464,7 @@ impl Figure for McStats<'_> {
                     stroke: Stroke::Solid,
                 }],
                 focus: None,
-                events: set_point_events(&self.mc.summary.set_point_changes),
+                events: set_point_events_in(&self.mc.summary.set_point_changes, self.units),
             }
         };
         let label = self.q.label();
@@ -452,7 +479,7 @@ impl Figure for McStats<'_> {
             .as_ref()
             .and_then(|l| Some((l.col("time_s").ok()?, l.col(&format!("{ch}_std")).ok()?)));
         if let Some((tl, sl)) = linear {
-            let (scale, _) = self.q.scale(max_abs(std.iter().copied()));
+            let (scale, _) = self.q.scale_in(max_abs(std.iter().copied()), self.units);
             panels[1].curves.push(Curve {
                 t: tl,
                 y: sl.iter().map(|v| v * scale).collect(),

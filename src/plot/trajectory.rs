@@ -3,7 +3,7 @@
 use super::data::RunOutput;
 use super::draw::{
     BLUE, DESC_PX, DrawResult, LegendMark, RED, Stroke, TICK_PX, X_LABEL_AREA, Y_LABEL_AREA, de,
-    draw_legend, draw_titles, fmt_secs, fmt_sig, fmt_tick, index_range, max_abs, si_scale, text,
+    draw_legend, draw_titles, fmt_secs, fmt_sig, fmt_tick, index_range, max_abs, text,
 };
 use super::{Figure, PlotError};
 use plotters::coord::Shift;
@@ -27,6 +27,7 @@ pub struct BitTrajectory<'a> {
     t: &'a [f64],
     v: &'a [f64],
     w: &'a [f64],
+    units: crate::case::units::DisplayUnits,
 }
 
 impl<'a> BitTrajectory<'a> {
@@ -37,7 +38,14 @@ impl<'a> BitTrajectory<'a> {
             t: run.series.col("time_s")?,
             v: run.series.col("bit_lateral_v_m")?,
             w: run.series.col("bit_lateral_w_m")?,
+            units: crate::case::units::DisplayUnits::Si,
         })
+    }
+
+    /// The same figure with its axes in `units` (SI by default: an SI prefix of m; field: in).
+    pub fn with_units(mut self, units: crate::case::units::DisplayUnits) -> Self {
+        self.units = units;
+        self
     }
 }
 
@@ -77,7 +85,7 @@ impl Figure for BitTrajectory<'_> {
         });
         let r_max = r_window.unwrap_or(r_run);
         let extent = max_abs(v.iter().chain(w).copied()).max(r_run);
-        let (scale, unit) = si_scale(extent, "m");
+        let (scale, unit) = self.units.small_length_axis(extent);
         let half = if extent > 0.0 {
             1.08 * extent * scale
         } else {

@@ -7,6 +7,7 @@
 //! automated checks in a browser.
 
 use crate::case::Case;
+use crate::case::units::DisplayUnits;
 use crate::monte_carlo::files::McSummary;
 use crate::output::files::{LimitsSummary, RunSummary, StaticSummary};
 use crate::plot::data::{BucklingOutput, CampbellOutput, MapOutput, McOutput, Output, RunOutput};
@@ -49,7 +50,7 @@ pub fn write_report(
 ) -> Result<PathBuf, PlotError> {
     let output = read_output(dir)?;
     let figures = plot_output(&output, opts, progress)?;
-    let html = render_html(&output, &figures, case)?;
+    let html = render_html_in(&output, &figures, case, opts.units)?;
     let path = dir.join("report.html");
     let tmp = dir.join("report.html.partial");
     std::fs::write(&tmp, html).map_err(|e| PlotError::io(&tmp, e))?;
@@ -104,6 +105,63 @@ fn num(v: f64, digits: i32) -> String {
     } else {
         fmt_sig(v, digits)
     }
+}
+
+/// A force in the report's units: SI with a prefix (`401.8 kN`), field in klbf.
+fn force_u(u: DisplayUnits, n: f64) -> String {
+    match u {
+        DisplayUnits::Si => si(n, "N"),
+        DisplayUnits::Field => format!("{} klbf", fmt_sig(u.force(n).0, 4)),
+    }
+}
+
+/// A torque in the report's units: SI with a prefix, field in kft·lbf.
+fn torque_u(u: DisplayUnits, nm: f64) -> String {
+    match u {
+        DisplayUnits::Si => si(nm, "N·m"),
+        DisplayUnits::Field => format!("{} kft·lbf", fmt_sig(u.torque(nm).0, 4)),
+    }
+}
+
+/// A small length (displacement, excursion) in the report's units: SI with a prefix of m,
+/// field in inches.
+fn length_u(u: DisplayUnits, m: f64) -> String {
+    match u {
+        DisplayUnits::Si => si(m, "m"),
+        DisplayUnits::Field => format!("{} in", fmt_sig(m / crate::plot::units::INCH_M, 4)),
+    }
+}
+
+/// A stress in the report's units: SI with a prefix of Pa, field in ksi.
+fn stress_u(u: DisplayUnits, pa: f64) -> String {
+    match u {
+        DisplayUnits::Si => si(pa, "Pa"),
+        DisplayUnits::Field => format!("{} ksi", fmt_sig(pa * u.stress_axis().0, 4)),
+    }
+}
+
+/// A depth or section length with `digits` significant digits and its unit (m or ft).
+fn depth_u(u: DisplayUnits, m: f64, digits: i32) -> String {
+    let (v, unit) = u.depth(m);
+    format!("{} {unit}", fmt_sig(v, digits))
+}
+
+/// A diameter or clearance: mm in SI, inches in field units.
+fn diameter_u(u: DisplayUnits, m: f64) -> String {
+    match u {
+        DisplayUnits::Si => format!("{} mm", fmt_sig(1e3 * m, 4)),
+        DisplayUnits::Field => format!("{} in", fmt_sig(m / crate::plot::units::INCH_M, 4)),
+    }
+}
+
+/// An angular velocity [rad/s] as a number in the report's units (rad/s or rpm).
+fn speed_n(u: DisplayUnits, w: f64, digits: i32) -> String {
+    fmt_sig(u.angular_velocity(w).0, digits)
+}
+
+/// The unit of [`speed_n`].
+fn speed_unit(u: DisplayUnits) -> &'static str {
+    u.angular_velocity(0.0).1
 }
 
 const STYLE: &str = r#"
@@ -169,29 +227,29 @@ fn kv(out: &mut String, rows: &[(&str, String)]) {
     table_with_class(out, "kv", &["quantity", "value"], &rows);
 }
 
-fn static_section(out: &mut String, s: &StaticSummary) {
+fn static_section(out: &mut String, s: &StaticSummary, u: DisplayUnits) {
     out.push_str("<h2>Static state</h2>\n");
     kv(
         out,
         &[
-            ("total weight W", esc(&si(s.total_weight_n, "N"))),
-            ("hook load", esc(&si(s.hook_load_n, "N"))),
+            ("total weight W", esc(&force_u(u, s.total_weight_n))),
+            ("hook load", esc(&force_u(u, s.hook_load_n))),
             (
                 "static weight on bit WOB_static",
-                esc(&si(s.wob_static_n, "N")),
+                esc(&force_u(u, s.wob_static_n)),
             ),
             (
                 "bit axial displacement",
-                esc(&si(s.bit_axial_displacement_m, "m")),
+                esc(&length_u(u, s.bit_axial_displacement_m)),
             ),
             (
                 "top axial displacement",
-                esc(&si(s.top_axial_displacement_m, "m")),
+                esc(&length_u(u, s.top_axial_displacement_m)),
             ),
             (
                 "neutral-point depth",
                 s.neutral_point_depth_m
-                    .map_or("—".to_string(), |d| esc(&format!("{} m", fmt_sig(d, 5)))),
+                    .map_or("—".to_string(), |d| esc(&depth_u(u, d, 5))),
             ),
         ],
     );
@@ -225,7 +283,13 @@ fn stability_section(out: &mut String, s: &LimitsSummary, dt: f64) {
     );
 }
 
-fn case_section(out: &mut String, name: &str, title: &str, case: Option<CaseInfo<'_>>) {
+fn case_section(
+    out: &mut String,
+    name: &str,
+    title: &str,
+    case: Option<CaseInfo<'_>>,
+    u: DisplayUnits,
+) {
     out.push_str("<h2>Case</h2>\n");
     let Some(c) = case else {
         let _ = writeln!(
@@ -244,42 +308,53 @@ fn case_section(out: &mut String, name: &str, title: &str, case: Option<CaseInfo
         esc(name),
         esc(title)
     );
+    // Per-section clearances (a hole size or a section's own clearance, docs/model.md §8): a
+    // column of the section table; one clearance for the whole string: a line below it.
+    let per_section = case.borehole.hole_diameter_m.is_some()
+        || case.sections.iter().any(|s| s.clearance_m.is_some());
     let rows: Vec<Vec<String>> = case
         .sections
         .iter()
-        .map(|s| {
-            vec![
+        .enumerate()
+        .map(|(i, s)| {
+            let mut row = vec![
                 esc(&s.name),
-                format!("{} m", fmt_sig(s.length_m, 5)),
-                format!("{} mm", fmt_sig(1e3 * s.outer_diameter_m, 4)),
-                format!("{} mm", fmt_sig(1e3 * s.inner_diameter_m, 4)),
+                esc(&depth_u(u, s.length_m, 5)),
+                esc(&diameter_u(u, s.outer_diameter_m)),
+                esc(&diameter_u(u, s.inner_diameter_m)),
                 s.elements.to_string(),
                 if s.lateral { "yes" } else { "no" }.to_string(),
-            ]
+            ];
+            if per_section {
+                let g = crate::case::validate::section_clearance_m(case, i);
+                row.push(esc(&diameter_u(u, g)));
+            }
+            row
         })
         .collect();
-    table(
-        out,
-        &[
-            "section (top to bottom)",
-            "length",
-            "outer diameter",
-            "inner diameter",
-            "elements",
-            "lateral DOFs",
-        ],
-        &rows,
-    );
+    let mut head = vec![
+        "section (top to bottom)",
+        "length",
+        "outer diameter",
+        "inner diameter",
+        "elements",
+        "lateral DOFs",
+    ];
+    if per_section {
+        head.push("wall clearance (hole − OD)/2");
+    }
+    table(out, &head, &rows);
     let op = &case.operation;
     let mut sched = format!(
-        "ω_d = {} rad/s, r_h = {} from t = 0",
-        fmt_sig(op.desired_speed_rad_s, 4),
+        "ω_d = {} {}, r_h = {} from t = 0",
+        speed_n(u, op.desired_speed_rad_s, 4),
+        speed_unit(u),
         fmt_sig(op.hook_load_ratio, 3)
     );
     for ch in &op.changes {
         let mut parts = Vec::new();
         if let Some(w) = ch.desired_speed_rad_s {
-            parts.push(format!("ω_d → {} rad/s", fmt_sig(w, 4)));
+            parts.push(format!("ω_d → {} {}", speed_n(u, w, 4), speed_unit(u)));
         }
         if let Some(r) = ch.hook_load_ratio {
             parts.push(format!("r_h → {}", fmt_sig(r, 3)));
@@ -301,18 +376,12 @@ fn case_section(out: &mut String, name: &str, title: &str, case: Option<CaseInfo
                     let d: Vec<String> = case
                         .stabilizers
                         .iter()
-                        .map(|s| format!("{} m", fmt_sig(s.depth_m, 5)))
+                        .map(|s| depth_u(u, s.depth_m, 5))
                         .collect();
                     d.join(", ")
                 })),
             ),
-            (
-                "borehole clearance",
-                esc(&format!(
-                    "{} mm",
-                    fmt_sig(1e3 * case.borehole.clearance_m, 4)
-                )),
-            ),
+            borehole_row(case, u),
         ],
     );
     let _ = writeln!(
@@ -320,6 +389,39 @@ fn case_section(out: &mut String, name: &str, title: &str, case: Option<CaseInfo
         "<details><summary>Case file (TOML)</summary><pre>{}</pre></details>",
         esc(c.text)
     );
+}
+
+/// The borehole line of the case table: the one clearance of the whole string, or the hole size
+/// (the sections' clearances are in the section table) and the stabilizers' own gauge clearances.
+fn borehole_row(case: &Case, u: DisplayUnits) -> (&'static str, String) {
+    let b = &case.borehole;
+    let per_section =
+        b.hole_diameter_m.is_some() || case.sections.iter().any(|s| s.clearance_m.is_some());
+    if !per_section {
+        return ("borehole clearance", esc(&diameter_u(u, b.clearance_m)));
+    }
+    let mut text = match b.hole_diameter_m {
+        Some(h) => format!(
+            "hole diameter {}; each section's clearance in the section table",
+            diameter_u(u, h)
+        ),
+        None => "each section's clearance in the section table".to_string(),
+    };
+    let blades: Vec<String> = (0..case.stabilizers.len())
+        .filter_map(|i| {
+            crate::case::validate::stabilizer_clearance_m(case, i).map(|g| {
+                format!(
+                    "{} at {}",
+                    diameter_u(u, g),
+                    depth_u(u, case.stabilizers[i].depth_m, 5)
+                )
+            })
+        })
+        .collect();
+    if !blades.is_empty() {
+        let _ = write!(text, "; stabilizer gauge clearances {}", blades.join(", "));
+    }
+    ("borehole", esc(&text))
 }
 
 fn figures_section(out: &mut String, figures: &[WrittenFigure]) -> Result<(), PlotError> {
@@ -379,7 +481,7 @@ fn mc_status(s: &McSummary) -> String {
     )
 }
 
-fn run_body(out: &mut String, run: &RunOutput, case: Option<CaseInfo<'_>>) {
+fn run_body(out: &mut String, run: &RunOutput, case: Option<CaseInfo<'_>>, u: DisplayUnits) {
     let s = &run.summary;
     // Verdict.
     match s.windows.last() {
@@ -396,14 +498,15 @@ fn run_body(out: &mut String, run: &RunOutput, case: Option<CaseInfo<'_>>) {
             let _ = writeln!(
                 out,
                 "<div class=\"verdict {class}\" id=\"verdict\"><strong>{head}</strong> in the window \
-                 {}–{} s: SSI = (max − min)/(2 mean) = <strong>{:.3}</strong>; bit speed {}…{} rad/s \
+                 {}–{} s: SSI = (max − min)/(2 mean) = <strong>{:.3}</strong>; bit speed {}…{} {} \
                  (mean {}){}. Stick-slip means the bit speed fell below 0.1 ω_d in the window.</div>",
                 fmt_secs(w.t0),
                 fmt_secs(w.t1),
                 w.ssi.map_or(f64::NAN, |s| s),
-                fmt_sig(w.bit_speed.min, 3),
-                fmt_sig(w.bit_speed.max, 3),
-                fmt_sig(w.bit_speed.mean, 3),
+                speed_n(u, w.bit_speed.min, 3),
+                speed_n(u, w.bit_speed.max, 3),
+                speed_unit(u),
+                speed_n(u, w.bit_speed.mean, 3),
                 esc(&period)
             );
         }
@@ -416,7 +519,7 @@ fn run_body(out: &mut String, run: &RunOutput, case: Option<CaseInfo<'_>>) {
             );
         }
     }
-    case_section(out, &s.case, &s.title, case);
+    case_section(out, &s.case, &s.title, case, u);
     out.push_str("<h2>Run</h2>\n");
     kv(
         out,
@@ -433,7 +536,7 @@ fn run_body(out: &mut String, run: &RunOutput, case: Option<CaseInfo<'_>>) {
             ),
         ],
     );
-    static_section(out, &s.static_state);
+    static_section(out, &s.static_state, u);
     stability_section(out, &s.stability, s.dt);
     out.push_str("<h2>Window metrics</h2>\n");
     let rows: Vec<Vec<String>> = s
@@ -442,9 +545,9 @@ fn run_body(out: &mut String, run: &RunOutput, case: Option<CaseInfo<'_>>) {
         .map(|w| {
             vec![
                 format!("{}–{} s", fmt_secs(w.t0), fmt_secs(w.t1)),
-                fmt_sig(w.bit_speed.min, 4),
-                fmt_sig(w.bit_speed.max, 4),
-                fmt_sig(w.bit_speed.mean, 4),
+                speed_n(u, w.bit_speed.min, 4),
+                speed_n(u, w.bit_speed.max, 4),
+                speed_n(u, w.bit_speed.mean, 4),
                 w.ssi.map_or("—".to_string(), |s| format!("{s:.3}")),
                 if w.stick_slip {
                     "<span class=\"bad\">yes</span>".to_string()
@@ -452,22 +555,28 @@ fn run_body(out: &mut String, run: &RunOutput, case: Option<CaseInfo<'_>>) {
                     "no".to_string()
                 },
                 w.period_s.map_or("—".to_string(), |p| fmt_sig(p, 3)),
-                esc(&si(w.wob.min, "N")),
-                esc(&si(w.wob.mean, "N")),
-                esc(&si(w.wob.max, "N")),
-                esc(&si(w.tob.mean, "N·m")),
+                esc(&force_u(u, w.wob.min)),
+                esc(&force_u(u, w.wob.mean)),
+                esc(&force_u(u, w.wob.max)),
+                esc(&torque_u(u, w.tob.mean)),
                 format!("{:.1} %", 100.0 * w.bit_bounce_fraction),
-                esc(&si(w.max_lateral_m, "m")),
+                esc(&length_u(u, w.max_lateral_m)),
             ]
         })
         .collect();
+    let su = speed_unit(u);
+    let heads = [
+        format!("bit speed min [{su}]"),
+        format!("max [{su}]"),
+        format!("mean [{su}]"),
+    ];
     table(
         out,
         &[
             "window",
-            "bit speed min [rad/s]",
-            "max [rad/s]",
-            "mean [rad/s]",
+            &heads[0],
+            &heads[1],
+            &heads[2],
             "SSI",
             "stick-slip",
             "period [s]",
@@ -481,12 +590,16 @@ fn run_body(out: &mut String, run: &RunOutput, case: Option<CaseInfo<'_>>) {
         &rows,
     );
     if let Some(a) = &s.along_string {
-        along_string_section(out, a);
+        along_string_section(out, a, u);
     }
 }
 
 /// The along-string maxima of a run with `--profile`.
-fn along_string_section(out: &mut String, a: &crate::output::profile::AlongStringSummary) {
+fn along_string_section(
+    out: &mut String,
+    a: &crate::output::profile::AlongStringSummary,
+    u: DisplayUnits,
+) {
     out.push_str(
         "<h2>Along the string</h2>
 ",
@@ -498,18 +611,17 @@ fn along_string_section(out: &mut String, a: &crate::output::profile::AlongStrin
          <code>{}</code>.</p>",
         a.nodes,
         esc(&a.accumulated_over),
-        esc(&si(a.clearance_m, "m")),
+        esc(&length_u(u, a.clearance_m)),
         esc(&a.profile_file),
         esc(&a.envelope_file)
     );
-    let at = |v: f64, unit: &str, d: Option<f64>, t: Option<f64>| match (d, t) {
+    let at = |v: String, d: Option<f64>, t: Option<f64>| match (d, t) {
         (Some(d), Some(t)) => esc(&format!(
-            "{} at {} m, t = {} s",
-            si(v, unit),
-            fmt_sig(d, 5),
+            "{v} at {}, t = {} s",
+            depth_u(u, d, 5),
             fmt_secs(t)
         )),
-        _ => esc(&si(v, unit)),
+        _ => esc(&v),
     };
     let rows: Vec<Vec<String>> = a
         .windows
@@ -518,20 +630,17 @@ fn along_string_section(out: &mut String, a: &crate::output::profile::AlongStrin
             vec![
                 format!("{}–{} s", fmt_secs(w.t0), fmt_secs(w.t1)),
                 at(
-                    w.max_excursion_m,
-                    "m",
+                    length_u(u, w.max_excursion_m),
                     w.max_excursion_depth_m,
                     w.max_excursion_time_s,
                 ),
                 at(
-                    w.max_contact_force_n,
-                    "N",
+                    force_u(u, w.max_contact_force_n),
                     w.max_contact_force_depth_m,
                     w.max_contact_force_time_s,
                 ),
                 at(
-                    w.max_bending_stress_pa,
-                    "Pa",
+                    stress_u(u, w.max_bending_stress_pa),
                     w.max_bending_stress_depth_m,
                     w.max_bending_stress_time_s,
                 ),
@@ -550,7 +659,12 @@ fn along_string_section(out: &mut String, a: &crate::output::profile::AlongStrin
     );
 }
 
-fn campbell_body(out: &mut String, c: &CampbellOutput, case: Option<CaseInfo<'_>>) {
+fn campbell_body(
+    out: &mut String,
+    c: &CampbellOutput,
+    case: Option<CaseInfo<'_>>,
+    u: DisplayUnits,
+) {
     let r = &c.report;
     let d = &r.campbell;
     let n = d.crossings.len();
@@ -587,7 +701,7 @@ fn campbell_body(out: &mut String, c: &CampbellOutput, case: Option<CaseInfo<'_>
             )
         }
     );
-    case_section(out, &r.case, &r.title, case);
+    case_section(out, &r.case, &r.title, case, u);
     out.push_str(
         "<h2>Campbell diagram</h2>
 ",
@@ -606,7 +720,7 @@ fn campbell_body(out: &mut String, c: &CampbellOutput, case: Option<CaseInfo<'_>
                 esc(&format!(
                     "r_h = {}, WOB_static = {}",
                     crate::output::format::fmt_sig(r.hook_load_ratio, 4),
-                    si(r.wob_static_n, "N")
+                    force_u(u, r.wob_static_n)
                 )),
             ),
             ("bit", esc(&r.bit)),
@@ -678,7 +792,12 @@ fn campbell_body(out: &mut String, c: &CampbellOutput, case: Option<CaseInfo<'_>
     table(out, &["mode", "kind", "ω_n [rad/s]", "f_n [Hz]", ""], &rows);
 }
 
-fn buckling_body(out: &mut String, b: &BucklingOutput, case: Option<CaseInfo<'_>>) {
+fn buckling_body(
+    out: &mut String,
+    b: &BucklingOutput,
+    case: Option<CaseInfo<'_>>,
+    u: DisplayUnits,
+) {
     let f = &b.file;
     match f.critical_wob_static_n {
         Some(c) => {
@@ -689,9 +808,9 @@ fn buckling_body(out: &mut String, b: &BucklingOutput, case: Option<CaseInfo<'_>
                  {}).</div>",
                 if f.buckled { "stick" } else { "smooth" },
                 if f.buckled { "Buckled" } else { "Not buckled" },
-                esc(&si(f.wob_static_n, "N")),
+                esc(&force_u(u, f.wob_static_n)),
                 fmt_sig(f.wob_static_n / c, 3),
-                esc(&si(c, "N")),
+                esc(&force_u(u, c)),
                 f.critical_hook_load_ratio
                     .map_or("—".to_string(), |r| fmt_sig(r, 4))
             );
@@ -704,7 +823,7 @@ fn buckling_body(out: &mut String, b: &BucklingOutput, case: Option<CaseInfo<'_>
             );
         }
     }
-    case_section(out, &f.case, &f.title, case);
+    case_section(out, &f.case, &f.title, case, u);
     out.push_str(
         "<h2>Buckling modes</h2>
 ",
@@ -715,7 +834,7 @@ fn buckling_body(out: &mut String, b: &BucklingOutput, case: Option<CaseInfo<'_>
         .map(|m| {
             vec![
                 m.index.to_string(),
-                esc(&si(m.critical_wob_static_n, "N")),
+                esc(&force_u(u, m.critical_wob_static_n)),
                 fmt_sig(m.critical_wob_static_n / f.wob_static_n, 4),
             ]
         })
@@ -780,7 +899,7 @@ fn mc_verdict(mc: &McOutput, t0: f64, t1: f64, case: Option<CaseInfo<'_>>) -> Op
     })
 }
 
-fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>) {
+fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>, u: DisplayUnits) {
     let s = &mc.summary;
     let verdicts: Vec<McVerdict> = s
         .windows
@@ -796,7 +915,13 @@ fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>) {
             };
             let omega = v.omega_d.map_or(
                 " (ω_d unknown: the case file was not found)".to_string(),
-                |w| format!(" against 0.1 ω_d = {} rad/s", fmt_sig(0.1 * w, 3)),
+                |w| {
+                    format!(
+                        " against 0.1 ω_d = {} {}",
+                        speed_n(u, 0.1 * w, 3),
+                        speed_unit(u)
+                    )
+                },
             );
             let paths = v.paths_sticking.map_or(String::new(), |(n, m)| {
                 format!(" {n} of the {m} kept sample paths fall below 0.1 ω_d in the window.")
@@ -805,14 +930,15 @@ fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>) {
                 out,
                 "<div class=\"verdict {class}\" id=\"verdict\"><strong>{head}</strong> in the \
                  ensemble-mean bit speed over {}–{} s{}: SSI of the mean curve = <strong>{:.3}</strong>; \
-                 mean bit speed {}…{} rad/s (time average {}).{}</div>",
+                 mean bit speed {}…{} {} (time average {}).{}</div>",
                 fmt_secs(v.t0),
                 fmt_secs(v.t1),
                 esc(&omega),
                 v.ssi,
-                fmt_sig(v.min, 3),
-                fmt_sig(v.max, 3),
-                fmt_sig(v.mean, 4),
+                speed_n(u, v.min, 3),
+                speed_n(u, v.max, 3),
+                speed_unit(u),
+                speed_n(u, v.mean, 4),
                 esc(&paths)
             );
         }
@@ -825,7 +951,7 @@ fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>) {
             );
         }
     }
-    case_section(out, &s.case, &s.title, case);
+    case_section(out, &s.case, &s.title, case, u);
     out.push_str("<h2>Monte Carlo run</h2>\n");
     kv(
         out,
@@ -861,19 +987,27 @@ fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>) {
             ),
         ],
     );
-    static_section(out, &s.static_state);
+    static_section(out, &s.static_state, u);
     stability_section(out, &s.stability, s.dt);
     out.push_str(
         "<h2>Window metrics</h2>\n<p>Time averages over the window of the ensemble mean and \
          standard-deviation curves (docs/model.md §14), ± the average standard error.</p>\n",
     );
     let pm = |v: f64, se: f64, unit: &str| {
-        let (f, u) = si_scale(v.abs().max(se.abs()), unit);
+        let (f, unit) = match (u, unit) {
+            (DisplayUnits::Si, _) => si_scale(v.abs().max(se.abs()), unit),
+            (_, "rad/s") => (u.speed_axis().0, u.speed_axis().1.to_string()),
+            _ => u.small_length_axis(v.abs().max(se.abs())),
+        };
         esc(&format!(
-            "{} ± {} {u}",
+            "{} ± {} {unit}",
             fmt_sig(v * f, 4),
             fmt_sig(se * f, 2)
         ))
+    };
+    let speed_u = |w: f64| match u {
+        DisplayUnits::Si => si(w, "rad/s"),
+        _ => format!("{} {}", speed_n(u, w, 4), speed_unit(u)),
     };
     let rows: Vec<Vec<String>> = s
         .windows
@@ -887,9 +1021,9 @@ fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>) {
                 pm(w.std_bit_axial_m, w.se_std_bit_axial_m, "m"),
                 pm(w.std_bit_y_m, w.se_std_bit_y_m, "m"),
                 pm(w.std_bit_z_m, w.se_std_bit_z_m, "m"),
-                esc(&si(w.std_top_speed, "rad/s")),
-                esc(&si(w.std_wob_n, "N")),
-                esc(&si(w.std_tob_nm, "N·m")),
+                esc(&speed_u(w.std_top_speed)),
+                esc(&force_u(u, w.std_wob_n)),
+                esc(&torque_u(u, w.std_tob_nm)),
             ]
         })
         .collect();
@@ -916,11 +1050,11 @@ fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>) {
             .map(|v| {
                 vec![
                     format!("{}–{} s", fmt_secs(v.t0), fmt_secs(v.t1)),
-                    fmt_sig(v.min, 4),
-                    fmt_sig(v.max, 4),
-                    fmt_sig(v.mean, 4),
+                    speed_n(u, v.min, 4),
+                    speed_n(u, v.max, 4),
+                    speed_n(u, v.mean, 4),
                     format!("{:.3}", v.ssi),
-                    v.omega_d.map_or("—".to_string(), |w| fmt_sig(w, 4)),
+                    v.omega_d.map_or("—".to_string(), |w| speed_n(u, w, 4)),
                     match v.mean_sticks {
                         Some(true) => "<span class=\"bad\">yes</span>".to_string(),
                         Some(false) => "no".to_string(),
@@ -931,15 +1065,22 @@ fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>) {
                 ]
             })
             .collect();
+        let su = speed_unit(u);
+        let heads = [
+            format!("mean-curve min [{su}]"),
+            format!("max [{su}]"),
+            format!("mean [{su}]"),
+            format!("ω_d [{su}]"),
+        ];
         table(
             out,
             &[
                 "window",
-                "mean-curve min [rad/s]",
-                "max [rad/s]",
-                "mean [rad/s]",
+                &heads[0],
+                &heads[1],
+                &heads[2],
                 "SSI",
-                "ω_d [rad/s]",
+                &heads[3],
                 "stick-slip",
                 "kept paths below 0.1 ω_d",
             ],
@@ -948,7 +1089,7 @@ fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>) {
     }
 }
 
-fn map_body(out: &mut String, map: &MapOutput, case: Option<CaseInfo<'_>>) {
+fn map_body(out: &mut String, map: &MapOutput, case: Option<CaseInfo<'_>>, u: DisplayUnits) {
     let s = &map.summary;
     let stick = s
         .points
@@ -964,7 +1105,7 @@ fn map_body(out: &mut String, map: &MapOutput, case: Option<CaseInfo<'_>>) {
         fmt_secs(s.window.t0),
         fmt_secs(s.window.t1)
     );
-    case_section(out, &s.case, &s.title, case);
+    case_section(out, &s.case, &s.title, case, u);
     out.push_str("<h2>Map</h2>\n");
     kv(
         out,
@@ -994,9 +1135,9 @@ fn map_body(out: &mut String, map: &MapOutput, case: Option<CaseInfo<'_>>) {
         .map(|p| {
             let m = p.metrics.as_ref();
             vec![
-                fmt_sig(p.desired_speed_rad_s, 4),
+                speed_n(u, p.desired_speed_rad_s, 4),
                 fmt_sig(p.hook_load_ratio, 4),
-                esc(&si(p.wob_static_n, "N")),
+                esc(&force_u(u, p.wob_static_n)),
                 esc(&p.status),
                 m.and_then(|m| m.ssi)
                     .map_or("—".to_string(), |v| format!("{v:.3}")),
@@ -1010,10 +1151,11 @@ fn map_body(out: &mut String, map: &MapOutput, case: Option<CaseInfo<'_>>) {
             ]
         })
         .collect();
+    let omega_head = format!("ω_d [{}]", speed_unit(u));
     table(
         out,
         &[
-            "ω_d [rad/s]",
+            &omega_head,
             "r_h",
             "WOB_static",
             "status",
@@ -1170,6 +1312,17 @@ pub fn render_html(
     figures: &[WrittenFigure],
     case: Option<CaseInfo<'_>>,
 ) -> Result<String, PlotError> {
+    render_html_in(output, figures, case, DisplayUnits::Si)
+}
+
+/// [`render_html`] with the tables in `units` (`report --units field`: rpm, klbf, kft·lbf, ft,
+/// inches for diameters, clearances and displacements; the files stay SI).
+pub fn render_html_in(
+    output: &Output,
+    figures: &[WrittenFigure],
+    case: Option<CaseInfo<'_>>,
+    u: DisplayUnits,
+) -> Result<String, PlotError> {
     let (title, kind) = match output {
         Output::Run(r) => (r.summary.title.clone(), "deterministic run"),
         Output::MonteCarlo(m) => (m.summary.title.clone(), "Monte Carlo run"),
@@ -1195,11 +1348,11 @@ pub fn render_html(
         esc(&output.dir().display().to_string()),
     );
     match output {
-        Output::Run(r) => run_body(&mut out, r, case),
-        Output::MonteCarlo(m) => mc_body(&mut out, m, case),
-        Output::Map(m) => map_body(&mut out, m, case),
-        Output::Campbell(c) => campbell_body(&mut out, c, case),
-        Output::Buckling(b) => buckling_body(&mut out, b, case),
+        Output::Run(r) => run_body(&mut out, r, case, u),
+        Output::MonteCarlo(m) => mc_body(&mut out, m, case, u),
+        Output::Map(m) => map_body(&mut out, m, case, u),
+        Output::Campbell(c) => campbell_body(&mut out, c, case, u),
+        Output::Buckling(b) => buckling_body(&mut out, b, case, u),
         Output::Uncertainty(u) => uq_body(&mut out, u),
     }
     figures_section(&mut out, figures)?;
