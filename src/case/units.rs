@@ -475,6 +475,51 @@ pub struct UnitsSummary {
     pub console_units: std::collections::BTreeMap<String, String>,
     /// Always `"si"`: CSV columns and JSON numbers keep SI, named in each column or key.
     pub files: String,
+    /// The SI unit of every column of each CSV file the run wrote (`"timeseries.csv"` →
+    /// `"bit_speed_rad_s"` → `"rad/s"`; `"1"` for counts and indices), from the column names'
+    /// suffixes ([`column_unit`]).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub columns: std::collections::BTreeMap<String, std::collections::BTreeMap<String, String>>,
+}
+
+impl UnitsSummary {
+    /// This entry with the units of `file`'s `columns` added.
+    pub fn with_columns<S: AsRef<str>>(mut self, file: &str, columns: &[S]) -> Self {
+        self.columns.insert(
+            file.to_owned(),
+            columns
+                .iter()
+                .map(|c| (c.as_ref().to_owned(), column_unit(c.as_ref()).to_owned()))
+                .collect(),
+        );
+        self
+    }
+}
+
+/// The SI unit a column name carries in its suffix: `_rad_s` rad/s, `_m_s` m/s, `_nm` N·m,
+/// `_pa` Pa, `_rad` rad, `_m` m, `_n` N, `_a` A, `_s` s; `"1"` for anything else (node and window
+/// indices, counts).
+pub fn column_unit(name: &str) -> &'static str {
+    const SUFFIXES: [(&str, &str); 9] = [
+        ("_rad_s", "rad/s"),
+        ("_m_s", "m/s"),
+        ("_nm", "N·m"),
+        ("_pa", "Pa"),
+        ("_rad", "rad"),
+        ("_m", "m"),
+        ("_n", "N"),
+        ("_a", "A"),
+        ("_s", "s"),
+    ];
+    // Statistics columns carry the channel's unit: `bit_speed_rad_s_mean`, `…_se_std`.
+    let base = ["_se_mean", "_se_std", "_mean", "_std"]
+        .iter()
+        .find_map(|s| name.strip_suffix(s))
+        .unwrap_or(name);
+    SUFFIXES
+        .iter()
+        .find(|(s, _)| base.ends_with(s))
+        .map_or("1", |(_, u)| u)
 }
 
 impl Default for UnitsSummary {
@@ -494,6 +539,7 @@ impl DisplayUnits {
                 .map(|(k, v)| (k.to_string(), v.to_string()))
                 .collect(),
             files: "si".to_owned(),
+            columns: Default::default(),
         }
     }
 }

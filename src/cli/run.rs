@@ -376,7 +376,18 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             &model.schedule,
             req.duration,
         ),
-        units: units.summary(),
+        units: {
+            let mut u = units.summary().with_columns("timeseries.csv", &columns);
+            if args.profile {
+                u = u
+                    .with_columns("profile.csv", &profile_columns)
+                    .with_columns(
+                        "profile_envelope.csv",
+                        &drillsim::output::profile::ENVELOPE_COLUMNS,
+                    );
+            }
+            u
+        },
         along_string,
     };
     if let Err(e) = write_json(&dir.staging().join("summary.json"), &summary) {
