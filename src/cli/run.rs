@@ -485,7 +485,7 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
     }
     if args.plots {
         let opts = drillsim::plot::PlotOptions {
-            units: units,
+            units,
             ..Default::default()
         };
         super::plot::write_plots(&args.out, &opts)?;
