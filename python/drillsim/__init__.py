@@ -14,7 +14,7 @@ Quick start::
     m = drillsim.mc(samples=16, seed=1)           # Monte Carlo under random bit torque
 
 Functions: :func:`run`, :func:`static`, :func:`modes`, :func:`mc`, :func:`map`,
-:func:`buckling`, :func:`campbell`. Long calls release the GIL, stop on Ctrl-C
+:func:`buckling`, :func:`campbell`, :func:`covariance`, :func:`uq`, :func:`tune`. Long calls release the GIL, stop on Ctrl-C
 (``KeyboardInterrupt`` within a fraction of a second, nothing half-written: they write no
 files) and take ``progress=True`` for a progress bar (tqdm's, in Jupyter too, when tqdm is
 installed; plain text lines otherwise) or a callable ``progress(done, total)``.
@@ -35,6 +35,7 @@ __all__ = [
     "CaseError",
     "RunResult",
     "McResult",
+    "UqResult",
     "run",
     "static",
     "modes",
@@ -42,6 +43,9 @@ __all__ = [
     "stability_map",
     "buckling",
     "campbell",
+    "covariance",
+    "uq",
+    "tune",
     "__version__",
 ]
 
@@ -233,7 +237,7 @@ class RunResult:
 
 
 class McResult:
-    """The outputs of :func:`mc`.
+    """The outputs of :func:`mc` (and of :func:`covariance`, in the same shape).
 
     Attributes:
         time: output times [s].
@@ -247,7 +251,8 @@ class McResult:
         paths: the kept sample paths (``keep_paths``), each an array of shape
             (len(time), 7) in ``channels`` order.
         summary: the command line's ``summary.json`` as a dict (``windows``: window averages of
-            the mean and standard deviation curves, docs/model.md §14).
+            the mean and standard deviation curves, docs/model.md §14; ``control_variate`` with
+            ``mc(..., control_variate=True)``; ``method``, ``validity`` … for :func:`covariance`).
     """
 
     def __init__(self, times, channels, stat_arrays, paths, summary_json):
@@ -276,6 +281,11 @@ class McResult:
         return df
 
     def __repr__(self) -> str:
+        if self.summary.get("method") == "linear-covariance":
+            return (
+                f"McResult({self.summary.get('case')!r}, linear covariance × {len(self.time)} "
+                f"output times, S0 {self.summary.get('s0')})"
+            )
         return (
             f"McResult({self.summary.get('case')!r}, {self.summary.get('samples_completed')} "
             f"samples × {len(self.time)} output times, seed {self.summary.get('seed')})"
@@ -425,6 +435,7 @@ def mc(
     integrator: Optional[str] = None,
     keep_paths: int = 0,
     geometric_stiffness: Optional[str] = None,
+    control_variate: bool = False,
     progress: Progress = None,
 ) -> McResult:
     """Monte Carlo under random bit torque (``drillsim mc``): docs/model.md §10, §14.
@@ -440,6 +451,11 @@ def mc(
             default: the second half of the run after its last set-point change.
         duration, dt, integrator: as for :func:`run` (``dopri45`` is refused).
         keep_paths: keep the paths of the first P samples (``McResult.paths``).
+        control_variate: also run every sample's linearised response on the same noise and
+            report the control-variate estimators of mean and σ, their standard errors and the
+            variance reduction per channel and window (docs/model.md §19) in
+            ``summary["control_variate"]`` (``drillsim mc --control-variate``); the plain
+            statistics are unchanged. Needs the paper integrator.
         progress: True for a progress bar (samples), or a callable(done, total).
 
     Returns:
@@ -460,7 +476,7 @@ def mc(
         "samples",
         lambda cb: _drillsim.mc(
             case, samples, s0, seed, threads, w, duration, dt, integrator, keep_paths,
-            geometric_stiffness, cb,
+            geometric_stiffness, cb, bool(control_variate),
         ),
     )
     return McResult(*out)
@@ -468,8 +484,8 @@ def mc(
 
 def stability_map(
     case: Case,
-    speeds: Sequence[float],
-    hook_load_ratios: Sequence[float],
+    speeds: Optional[Sequence[float]] = None,
+    hook_load_ratios: Optional[Sequence[float]] = None,
     duration: Optional[float] = None,
     window: Optional[Window] = None,
     integrator: Optional[str] = None,
@@ -477,8 +493,14 @@ def stability_map(
     threads: Optional[int] = None,
     geometric_stiffness: Optional[str] = None,
     progress: Progress = None,
+    *,
+    kp: Optional[Sequence[float]] = None,
+    ki: Optional[Sequence[float]] = None,
+    factor: Optional[Sequence[float]] = None,
+    inertia: Optional[float] = None,
 ) -> Dict[str, Any]:
-    """Stick-slip stability map (``drillsim map``) over table speed and hook-load ratio.
+    """Stick-slip stability map (``drillsim map``) over table speed and hook-load ratio, or over
+    the PI speed controller's gains.
 
     Every point is a deterministic run of the case with ω_d and r_h held from t = 0.
 
@@ -491,31 +513,46 @@ def stability_map(
         dt: time step [s]; the integrator's automatic safe step when None.
         threads: worker threads; all cores when None (the result does not depend on it).
         progress: True for a progress bar (points), or a callable(done, total).
+        kp, ki: a map over the PI speed controller's gains instead (docs/model.md §18,
+            ``drillsim map --kp --ki``): proportional gains k_p [N·m·s/rad] (outer) and integral
+            gains k_i [N·m/rad] (inner), every point at the case's first set point; give no
+            speeds or hook-load ratios with them.
+        factor: a map over the soft-torque factor F instead (``--factor``): k_p = F ζ,
+            k_i = ω_s² J_td (the tuning of :func:`tune`).
+        inertia: top-drive inertia J_td [kg·m²] of a gain or factor map; the case's
+            ``[top_drive] inertia_kg_m2`` when None (required when the case has none).
 
     Returns the ``summary.json`` dict of ``drillsim map``: ``points`` (speeds outer, ratios
-    inner), each with ``desired_speed_rad_s``, ``hook_load_ratio``, ``wob_static_n``, ``status``
-    and the window ``metrics`` (``ssi``, ``stick_slip``, …); plus ``ssi`` as a numpy array of
-    shape (len(hook_load_ratios), len(speeds)) (NaN where undefined or diverged).
+    inner; or k_p outer, k_i inner), each with ``desired_speed_rad_s``, ``hook_load_ratio``,
+    ``wob_static_n``, ``status`` and the window ``metrics`` (``ssi``, ``stick_slip``, …), and
+    ``gains`` for a gain map; plus ``ssi`` as a numpy array of shape (len(hook_load_ratios),
+    len(speeds)) — (len(k_i), len(k_p)) for a gain map — (NaN where undefined or diverged).
     """
     _check_case(case)
-    sp = [float(x) for x in speeds]
-    hl = [float(x) for x in hook_load_ratios]
+    f = lambda xs: None if xs is None else [float(x) for x in xs]  # noqa: E731
+    sp, hl = f(speeds), f(hook_load_ratios)
     w = None if window is None else tuple(float(x) for x in window)
     text = _with_bar(
         progress,
         "map",
         "points",
         lambda cb: _drillsim.stability_map(
-            case, sp, hl, duration, w, integrator, dt, threads, geometric_stiffness, cb
+            case, sp, hl, duration, w, integrator, dt, threads, geometric_stiffness, cb,
+            f(kp), f(ki), f(factor), inertia,
         ),
     )
     out = json.loads(text)
+    g = out.get("gains")
+    if g:
+        nx, ny = len(g["kp_nm_s_rad"]), len(g["ki_nm_rad"])
+    else:
+        nx, ny = len(out["speeds_rad_s"]), len(out["hook_load_ratios"])
     try:
         import numpy as np
 
-        ssi = np.full((len(hl), len(sp)), np.nan)
+        ssi = np.full((ny, nx), np.nan)
         for k, p in enumerate(out["points"]):
-            i, j = divmod(k, len(hl))
+            i, j = divmod(k, ny)
             m = p.get("metrics")
             if m and m.get("ssi") is not None:
                 ssi[j, i] = m["ssi"]
@@ -526,3 +563,216 @@ def stability_map(
 
 
 map = stability_map  # noqa: A001 - the command's name, as in `drillsim map`
+
+
+# ------------------------------------------------------------------------------------------
+# covariance, uq, tune
+
+
+def covariance(
+    case: Optional[Case] = None,
+    s0: Optional[float] = None,
+    windows: Optional[Sequence[Window]] = None,
+    stationary: bool = False,
+    duration: Optional[float] = None,
+    dt: Union[None, float, str] = None,
+    progress: Progress = None,
+    *,
+    window: Optional[Window] = None,
+) -> McResult:
+    """The random response by linearisation (``drillsim covariance``), docs/model.md §19.
+
+    The exact covariance recursion of the paper scheme's tangent map along the deterministic
+    run: mean (the deterministic response) and standard deviation of the Monte Carlo's channels
+    without sampling.
+
+    Args:
+        case: the case (paper integrator); the paper's Monte Carlo case (ω_d = 30 rad/s,
+            S₀ = 200, ``Case.builtin("mc-s0-200")``) when None.
+        s0: noise intensity S₀ [(N·m)²·s] (≥ 0); the case's ``noise.intensity`` when None.
+        windows: windows ``[(t0, t1), ...]`` [s] of the summary figures (or ``window=(t0, t1)``);
+            default: the second half of the run after its last set-point change.
+        stationary: the periodic steady state at the final operating point (the final
+            revolution of the deterministic run taken as periodic: discrete Lyapunov equation)
+            instead of the transient.
+        duration: simulated time [s]; the case's when None.
+        dt: time step [s] or ``"auto"``; the case's when None.
+        progress: True for a progress indicator (0 of 1, then 1 of 1), or a callable.
+
+    Returns:
+        :class:`McResult` in the Monte Carlo's shape: ``.time`` [s], ``.stats`` (the
+        ``stats.csv`` columns: ``<channel>_mean``, ``_std``, standard errors 0), ``.mean``,
+        ``.std``, ``.summary`` (``summary.json``: ``windows``, ``method`` =
+        ``"linear-covariance"``, ``validity`` — where the linearisation is doubtful —,
+        ``states``, timings); bit-identical to ``drillsim covariance``.
+
+    Raises:
+        CaseError, ValueError (bad arguments; a case the covariance cannot follow, e.g. a PI
+        speed controller or another integrator), RuntimeError (the deterministic run diverged).
+        The call releases the GIL; Ctrl-C is raised as KeyboardInterrupt when the computation
+        ends (it is not stopped midway).
+    """
+    if case is not None:
+        _check_case(case)
+    w = _windows(windows, window)
+    times, channels, stats, summary = _with_bar(
+        progress,
+        "covariance",
+        "",
+        lambda cb: _drillsim.covariance(
+            case, s0, w, bool(stationary), duration, dt, cb
+        ),
+    )
+    return McResult(times, channels, stats, [], summary)
+
+
+class UqResult:
+    """The outputs of :func:`uq` (``drillsim uq``'s ``samples.csv`` and ``summary.json``).
+
+    Attributes:
+        table: dict column → values in ``samples.csv`` order, one entry per run: ``run``,
+            ``row`` (int arrays), ``design`` (list of str: ``sample``, ``A``, ``B``, ``AB<i>``),
+            the uncertain inputs by case path (float arrays, in the case's units), ``status``
+            (list of str: ``ok`` or ``diverged``), then the window metrics as float arrays
+            (NaN where undefined): bit speed min/max/mean [rad/s], ``ssi``, ``stick_slip``
+            (0/1), ``period_s`` [s], WOB [N], TOB [N·m], ``bit_bounce_fraction``,
+            ``max_lateral_m`` [m], ``steps``, ``diverged_at_s`` [s].
+        inputs: dict case path → the drawn values (the same arrays as in ``table``).
+        columns: the column names.
+        samples_csv: the text of ``samples.csv``.
+        summary: ``summary.json`` as a dict: ``p_stick_slip`` and ``p_bit_bounce`` with Wilson
+            95 % intervals, ``outputs`` (mean, σ, 5/50/95 % quantiles), ``sobol`` indices.
+    """
+
+    _TEXT = ("design", "status")
+    _INT = ("run", "row")
+
+    def __init__(self, samples_csv: str, summary_json: str):
+        import csv
+        import io
+
+        import numpy as np
+
+        self.samples_csv = samples_csv
+        self.summary: Dict[str, Any] = json.loads(summary_json)
+        rows = list(csv.reader(io.StringIO(samples_csv)))
+        self.columns = rows[0]
+        body = rows[1:]
+        self.table: Dict[str, Any] = {}
+        for j, name in enumerate(self.columns):
+            cells = [r[j] for r in body]
+            if name in self._TEXT:
+                self.table[name] = cells
+            elif name in self._INT:
+                self.table[name] = np.array([int(c) for c in cells], dtype=np.int64)
+            else:
+                self.table[name] = np.array(
+                    [float(c) if c != "" else np.nan for c in cells], dtype=np.float64
+                )
+        paths = [u["path"] for u in self.summary["context"]["inputs"]]
+        self.inputs = {p: self.table[p] for p in paths}
+
+    def to_pandas(self):
+        """A pandas DataFrame of ``samples.csv``, one row per run (needs pandas)."""
+        try:
+            import pandas as pd  # type: ignore
+        except ImportError:
+            raise ImportError("to_pandas() needs pandas: pip install pandas") from None
+        return pd.DataFrame({c: self.table[c] for c in self.columns})
+
+    def __repr__(self) -> str:
+        p = self.summary.get("p_stick_slip", {}).get("p")
+        return f"UqResult({self.summary.get('runs')} runs, P(stick-slip) = {p})"
+
+
+def uq(
+    case: Optional[Case] = None,
+    samples: int = 100,
+    seed: Optional[int] = None,
+    threads: Optional[int] = None,
+    window: Optional[Window] = None,
+    sobol: bool = False,
+    duration: Optional[float] = None,
+    dt: Union[None, float, str] = None,
+    integrator: Optional[str] = None,
+    progress: Progress = None,
+) -> UqResult:
+    """Uncertain case values (``drillsim uq``), docs/model.md §20.
+
+    One run per draw of the case's ``[[uncertain]]`` entries (each with its own noise stream
+    when ``noise.intensity`` > 0); the window metrics of every run, the probabilities of
+    stick-slip and bit bounce and the spread of each output, and with ``sobol=True`` the
+    Saltelli design and first-order and total Sobol indices.
+
+    Args:
+        case: a case with ``[[uncertain]]`` entries; the paper's 15 rad/s case with μ₀ and the
+            rock's Young's modulus uncertain (``Case.builtin("uq-stick-slip-15")``) when None.
+        samples: N (2 to 10 000 000): samples, or with ``sobol`` the rows of the Saltelli
+            design (N (d + 2) runs).
+        seed: seed of the draws and the noise streams; the case's ``monte_carlo.seed``, else 0.
+        threads: worker threads (1–256); all cores when None. The result does not depend on it.
+        window: the metrics window (t0, t1) [s]; the second half of the run after its last
+            set-point change when None.
+        sobol: the Saltelli design and the Sobol indices.
+        duration, dt, integrator: as for :func:`run` (``dopri45`` only without noise).
+        progress: True for a progress bar (runs), or a callable(done, total).
+
+    Returns:
+        :class:`UqResult`: ``.table`` (``samples.csv`` as arrays), ``.inputs``, ``.summary``
+        (``summary.json``), ``.to_pandas()``; bit-identical to ``drillsim uq``.
+
+    Raises:
+        CaseError, ValueError, KeyboardInterrupt (Ctrl-C stops the runs within a run's time
+        step; nothing is kept), RuntimeError (a drawn case cannot be run).
+    """
+    if case is not None:
+        _check_case(case)
+    w = None
+    if window is not None:
+        w = _windows(None, window)[0]
+    csv_text, summary = _with_bar(
+        progress,
+        "uq",
+        "runs",
+        lambda cb: _drillsim.uq(
+            case, samples, seed, threads, w, bool(sobol), duration, dt, integrator, cb
+        ),
+    )
+    return UqResult(csv_text, summary)
+
+
+def tune(
+    case: Case,
+    factor: float = 1.0,
+    inertia: Optional[float] = None,
+    tuned_case: bool = False,
+) -> Union[Dict[str, Any], Tuple[Dict[str, Any], Case]]:
+    """Soft-torque tuning of the PI speed controller (``drillsim tune --json``), docs/model.md §18.
+
+    k_p = F ζ with ζ = J_p √(G ρ) the torsional impedance of the top section [N·m·s/rad], and
+    k_i = ω_s² J_td [N·m/rad], which cancels the top-drive inertia at the stick-slip frequency
+    ω_s (the first torsional natural frequency with the top's twist fixed) [rad/s].
+
+    Args:
+        case: the case.
+        factor: F (> 0; 1 matches the string's impedance).
+        inertia: top-drive inertia J_td [kg·m²]; the case's ``[top_drive] inertia_kg_m2`` when
+            None (required when the case has none).
+        tuned_case: also return the tuned case (``drillsim tune --out``: the case text with
+            ``[top_drive] control = "pi_speed"``, the gains and the inertia set).
+
+    Returns:
+        The ``drillsim tune --json`` dict: ``impedance`` [N·m·s/rad], ``omega_s`` [rad/s],
+        ``inertia`` [kg·m²], ``factor``, ``kp`` [N·m·s/rad], ``ki`` [N·m/rad],
+        ``reflection_tuned`` / ``reflection_stiff`` (|r| at ω_s, tuned and 100× stiffer),
+        ``tuned``, ``stiff``, ``as_given`` (the linearised chain: ``growth_rate`` [1/s] > 0
+        unstable, ``frequency`` [rad/s], slopes [N·m·s/rad]) and ``as_given_top``; with
+        ``tuned_case=True`` the pair (dict, :class:`Case`).
+
+    Raises:
+        CaseError, ValueError (factor ≤ 0, inertia ≤ 0 or missing), RuntimeError.
+    """
+    _check_case(case)
+    report, tuned = _drillsim.tune(case, factor, inertia)
+    out = json.loads(report)
+    return (out, tuned) if tuned_case else out

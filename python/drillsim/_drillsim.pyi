@@ -103,13 +103,15 @@ def mc(
     keep_paths: int = 0,
     geometric_stiffness: Optional[str] = None,
     progress: ProgressCallback = None,
+    control_variate: bool = False,
 ) -> Tuple[F64Array, List[str], List[F64Array], List[F64Array], str]:
-    """(times, channels, stats columns, kept paths, summary.json text) of a Monte Carlo run."""
+    """(times, channels, stats columns, kept paths, summary.json text) of a Monte Carlo run;
+    with `control_variate` the summary holds the control-variate estimators (docs/model.md §19)."""
 
 def stability_map(
     case: Case,
-    speeds: Sequence[float],
-    hook_load_ratios: Sequence[float],
+    speeds: Optional[Sequence[float]] = None,
+    hook_load_ratios: Optional[Sequence[float]] = None,
     duration: Optional[float] = None,
     window: Optional[Tuple[float, float]] = None,
     integrator: Optional[str] = None,
@@ -117,8 +119,43 @@ def stability_map(
     threads: Optional[int] = None,
     geometric_stiffness: Optional[str] = None,
     progress: ProgressCallback = None,
+    kp: Optional[Sequence[float]] = None,
+    ki: Optional[Sequence[float]] = None,
+    factor: Optional[Sequence[float]] = None,
+    inertia: Optional[float] = None,
 ) -> str:
-    """`drillsim map`'s summary.json text."""
+    """`drillsim map`'s summary.json text: over ω_d [rad/s] × r_h, or over the PI gains
+    k_p [N·m·s/rad] × k_i [N·m/rad] (or soft-torque factors F) with J_td `inertia` [kg·m²]."""
+
+def tune(case: Case, factor: float = 1.0, inertia: Optional[float] = None) -> Tuple[str, Case]:
+    """(`drillsim tune --json` text, the tuned case `drillsim tune --out` writes); `inertia`
+    J_td [kg·m²]."""
+
+def covariance(
+    case: Optional[Case] = None,
+    s0: Optional[float] = None,
+    windows: Optional[Sequence[Tuple[float, float]]] = None,
+    stationary: bool = False,
+    duration: Optional[float] = None,
+    dt: Union[None, float, str] = None,
+    progress: ProgressCallback = None,
+) -> Tuple[F64Array, List[str], List[F64Array], str]:
+    """(times [s], channels, stats columns, summary.json text) of `drillsim covariance`; `s0`
+    in (N·m)²·s."""
+
+def uq(
+    case: Optional[Case] = None,
+    samples: int = 100,
+    seed: Optional[int] = None,
+    threads: Optional[int] = None,
+    window: Optional[Tuple[float, float]] = None,
+    sobol: bool = False,
+    duration: Optional[float] = None,
+    dt: Union[None, float, str] = None,
+    integrator: Optional[str] = None,
+    progress: ProgressCallback = None,
+) -> Tuple[str, str]:
+    """(samples.csv text, summary.json text) of `drillsim uq`."""
 
 def version() -> str:
     """The drillsim crate's version."""

@@ -47,7 +47,7 @@ pyo3::create_exception!(
 );
 
 /// The cases shipped with drillsim (the paper's, docs/model.md §16), by name.
-const BUILTIN_CASES: [(&str, &str); 7] = [
+const BUILTIN_CASES: [(&str, &str); 8] = [
     (BUILTIN_CASE_NAME, BUILTIN_CASE_TOML),
     (
         "qiu-yang-2013/steady-30",
@@ -68,6 +68,10 @@ const BUILTIN_CASES: [(&str, &str); 7] = [
     (
         "qiu-yang-2013/mc-s0-2000",
         include_str!("../../examples/qiu-yang-2013/mc-s0-2000.toml"),
+    ),
+    (
+        "qiu-yang-2013/uq-stick-slip-15",
+        include_str!("../../examples/qiu-yang-2013/uq-stick-slip-15.toml"),
     ),
     (
         "field/well-3000m",
@@ -1221,7 +1225,7 @@ fn mc_refusal(py: Python<'_>, e: McError, from_args: bool, source: &CaseSource) 
 #[pyfunction]
 #[pyo3(signature = (case=None, samples=None, s0=None, seed=None, threads=None, windows=None,
                     duration=None, dt=None, integrator=None, keep_paths=0,
-                    geometric_stiffness=None, progress=None))]
+                    geometric_stiffness=None, progress=None, control_variate=false))]
 #[allow(clippy::too_many_arguments, clippy::type_complexity)]
 fn mc<'py>(
     py: Python<'py>,
@@ -1237,6 +1241,7 @@ fn mc<'py>(
     keep_paths: i64,
     geometric_stiffness: Option<&str>,
     progress: Option<Py<PyAny>>,
+    control_variate: bool,
 ) -> PyResult<(
     Bound<'py, PyAny>,
     Vec<&'static str>,
@@ -1263,6 +1268,13 @@ fn mc<'py>(
             "{}: integrator \"dopri45\" is a deterministic reference and cannot take the random bit \
              torque; use \"paper\" (the paper's scheme) or \"central\" for Monte Carlo",
             source.name
+        )));
+    }
+    if control_variate && integrator != IntegratorKind::Paper {
+        return Err(value_error(format!(
+            "control_variate: the linearised samples are the tangent map of the paper scheme \
+             (docs/model.md §19); integrator \"{}\" is in force: use integrator=\"paper\"",
+            integrator.name()
         )));
     }
     let samples = match (samples, c.monte_carlo.samples) {
@@ -1324,6 +1336,10 @@ fn mc<'py>(
     };
     let from_args = dt.is_some() || integrator_arg.is_some();
     check_mc_request(&model, &req).map_err(|e| mc_refusal(py, e, from_args, source))?;
+    if control_variate {
+        drillsim::covariance::check_covariance_request(&model, &req.run)
+            .map_err(|e| value_error(format!("control_variate: {e}")))?;
+    }
     drillsim::monte_carlo::check_mc_memory(&req, true, 0)
         .map_err(|e| mc_refusal(py, e, from_args, source))?;
     let abort = Arc::new(AtomicBool::new(false));
@@ -1357,7 +1373,7 @@ fn mc<'py>(
             }),
         ),
     };
-    let summary = drillsim::monte_carlo::files::McSummary {
+    let mut summary = drillsim::monte_carlo::files::McSummary {
         case: source.name.clone(),
         title: c.title.clone(),
         dofs: model.n_dofs(),
@@ -1384,7 +1400,16 @@ fn mc<'py>(
             &model.schedule,
             req.run.duration,
         ),
+        control_variate: None,
     };
+    if control_variate && matches!(ens.status, EnsembleStatus::Ok) {
+        // The linear covariance and the paired linear samples (docs/model.md §19), off the GIL.
+        let cv = interruptible(py, &abort, &prog, None, || {
+            drillsim::covariance::control::run_control_variate(&model, &req)
+        })?
+        .map_err(|e| failure(format!("control_variate: {e}")))?;
+        summary.control_variate = serde_json::to_value(&cv.summary).ok();
+    }
     // Statistics in the column order of stats.csv: per channel mean, std, se_mean, se_std.
     let stats = &ens.stats;
     let rows = ens.times.len();
@@ -1423,14 +1448,15 @@ fn mc<'py>(
 /// _drillsim.stability_map(case, speeds, hook_load_ratios, duration, window, integrator, dt,
 /// threads, geometric_stiffness, progress) -> summary_json (`drillsim map`'s summary.json)
 #[pyfunction]
-#[pyo3(signature = (case, speeds, hook_load_ratios, duration=None, window=None, integrator=None,
-                    dt=None, threads=None, geometric_stiffness=None, progress=None))]
+#[pyo3(signature = (case, speeds=None, hook_load_ratios=None, duration=None, window=None,
+                    integrator=None, dt=None, threads=None, geometric_stiffness=None,
+                    progress=None, kp=None, ki=None, factor=None, inertia=None))]
 #[allow(clippy::too_many_arguments)]
 fn stability_map(
     py: Python<'_>,
     case: &PyCase,
-    speeds: Vec<f64>,
-    hook_load_ratios: Vec<f64>,
+    speeds: Option<Vec<f64>>,
+    hook_load_ratios: Option<Vec<f64>>,
     duration: Option<f64>,
     window: Option<(f64, f64)>,
     integrator: Option<&str>,
@@ -1438,11 +1464,35 @@ fn stability_map(
     threads: Option<i64>,
     geometric_stiffness: Option<&str>,
     progress: Option<Py<PyAny>>,
+    kp: Option<Vec<f64>>,
+    ki: Option<Vec<f64>>,
+    factor: Option<Vec<f64>>,
+    inertia: Option<f64>,
 ) -> PyResult<String> {
     use drillsim::stability_map::{MapError, MapRequest, MapSummary, map_warnings};
     const MAX_POINTS: usize = 10_000;
     let c = case_with_geometric(case, geometric_stiffness)?;
     let source = &case.source;
+    let gains = gain_grid(py, &c, source, kp, ki, factor, inertia)?;
+    let (speeds, hook_load_ratios) = match (&gains, speeds, hook_load_ratios) {
+        (None, Some(s), Some(r)) => (s, r),
+        (None, _, _) => {
+            return Err(value_error(
+                "speeds and hook_load_ratios: a set-point map needs both lists (or give kp and \
+                 ki, or factor, for a map over the speed controller's gains)",
+            ));
+        }
+        (Some(_), None, None) => (
+            vec![c.operation.desired_speed_rad_s],
+            vec![c.operation.hook_load_ratio],
+        ),
+        (Some(_), _, _) => {
+            return Err(value_error(
+                "speeds, hook_load_ratios: a gain map (kp and ki, or factor) runs at the case's \
+                 first set point; give no speeds or hook-load ratios with it",
+            ));
+        }
+    };
     for (name, v) in [("speeds", &speeds), ("hook_load_ratios", &hook_load_ratios)] {
         if v.is_empty() || v.iter().any(|x| !x.is_finite()) {
             return Err(value_error(format!(
@@ -1450,11 +1500,18 @@ fn stability_map(
             )));
         }
     }
-    let points = speeds.len().saturating_mul(hook_load_ratios.len());
+    let points = match &gains {
+        Some(g) => g.kp_nm_s_rad.len().saturating_mul(g.ki_nm_rad.len()),
+        None => speeds.len().saturating_mul(hook_load_ratios.len()),
+    };
     if points > MAX_POINTS {
         return Err(value_error(format!(
-            "speeds × hook_load_ratios = {points} points: a map holds at most {MAX_POINTS} points \
-             (each is a full run)"
+            "{} = {points} points: a map holds at most {MAX_POINTS} points (each is a full run)",
+            if gains.is_some() {
+                "kp × ki"
+            } else {
+                "speeds × hook_load_ratios"
+            }
         )));
     }
     let duration = positive("duration", duration, "seconds")?.unwrap_or(c.simulation.duration_s);
@@ -1495,7 +1552,7 @@ fn stability_map(
         integrator: parse_integrator(integrator)?.unwrap_or(c.simulation.integrator),
         dt,
         threads,
-        gains: None,
+        gains,
     };
     let stop = AtomicBool::new(false);
     let prog = Progress::default();
@@ -1529,9 +1586,408 @@ fn stability_map(
         wall_time_s: start.elapsed().as_secs_f64(),
         status: if diverged { "diverged" } else { "ok" }.to_string(),
         warnings: map_warnings(&points),
-        gains: None,
+        gains: req.gains.clone(),
         points,
     })
+}
+
+/// The gain axes of a map over the PI speed controller (docs/model.md §18): `kp` × `ki`, or the
+/// soft-torque factors `factor` (k_p = F ζ, k_i = ω_s² J_td); the checks of `drillsim map --kp
+/// --ki / --factor --inertia`.
+#[allow(clippy::too_many_arguments)]
+fn gain_grid(
+    py: Python<'_>,
+    case: &Case,
+    source: &CaseSource,
+    kp: Option<Vec<f64>>,
+    ki: Option<Vec<f64>>,
+    factor: Option<Vec<f64>>,
+    inertia: Option<f64>,
+) -> PyResult<Option<drillsim::stability_map::GainGrid>> {
+    use drillsim::stability_map::GainGrid;
+    if kp.is_none() && ki.is_none() && factor.is_none() {
+        if let Some(j) = inertia {
+            return Err(value_error(format!(
+                "inertia = {}: only a gain map (kp and ki, or factor) takes a top-drive inertia",
+                fmt_num(j)
+            )));
+        }
+        return Ok(None);
+    }
+    if factor.is_some() && (kp.is_some() || ki.is_some()) {
+        return Err(value_error(
+            "factor: give either kp and ki, or factor (k_p = F ζ, k_i = ω_s² J_td), not both",
+        ));
+    }
+    let inertia = inertia_arg(
+        case,
+        source,
+        inertia,
+        "a gain map drives an inertia J_td > 0",
+    )?;
+    let list = |name: &str, v: &[f64], what: &str| -> PyResult<()> {
+        if v.is_empty() || v.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
+            return Err(value_error(format!(
+                "{name}: must be a non-empty list of finite {what} ≥ 0"
+            )));
+        }
+        Ok(())
+    };
+    match (kp, ki, factor) {
+        (Some(kp), Some(ki), None) => {
+            list("kp", &kp, "gains [N·m·s/rad]")?;
+            list("ki", &ki, "gains [N·m/rad]")?;
+            Ok(Some(GainGrid {
+                kp_nm_s_rad: kp,
+                ki_nm_rad: ki,
+                inertia_kg_m2: inertia,
+                factors: Vec::new(),
+            }))
+        }
+        (None, None, Some(f)) => {
+            list("factor", &f, "factors")?;
+            let model = build_model(py, case, source)?;
+            let t = drillsim::control::tuning::tune(&model, 1.0, inertia)
+                .map_err(|e| located(py, source, model.blame_modal(&e)))?;
+            Ok(Some(GainGrid {
+                kp_nm_s_rad: f.iter().map(|x| x * t.impedance).collect(),
+                ki_nm_rad: vec![t.ki],
+                inertia_kg_m2: inertia,
+                factors: f,
+            }))
+        }
+        (kp, _, _) => Err(value_error(format!(
+            "{}: kp and ki go together (k_p outer, k_i inner)",
+            if kp.is_some() { "ki" } else { "kp" }
+        ))),
+    }
+}
+
+/// The top-drive inertia J_td [kg·m²]: the argument, else the case's, else refused.
+fn inertia_arg(case: &Case, source: &CaseSource, inertia: Option<f64>, why: &str) -> PyResult<f64> {
+    match inertia {
+        Some(j) if j.is_finite() && j > 0.0 => Ok(j),
+        Some(j) => Err(value_error(format!(
+            "inertia = {}: must be a finite number > 0 (kg·m²)",
+            fmt_num(j)
+        ))),
+        None if case.top_drive.inertia_kg_m2 > 0.0 => Ok(case.top_drive.inertia_kg_m2),
+        None => Err(value_error(format!(
+            "inertia: {} has no top-drive inertia ([top_drive] inertia_kg_m2 = {} kg·m²); {why}: \
+             give inertia=J_td in kg·m² (e.g. inertia=500.0)",
+            source.name,
+            fmt_num(case.top_drive.inertia_kg_m2)
+        ))),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// tune
+
+/// _drillsim.tune(case, factor, inertia) -> (json, tuned case) (`drillsim tune --json`, and the
+/// case `drillsim tune --out` writes)
+#[pyfunction]
+#[pyo3(signature = (case, factor=1.0, inertia=None))]
+fn tune(
+    py: Python<'_>,
+    case: &PyCase,
+    factor: f64,
+    inertia: Option<f64>,
+) -> PyResult<(String, PyCase)> {
+    if !(factor.is_finite() && factor > 0.0) {
+        return Err(value_error(format!(
+            "factor = {}: must be a finite number > 0 (k_p = F ζ; 1 matches the string's impedance)",
+            fmt_num(factor)
+        )));
+    }
+    let source = &case.source;
+    let inertia = inertia_arg(
+        &case.case,
+        source,
+        inertia,
+        "the speed controller drives an inertia J_td > 0 and k_i = ω_s² J_td needs it",
+    )?;
+    build_model(py, &case.case, source)?;
+    let c = &case.case;
+    let (report, _) = py
+        .detach(|| drillsim::control::tuning::tune_case(c, &source.name, factor, inertia))
+        .map_err(|e| failure(format!("{}: {e}", source.name)))?;
+    let text = drillsim::control::tuning::tuned_text(&source.text, &report.tuning)
+        .map_err(|e| failure(format!("{}: {e}", source.name)))?;
+    let tuned = PyCase::parse(py, &source.name, &text)?;
+    Ok((to_json(&report)?, tuned))
+}
+
+// ---------------------------------------------------------------------------------------------
+// covariance
+
+/// _drillsim.covariance(case, s0, windows, stationary, duration, dt, progress) -> (times,
+/// channels, stats columns, summary_json) (`drillsim covariance`'s stats.csv and summary.json)
+#[pyfunction]
+#[pyo3(signature = (case=None, s0=None, windows=None, stationary=false, duration=None, dt=None,
+                    progress=None))]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+fn covariance<'py>(
+    py: Python<'py>,
+    case: Option<&PyCase>,
+    s0: Option<f64>,
+    windows: Option<Vec<(f64, f64)>>,
+    stationary: bool,
+    duration: Option<f64>,
+    dt: Option<&Bound<'py, PyAny>>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<(
+    Bound<'py, PyAny>,
+    Vec<&'static str>,
+    Vec<Bound<'py, PyAny>>,
+    String,
+)> {
+    use drillsim::covariance::{
+        CovarianceError, CovarianceRequest, CovarianceSummary, METHOD, check_covariance_request,
+        run_covariance,
+    };
+    let default;
+    let case = match case {
+        Some(c) => c,
+        None => {
+            default = PyCase::builtin(py, Some("qiu-yang-2013/mc-s0-200"))?;
+            &default
+        }
+    };
+    let source = &case.source;
+    let c = &case.case;
+    let dt = parse_dt(dt)?;
+    check_top(c, source)?;
+    if c.simulation.integrator != IntegratorKind::Paper {
+        return Err(value_error(format!(
+            "{}: simulation.integrator = \"{}\": the linear covariance is the tangent map of the \
+             paper scheme (docs/model.md §19); set integrator = \"paper\"",
+            source.name,
+            c.simulation.integrator.name()
+        )));
+    }
+    let model = build_model(py, c, source)?;
+    let run = request(
+        py,
+        &model,
+        c,
+        source,
+        duration,
+        Some(IntegratorKind::Paper),
+        dt,
+        &windows_arg(windows),
+    )?;
+    let s0 = match s0 {
+        Some(s) if !(s.is_finite() && s >= 0.0) => {
+            return Err(value_error(format!(
+                "s0 = {}: the noise intensity must be a finite number ≥ 0 [(N·m)²·s]",
+                fmt_num(s)
+            )));
+        }
+        Some(s) => s,
+        None => c.noise.intensity,
+    };
+    check_covariance_request(&model, &run)
+        .map_err(|e| value_error(format!("{}: {e}", source.name)))?;
+    let check = McRequest {
+        run: run.clone(),
+        samples: 2,
+        s0,
+        seed: 0,
+        threads: 1,
+        keep_paths: 0,
+    };
+    check_mc_request(&model, &check).map_err(|e| mc_refusal(py, e, dt.is_some(), source))?;
+    let threads = threads_arg(None)?;
+    let req = CovarianceRequest {
+        run,
+        s0,
+        stationary,
+    };
+    let stop = AtomicBool::new(false);
+    let prog = Progress::default();
+    prog.set(0.0, 1.0);
+    let outcome = interruptible(py, &stop, &prog, progress, || {
+        let r = run_covariance(&model, &req);
+        prog.set(1.0, 1.0);
+        r
+    })?;
+    let res = outcome.map_err(|e| match e {
+        CovarianceError::Integrator(msg) => value_error(msg),
+        e => failure(e),
+    })?;
+    let wall = res.deterministic_time_s + res.covariance_time_s;
+    let summary = CovarianceSummary {
+        mc: drillsim::monte_carlo::files::McSummary {
+            case: source.name.clone(),
+            title: c.title.clone(),
+            dofs: model.n_dofs(),
+            integrator: req.run.integrator.name().to_string(),
+            dt: req.run.dt,
+            duration_s: req.run.duration,
+            output_interval_s: req.run.output_every() as f64 * req.run.dt,
+            steps_per_sample: req.run.n_steps(),
+            samples: 0,
+            samples_completed: 0,
+            s0,
+            seed: 0,
+            generator: "none: linear covariance (no sampling; standard errors 0)".to_string(),
+            threads,
+            wall_time_s: wall,
+            status: "ok".to_string(),
+            divergence: None,
+            static_state: StaticSummary::from(&res.static_state),
+            stability: LimitsSummary::from(&res.limits),
+            windows: res.windows.clone(),
+            set_point_changes: drillsim::output::files::set_point_changes(
+                &model.schedule,
+                req.run.duration,
+            ),
+            control_variate: None,
+        },
+        method: METHOD.to_string(),
+        stationary,
+        validity: res.validity.clone(),
+        states: res.states,
+        nonlinear_dofs: res.nonlinear_dofs,
+        eigenvector_condition: res.condition,
+        deterministic_time_s: res.deterministic_time_s,
+        covariance_time_s: res.covariance_time_s,
+    };
+    // The stats.csv columns: per channel mean, std, se_mean (0), se_std (0).
+    let rows = res.times.len();
+    let mut cols: Vec<Vec<f64>> = vec![Vec::with_capacity(rows); 4 * MC_CHANNELS.len()];
+    for r in 0..rows {
+        for ch in 0..MC_CHANNELS.len() {
+            let (m, s) = (res.mean[r * 7 + ch], res.std[r * 7 + ch]);
+            for (k, v) in [m, s, 0.0, 0.0].into_iter().enumerate() {
+                cols[4 * ch + k].push(v);
+            }
+        }
+    }
+    Ok((
+        res.times.clone().into_pyarray(py).into_any(),
+        MC_CHANNELS.to_vec(),
+        cols.into_iter()
+            .map(|v| v.into_pyarray(py).into_any())
+            .collect(),
+        to_json(&summary)?,
+    ))
+}
+
+// ---------------------------------------------------------------------------------------------
+// uq
+
+fn sha256_hex(text: &str) -> String {
+    use sha2::{Digest, Sha256};
+    Sha256::digest(text.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// _drillsim.uq(case, samples, seed, threads, window, sobol, duration, dt, integrator, progress)
+/// -> (samples_csv, summary_json) (`drillsim uq`'s samples.csv and summary.json)
+#[pyfunction]
+#[pyo3(signature = (case=None, samples=100, seed=None, threads=None, window=None, sobol=false,
+                    duration=None, dt=None, integrator=None, progress=None))]
+#[allow(clippy::too_many_arguments)]
+fn uq<'py>(
+    py: Python<'py>,
+    case: Option<&PyCase>,
+    samples: i64,
+    seed: Option<u64>,
+    threads: Option<i64>,
+    window: Option<(f64, f64)>,
+    sobol: bool,
+    duration: Option<f64>,
+    dt: Option<&Bound<'py, PyAny>>,
+    integrator: Option<&str>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<(String, String)> {
+    use drillsim::case::uncertain::UncertainDoc;
+    use drillsim::uncertainty::files::{UqContext, samples_csv, summarize};
+    use drillsim::uncertainty::{UqPlan, distributions, prepare_runs, run_uq};
+    let default;
+    let case = match case {
+        Some(c) => c,
+        None => {
+            default = PyCase::builtin(py, Some("qiu-yang-2013/uq-stick-slip-15"))?;
+            &default
+        }
+    };
+    let source = &case.source;
+    let c = &case.case;
+    if c.uncertain.is_empty() {
+        return Err(value_error(format!(
+            "case `{}` has no [[uncertain]] entries: give at least one uncertain value (see \
+             docs/case-format.md, `[[uncertain]]`)",
+            source.name
+        )));
+    }
+    if !(2..=10_000_000).contains(&samples) {
+        return Err(value_error(format!(
+            "samples = {samples}: must be a whole number from 2 to 10000000"
+        )));
+    }
+    let dt = parse_dt(dt)?;
+    let integrator = parse_integrator(integrator)?;
+    let threads = threads_arg(threads)?;
+    let model = build_model(py, c, source)?;
+    let windows = windows_arg(window.map(|w| vec![w]));
+    let req = request(py, &model, c, source, duration, integrator, dt, &windows)?;
+    let s0 = c.noise.intensity;
+    if s0 != 0.0 && req.integrator == IntegratorKind::Dopri45 {
+        return Err(value_error(
+            "integrator = \"dopri45\": dopri45 is a deterministic reference and the case has a \
+             random bit torque (noise.intensity > 0); use \"paper\" or \"central\"",
+        ));
+    }
+    let seed = seed.or(c.monte_carlo.seed).unwrap_or(0);
+    let plan = UqPlan {
+        samples: samples as u64,
+        sobol,
+        inputs: c.uncertain.len(),
+        seed,
+    };
+    let samplers = distributions::samplers(&c.uncertain).map_err(value_error)?;
+    let doc = UncertainDoc::new(&source.text, &c.uncertain).map_err(value_error)?;
+    let paths: Vec<String> = c.uncertain.iter().map(|u| u.path.clone()).collect();
+    let prepared = prepare_runs(&doc, &paths, &plan, &samplers, 0..plan.samples)
+        .map_err(|bad| value_error(format!("case `{}`: {bad}", source.name)))?;
+    let w = req.windows[0];
+    let context = UqContext {
+        title: c.title.clone(),
+        case_sha256: sha256_hex(&source.text),
+        plan,
+        inputs: c.uncertain.clone(),
+        s0,
+        integrator: req.integrator.name().to_string(),
+        dt_s: req.dt,
+        duration_s: req.duration,
+        window_s: [w.t0, w.t1],
+    };
+    let stop = AtomicBool::new(false);
+    let prog = Progress::default();
+    let outcome = interruptible(py, &stop, &prog, progress, || {
+        run_uq(
+            &model,
+            &prepared,
+            &req,
+            seed,
+            threads,
+            &stop,
+            &mut |done, total| prog.set(done as f64, total as f64),
+        )
+    })?;
+    let runs = outcome.map_err(failure)?;
+    if runs.len() < prepared.len() {
+        return Err(interrupted_error("uq"));
+    }
+    Ok((
+        samples_csv(&context, &runs),
+        to_json(&summarize(&context, &runs))?,
+    ))
 }
 
 /// drillsim's version (the Rust crate's).
@@ -1552,6 +2008,9 @@ fn _drillsim(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(campbell, m)?)?;
     m.add_function(wrap_pyfunction!(mc, m)?)?;
     m.add_function(wrap_pyfunction!(stability_map, m)?)?;
+    m.add_function(wrap_pyfunction!(tune, m)?)?;
+    m.add_function(wrap_pyfunction!(covariance, m)?)?;
+    m.add_function(wrap_pyfunction!(uq, m)?)?;
     m.add_function(wrap_pyfunction!(version, m)?)?;
     Ok(())
 }

@@ -326,3 +326,144 @@ def test_help_documents_units():
     for words in ("duration", "[s]", "integrator", "windows", "KeyboardInterrupt", "CaseError"):
         assert words in doc
     assert "[(N·m)²·s]" in drillsim.mc.__doc__
+
+
+# ------------------------------------------------------------------------------------------
+# covariance, uq, tune, mc --control-variate and gain maps: the command line's numbers
+
+# Fields of a summary that are timings or the machine's thread count, not results.
+TIMINGS = {"wall_time_s", "deterministic_time_s", "covariance_time_s", "threads"}
+
+
+def without_timings(d):
+    return {k: v for k, v in d.items() if k not in TIMINGS}
+
+
+@pytest.mark.parametrize("stationary", [False, True])
+def test_covariance_equals_the_cli(tmp_path, stationary):
+    out = tmp_path / "cov"
+    flags = ["--stationary"] if stationary else []
+    cli("covariance", "--duration", 0.4, "--s0", 150, "--window", "0.2:0.4", *flags, "--out", out)
+    expected = json.loads((out / "summary.json").read_text())
+    r = drillsim.covariance(s0=150.0, window=(0.2, 0.4), duration=0.4, stationary=stationary)
+    stats = read_csv_columns(out / "stats.csv")
+    np.testing.assert_array_equal(r.time, stats.pop("time_s"))
+    assert list(stats) == list(r.stats)
+    for name, col in stats.items():
+        np.testing.assert_array_equal(r.stats[name], col, err_msg=name)
+    assert without_timings(r.summary) == without_timings(expected)
+    assert r.summary["method"] == "linear-covariance" and r.summary["stationary"] is stationary
+    # σ > 0 under noise (the recursion ran), and the standard errors are 0 (no sampling).
+    assert r.std["tob_nm"][-1] > 0 and not r.stats["tob_nm_se_std"].any()
+
+
+def test_mc_control_variate_equals_the_cli(tmp_path):
+    out = tmp_path / "mc"
+    cli("mc", "--samples", 4, "--seed", 2, "--duration", 0.4, "--window", "0.2:0.4",
+        "--control-variate", "--threads", 2, "--out", out)
+    expected = json.loads((out / "summary.json").read_text())
+    r = drillsim.mc(samples=4, seed=2, duration=0.4, window=(0.2, 0.4), threads=1,
+                    control_variate=True)
+    cv = dict(r.summary["control_variate"])
+    want = dict(expected["control_variate"])
+    cv.pop("wall_time_s"), want.pop("wall_time_s")
+    assert cv == want and cv["samples"] == 4
+    # The plain statistics are those of stats.csv, as without the control variate.
+    stats = read_csv_columns(out / "stats.csv")
+    for name in r.stats:
+        np.testing.assert_array_equal(r.stats[name], stats[name], err_msg=name)
+    # Without it, no control variate is run.
+    assert drillsim.mc(samples=2, seed=2, duration=0.4).summary.get("control_variate") is None
+
+
+@pytest.mark.parametrize("sobol", [False, True])
+def test_uq_equals_the_cli(tmp_path, sobol):
+    out = tmp_path / "uq"
+    flags = ["--sobol"] if sobol else []
+    n = 2 if sobol else 4
+    cli("uq", "--samples", n, "--seed", 3, "--duration", 4, "--threads", 2, *flags, "--out", out)
+    r = drillsim.uq(samples=n, seed=3, duration=4.0, threads=1, sobol=sobol)
+    assert r.samples_csv == (out / "samples.csv").read_text()
+    assert r.summary == json.loads((out / "summary.json").read_text())
+    # The per-run table: one entry per run (N, or N (d + 2) for the Saltelli design).
+    runs = n * (2 + 2) if sobol else n
+    assert len(r.table["design"]) == runs and r.table["run"].dtype == np.int64
+    with open(out / "samples.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    for path in ("bit.mu0", "rock.youngs_modulus_pa"):
+        np.testing.assert_array_equal(r.inputs[path], [float(x[path]) for x in rows])
+    np.testing.assert_array_equal(r.table["ssi"], [float(x["ssi"]) for x in rows])
+    assert (r.summary["sobol"] is not None) is sobol
+
+
+def test_tune_equals_the_cli(tmp_path):
+    tuned_file = tmp_path / "tuned.toml"
+    expected = json.loads(
+        cli("tune", "--json", "--factor", 2, "--inertia", 500, "--out", tuned_file).stdout
+    )
+    case = drillsim.Case.builtin()
+    report, tuned = drillsim.tune(case, factor=2.0, inertia=500.0, tuned_case=True)
+    assert report == expected
+    assert report["kp"] == 2.0 * report["impedance"]  # k_p = F ζ
+    assert report["ki"] == report["omega_s"] ** 2 * 500.0  # k_i = ω_s² J_td
+    assert tuned.to_toml() == tuned_file.read_text()
+    assert tuned == drillsim.Case.from_toml(tuned_file)
+    assert drillsim.tune(case, factor=2.0, inertia=500.0) == expected
+
+
+def test_gain_maps_equal_the_cli(tmp_path):
+    case = drillsim.Case.builtin()
+    out = tmp_path / "kp"
+    cli("map", "--kp", "200:600:2", "--ki", "0:1500:2", "--inertia", 500, "--duration", 4,
+        "--threads", 2, "--out", out)
+    expected = json.loads((out / "summary.json").read_text())
+    g = expected["gains"]
+    m = drillsim.map(case, kp=g["kp_nm_s_rad"], ki=g["ki_nm_rad"], inertia=500.0, duration=4.0,
+                     threads=1)
+    assert m["points"] == expected["points"] and m["gains"] == g
+    assert m["ssi"].shape == (2, 2)
+    assert m["ssi"][1, 0] == expected["points"][1]["metrics"]["ssi"]  # k_p = 200, k_i = 1500
+    out = tmp_path / "factor"
+    cli("map", "--factor", "0.5:1.5:2", "--inertia", 500, "--duration", 4, "--threads", 2,
+        "--out", out)
+    expected = json.loads((out / "summary.json").read_text())
+    m = drillsim.map(case, factor=[0.5, 1.5], inertia=500.0, duration=4.0, threads=1)
+    assert m["points"] == expected["points"] and m["gains"] == expected["gains"]
+    assert m["ssi"].shape == (1, 2)
+
+
+@pytest.mark.parametrize(
+    "call, words",
+    [
+        (lambda c: drillsim.covariance(s0=-1.0), "s0 = -1"),
+        (lambda c: drillsim.covariance(duration=-2.0), "duration = -2"),
+        (lambda c: drillsim.covariance(c.with_(**{"simulation.integrator": "central"})),
+         "simulation.integrator"),
+        (lambda c: drillsim.uq(samples=1), "samples = 1"),
+        (lambda c: drillsim.uq(c), "no [[uncertain]] entries"),
+        (lambda c: drillsim.uq(threads=0), "threads = 0"),
+        (lambda c: drillsim.tune(c, factor=0.0, inertia=500.0), "factor = 0"),
+        (lambda c: drillsim.tune(c), "inertia"),
+        (lambda c: drillsim.tune(c, inertia=-5.0), "inertia = -5"),
+        (lambda c: drillsim.mc(samples=2, integrator="central", control_variate=True),
+         "control_variate"),
+        (lambda c: drillsim.map(c, kp=[100.0], inertia=500.0), "kp and ki go together"),
+        (lambda c: drillsim.map(c, kp=[-1.0], ki=[0.0], inertia=500.0), "kp"),
+        (lambda c: drillsim.map(c, kp=[1.0], ki=[0.0], factor=[1.0], inertia=500.0), "factor"),
+        (lambda c: drillsim.map(c, factor=[1.0]), "inertia"),
+        (lambda c: drillsim.map(c, [10.0], [0.5], kp=[1.0], ki=[1.0], inertia=500.0), "speeds"),
+        (lambda c: drillsim.map(c, [10.0], [0.5], inertia=500.0), "inertia = 500"),
+        (lambda c: drillsim.map(c), "speeds and hook_load_ratios"),
+    ],
+)
+def test_new_functions_refuse_bad_arguments_with_value_error(call, words):
+    with pytest.raises(ValueError) as e:
+        call(drillsim.Case.builtin())
+    assert words in str(e.value)
+    assert not isinstance(e.value, drillsim.CaseError)
+
+
+def test_ctrl_c_stops_a_long_uq_within_a_second():
+    # 10 000 runs of 80 s: hours of work.
+    took = interrupted_after(lambda: drillsim.uq(samples=10_000, threads=2), 1.0)
+    assert took < 1.0, took

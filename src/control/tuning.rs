@@ -236,3 +236,142 @@ pub fn linear_stability(
         stabilizer_slope,
     })
 }
+
+// ---------------------------------------------------------------------------------------------
+// The report of `drillsim tune` (and of the Python package's `tune`)
+
+/// How much stiffer than the tuned one the "very stiff" top drive of the comparison is (both
+/// gains).
+pub const STIFF_FACTOR: f64 = 100.0;
+
+/// Everything `tune` reports.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TuneReport {
+    /// Case name.
+    pub case: String,
+    /// The gains.
+    #[serde(flatten)]
+    pub tuning: Tuning,
+    /// `|r|` at ω_s with the tuned gains.
+    pub reflection_tuned: f64,
+    /// `|r|` at ω_s with the stiff gains.
+    pub reflection_stiff: f64,
+    /// The linearised chain with the tuned top drive.
+    pub tuned: LinearStability,
+    /// ... with a top drive [`STIFF_FACTOR`] times stiffer.
+    pub stiff: LinearStability,
+    /// ... with the case's own top drive (its DC motor, or its PI gains).
+    pub as_given: LinearStability,
+    /// The case's own top drive, in words.
+    pub as_given_top: String,
+}
+
+/// The tuning of a case for top-drive inertia `inertia` and factor `factor`: the gains, the
+/// reflection coefficients and the linear stability of tuned, stiff and given top drives.
+pub fn tune_case(
+    case: &crate::case::Case,
+    name: &str,
+    factor: f64,
+    inertia: f64,
+) -> Result<(TuneReport, crate::case::Case), String> {
+    let given = Model::new(case).map_err(|e| e.to_string())?;
+    let mut tuned_case = case.clone();
+    let td = &mut tuned_case.top_drive;
+    td.inertia_kg_m2 = inertia;
+    td.control = crate::case::TopDriveControl::PiSpeed;
+    let probe =
+        Model::new(&tuned_case_with_gains(&tuned_case, 0.0, 0.0)).map_err(|e| e.to_string())?;
+    let tuning = tune(&probe, factor, inertia).map_err(|e| e.to_string())?;
+    tuned_case = tuned_case_with_gains(&tuned_case, tuning.kp, tuning.ki);
+    let model = Model::new(&tuned_case).map_err(|e| e.to_string())?;
+    let op = *model.schedule.initial();
+    let lin = |m: &Model, law| linear_stability(m, &op, law).map_err(|e| e.to_string());
+    let tuned = lin(
+        &model,
+        TopLaw::Pi {
+            kp: tuning.kp,
+            ki: tuning.ki,
+        },
+    )?;
+    let stiff = lin(
+        &model,
+        TopLaw::Pi {
+            kp: STIFF_FACTOR * tuning.kp,
+            ki: STIFF_FACTOR * tuning.ki,
+        },
+    )?;
+    let (as_given, as_given_top) = match given.top_drive.speed_control {
+        Some(pi) => (
+            lin(
+                &given,
+                TopLaw::Pi {
+                    kp: pi.kp,
+                    ki: pi.ki,
+                },
+            )?,
+            format!(
+                "the case's PI controller (k_p = {:.4e} N·m·s/rad, k_i = {:.4e} N·m/rad, J_td = {} kg·m²)",
+                pi.kp, pi.ki, case.top_drive.inertia_kg_m2
+            ),
+        ),
+        None => (
+            lin(&given, TopLaw::Motor(TopDrive::new(&case.top_drive)))?,
+            format!(
+                "the case's DC motor (R_m = {} Ω, K_m n = {} N·m/A, J_td = {} kg·m²)",
+                case.top_drive.resistance_ohm,
+                case.top_drive.motor_constant_v_s_rad * case.top_drive.gear_ratio,
+                case.top_drive.inertia_kg_m2
+            ),
+        ),
+    };
+    let r = |kp: f64, ki: f64| {
+        reflection_coefficient(tuning.impedance, kp, ki, inertia, tuning.omega_s)
+    };
+    Ok((
+        TuneReport {
+            case: name.to_string(),
+            tuning,
+            reflection_tuned: r(tuning.kp, tuning.ki),
+            reflection_stiff: r(STIFF_FACTOR * tuning.kp, STIFF_FACTOR * tuning.ki),
+            tuned,
+            stiff,
+            as_given,
+            as_given_top,
+        },
+        tuned_case,
+    ))
+}
+
+fn tuned_case_with_gains(case: &crate::case::Case, kp: f64, ki: f64) -> crate::case::Case {
+    let mut c = case.clone();
+    c.top_drive.kp_nm_s_rad = Some(kp);
+    c.top_drive.ki_nm_rad = Some(ki);
+    c
+}
+
+/// The case text with the tuned top drive, comments and layout kept.
+pub fn tuned_text(text: &str, tuning: &Tuning) -> Result<String, String> {
+    let mut doc: toml_edit::DocumentMut = text.parse().map_err(|e| format!("{e}"))?;
+    let td = doc
+        .get_mut("top_drive")
+        .and_then(|t| t.as_table_like_mut())
+        .ok_or("the case has no [top_drive] table")?;
+    let set = |t: &mut dyn toml_edit::TableLike, key: &str, v: toml_edit::Value| match t
+        .get_mut(key)
+        .and_then(|i| i.as_value_mut())
+    {
+        Some(old) => {
+            let decor = old.decor().clone();
+            *old = v;
+            *old.decor_mut() = decor;
+        }
+        None => {
+            t.insert(key, toml_edit::Item::Value(v));
+        }
+    };
+    set(td, "inertia_kg_m2", tuning.inertia.into());
+    set(td, "control", "pi_speed".into());
+    set(td, "kp_nm_s_rad", tuning.kp.into());
+    set(td, "ki_nm_rad", tuning.ki.into());
+    Ok(doc.to_string())
+}
