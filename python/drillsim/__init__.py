@@ -608,9 +608,9 @@ def covariance(
 
     Raises:
         CaseError, ValueError (bad arguments; a case the covariance cannot follow, e.g. a PI
-        speed controller or another integrator), RuntimeError (the deterministic run diverged).
-        The call releases the GIL; Ctrl-C is raised as KeyboardInterrupt when the computation
-        ends (it is not stopped midway).
+        speed controller or another integrator), KeyboardInterrupt (Ctrl-C stops either
+        deterministic pass within a time step; nothing is kept), RuntimeError (the deterministic
+        run diverged).
     """
     if case is not None:
         _check_case(case)

@@ -1744,7 +1744,7 @@ fn covariance<'py>(
 )> {
     use drillsim::covariance::{
         CovarianceError, CovarianceRequest, CovarianceSummary, METHOD, check_covariance_request,
-        run_covariance,
+        run_covariance_until,
     };
     let default;
     let case = match case {
@@ -1808,12 +1808,13 @@ fn covariance<'py>(
     let prog = Progress::default();
     prog.set(0.0, 1.0);
     let outcome = interruptible(py, &stop, &prog, progress, || {
-        let r = run_covariance(&model, &req);
+        let r = run_covariance_until(&model, &req, &stop);
         prog.set(1.0, 1.0);
         r
     })?;
     let res = outcome.map_err(|e| match e {
         CovarianceError::Integrator(msg) => value_error(msg),
+        CovarianceError::Run(RunError::Interrupted { .. }) => interrupted_error("covariance"),
         e => failure(e),
     })?;
     let wall = res.deterministic_time_s + res.covariance_time_s;

@@ -463,7 +463,9 @@ def test_new_functions_refuse_bad_arguments_with_value_error(call, words):
     assert not isinstance(e.value, drillsim.CaseError)
 
 
-def test_ctrl_c_stops_a_long_uq_within_a_second():
-    # 10 000 runs of 80 s: hours of work.
+def test_ctrl_c_stops_a_long_uq_and_covariance_within_a_second():
+    # 10 000 runs of 80 s, and the covariance of 2000 s: hours of work.
     took = interrupted_after(lambda: drillsim.uq(samples=10_000, threads=2), 1.0)
+    assert took < 1.0, took
+    took = interrupted_after(lambda: drillsim.covariance(duration=2000.0), 0.5)
     assert took < 1.0, took

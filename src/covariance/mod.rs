@@ -39,6 +39,7 @@ use jacobian::{ForceJacobian, bit_rock_gradient, force_jacobian};
 use ltv::LtvError;
 use serde::{Deserialize, Serialize};
 use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicBool, Ordering as AtomicOrdering};
 use std::time::Instant;
 
 /// A linear-covariance run.
@@ -324,12 +325,27 @@ pub fn integrate_deterministic(
     static_state: &StaticState,
     observer: &mut dyn FnMut(&StepView<'_>),
 ) -> Result<(), CovarianceError> {
+    integrate_deterministic_until(model, run, static_state, observer, &AtomicBool::new(false))
+}
+
+/// [`integrate_deterministic`] that can be stopped: raising `stop` (e.g. on Ctrl-C) ends the run
+/// at its next step with [`RunError::Interrupted`].
+pub fn integrate_deterministic_until(
+    model: &Model,
+    run: &RunRequest,
+    static_state: &StaticState,
+    observer: &mut dyn FnMut(&StepView<'_>),
+    stop: &AtomicBool,
+) -> Result<(), CovarianceError> {
     let q_dot0 = initial_velocity(model);
     let mut obs = |v: &StepView<'_>| {
+        if stop.load(AtomicOrdering::Relaxed) {
+            return ControlFlow::Break(());
+        }
         observer(v);
         ControlFlow::Continue(())
     };
-    FixedStep::new(run.integrator, model, run.dt)
+    let end = FixedStep::new(run.integrator, model, run.dt)
         .map_err(|e| RunError::Numerical(e.to_string()))?
         .run(
             model,
@@ -339,12 +355,27 @@ pub fn integrate_deterministic(
             &mut NoNoise,
             &mut obs,
         )
-        .map(|_| ())
-        .map_err(|div| CovarianceError::Diverged(div.to_string()))
+        .map_err(|div| CovarianceError::Diverged(div.to_string()))?;
+    if end.stopped_early && stop.load(AtomicOrdering::Relaxed) {
+        return Err(RunError::Interrupted {
+            time_s: end.steps as f64 * run.dt,
+        }
+        .into());
+    }
+    Ok(())
 }
 
 /// The deterministic pass and the tangent map of `model` under `run` (docs/model.md §19).
 pub fn setup(model: &Model, run: &RunRequest) -> Result<Setup, CovarianceError> {
+    setup_until(model, run, &AtomicBool::new(false))
+}
+
+/// [`setup`] that can be stopped (see [`integrate_deterministic_until`]).
+pub fn setup_until(
+    model: &Model,
+    run: &RunRequest,
+    stop: &AtomicBool,
+) -> Result<Setup, CovarianceError> {
     check_covariance_request(model, run)?;
     let limits = check_request(model, run)?;
     let static_state = solve_static(model, model.schedule.initial())
@@ -361,7 +392,7 @@ pub fn setup(model: &Model, run: &RunRequest) -> Result<Setup, CovarianceError> 
         .map(|w| model.schedule.at(w.t1).desired_speed)
         .collect();
     let integrate = |observer: &mut dyn FnMut(&StepView<'_>)| {
-        integrate_deterministic(model, run, &static_state, observer)
+        integrate_deterministic_until(model, run, &static_state, observer, stop)
     };
     // Pass 1: the deterministic response, its switching, and the pattern of the Jacobians.
     let start = Instant::now();
@@ -467,6 +498,16 @@ pub fn run_covariance(
     model: &Model,
     req: &CovarianceRequest,
 ) -> Result<CovarianceResult, CovarianceError> {
+    run_covariance_until(model, req, &AtomicBool::new(false))
+}
+
+/// [`run_covariance`] that can be stopped: raising `stop` (e.g. on Ctrl-C) ends it at the next
+/// step of either deterministic pass with [`RunError::Interrupted`].
+pub fn run_covariance_until(
+    model: &Model,
+    req: &CovarianceRequest,
+    stop: &AtomicBool,
+) -> Result<CovarianceResult, CovarianceError> {
     let run = &req.run;
     let Setup {
         static_state,
@@ -478,10 +519,10 @@ pub fn run_covariance(
         rpos,
         g_const,
         deterministic_time_s,
-    } = setup(model, run)?;
+    } = setup_until(model, run, stop)?;
     let start = Instant::now();
     let integrate = |observer: &mut dyn FnMut(&StepView<'_>)| {
-        integrate_deterministic(model, run, &static_state, observer)
+        integrate_deterministic_until(model, run, &static_state, observer, stop)
     };
     let n = model.n_dofs();
     let n_steps = run.n_steps();
