@@ -32,6 +32,7 @@ fn main() {
             run: full.clone(),
             s0: 200.0,
             stationary: true,
+            modes: drillsim::covariance::Modes::All,
         },
     )
     .expect("stationary covariance");
@@ -60,6 +61,7 @@ fn main() {
             run: short.clone(),
             s0: 200.0,
             stationary: false,
+            modes: drillsim::covariance::Modes::All,
         },
     )
     .expect("transient covariance");
@@ -83,6 +85,7 @@ fn main() {
             run: full,
             s0: 200.0,
             stationary: false,
+            modes: drillsim::covariance::Modes::All,
         },
     )
     .expect("transient covariance");

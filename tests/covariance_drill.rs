@@ -37,6 +37,7 @@ fn linear_regime_matches_a_400_sample_monte_carlo() {
             run: run.clone(),
             s0: 2.0,
             stationary: false,
+            modes: drillsim::covariance::Modes::All,
         },
     )
     .unwrap();
@@ -85,6 +86,7 @@ fn covariance(model: &Model, run: &RunRequest, s0: f64) -> drillsim::covariance:
             run: run.clone(),
             s0,
             stationary: false,
+            modes: drillsim::covariance::Modes::All,
         },
     )
     .unwrap()

@@ -136,6 +136,7 @@ pub fn run(args: CovarianceArgs) -> Result<(), CliError> {
         run,
         s0,
         stationary: args.stationary,
+        modes: drillsim::covariance::Modes::All,
     };
     let res = match run_covariance(&model, &req) {
         Ok(r) => r,

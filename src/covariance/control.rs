@@ -129,6 +129,7 @@ pub fn run_control_variate(model: &Model, req: &McRequest) -> Result<CvResult, C
             run: run.clone(),
             s0: req.s0,
             stationary: false,
+            modes: super::Modes::All,
         },
     )?;
     let su: Setup = super::setup(model, run)?;

@@ -23,7 +23,11 @@
 
 use super::ltv::{EigenBasis, LowRankSystem, LtvError};
 use crate::model::Model;
-use faer::{Mat, c64};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatMut, MatRef, Par, c64};
+
+/// Rows per block of the blocked products: fixed, so the sums do not depend on the thread count.
+const BLOCK: usize = 32;
 use rayon::prelude::*;
 
 /// The tangent map of the paper scheme in the eigenbasis of its constant part.
@@ -162,6 +166,64 @@ impl TangentMap {
         })
     }
 
+    /// The continuous-time rate `|ln λ_i| / Δt` [rad/s] of each multiplier of `L`: the natural
+    /// frequency of a structural mode (its damped frequency and decay together), the decay rate of
+    /// the scheme's velocity and current modes.
+    pub fn mode_rates(&self) -> Vec<f64> {
+        self.basis
+            .lambda
+            .iter()
+            .map(|l| {
+                let (r, a) = (l.norm().max(1e-300).ln(), l.im.atan2(l.re));
+                r.hypot(a) / self.dt
+            })
+            .collect()
+    }
+
+    /// The map restricted to the modes `keep` of `L` (indices into its eigenbasis, ascending): the
+    /// Galerkin projection of the recursion onto those modes (docs/model.md §19). The covariance
+    /// of the kept modes then obeys the same recursion with `m = keep.len()`.
+    pub fn reduced(&self, keep: &[usize]) -> Self {
+        let bs = &self.basis;
+        let (m, k, s, r1) = (self.m, keep.len(), bs.s, bs.r);
+        let mut v = vec![c64::new(0.0, 0.0); m * k];
+        for i in 0..m {
+            for (jj, &j) in keep.iter().enumerate() {
+                v[i * k + jj] = bs.v[i * m + j];
+            }
+        }
+        let mut u = vec![c64::new(0.0, 0.0); k * r1];
+        for (ii, &i) in keep.iter().enumerate() {
+            u[ii * r1..(ii + 1) * r1].copy_from_slice(&bs.u[i * r1..(i + 1) * r1]);
+        }
+        let mut w = vec![c64::new(0.0, 0.0); s * k];
+        for l in 0..s {
+            for (jj, &j) in keep.iter().enumerate() {
+                w[l * k + jj] = bs.w[l * m + j];
+            }
+        }
+        let basis = EigenBasis {
+            m: k,
+            lambda: keep.iter().map(|&i| bs.lambda[i]).collect(),
+            v,
+            b: keep.iter().map(|&i| bs.b[i]).collect(),
+            u,
+            w,
+            r: r1,
+            s,
+            condition: bs.condition,
+        };
+        Self {
+            n: self.n,
+            m: k,
+            dt: self.dt,
+            writes: self.writes.clone(),
+            reads: self.reads.clone(),
+            g_const: self.g_const.clone(),
+            basis,
+        }
+    }
+
     /// Whether every multiplier of `L` lies inside the unit circle.
     pub fn spectral_radius(&self) -> f64 {
         self.basis
@@ -186,6 +248,8 @@ pub struct Recursion<'a> {
     rt: Vec<c64>,
     t: Vec<c64>,
     yf: Vec<c64>,
+    fl: Vec<c64>,
+    fr: Vec<c64>,
     start: Vec<c64>,
     steps: u64,
 }
@@ -211,6 +275,8 @@ impl<'a> Recursion<'a> {
             rt: vec![c64::new(0.0, 0.0); m * s],
             t: vec![c64::new(0.0, 0.0); s * s],
             yf: vec![c64::new(0.0, 0.0); s * m],
+            fl: vec![c64::new(0.0, 0.0); m * (2 * s + 1)],
+            fr: vec![c64::new(0.0, 0.0); m * (2 * s + 1)],
             start,
             steps: 0,
         }
@@ -229,19 +295,25 @@ impl<'a> Recursion<'a> {
         let active = g.iter().any(|&v| v != 0.0);
         if active {
             let x = &self.x;
-            // Yᵀ: Y_kj = (W̃ X̃)_kj = conj(Σ_i X̃_ji conj(W̃_ki)) (X̃ Hermitian).
+            let kk2 = 2 * s + 1;
+            // Yᵀ = conj(X̃) W̃ᵀ (m × s; Y = W̃ X̃, X̃ Hermitian), in fixed row blocks (faer gemm,
+            // sequential inside a block: the same sums for any thread count).
+            let wt = MatRef::from_row_major_slice(&bs.w, s, m).transpose();
             self.yt
-                .par_chunks_mut(s)
-                .zip(x.par_chunks(m))
-                .for_each(|(yj, row)| {
-                    for (k, y) in yj.iter_mut().enumerate() {
-                        let w = &bs.w[k * m..(k + 1) * m];
-                        let mut acc = c64::new(0.0, 0.0);
-                        for (xv, wv) in row.iter().zip(w) {
-                            acc += xv * wv.conj();
-                        }
-                        *y = acc.conj();
-                    }
+                .par_chunks_mut(BLOCK * s)
+                .zip(x.par_chunks(BLOCK * m))
+                .for_each(|(yb, xb)| {
+                    let rows = xb.len() / m;
+                    let xm = MatRef::from_row_major_slice(xb, rows, m);
+                    let ym = MatMut::from_row_major_slice_mut(yb, rows, s);
+                    matmul(
+                        ym,
+                        Accum::Replace,
+                        xm.conjugate(),
+                        wt,
+                        c64::new(1.0, 0.0),
+                        Par::Seq,
+                    );
                 });
             // Ũ G (m × s).
             for i in 0..m {
@@ -267,7 +339,9 @@ impl<'a> Recursion<'a> {
                     self.t[k * s + l] = acc;
                 }
             }
-            // Rᵀ_jk = Y_kj conj(λ_j) + ½ Σ_l T_kl conj(Ug_jl).
+            // Rᵀ_jk = Y_kj conj(λ_j) + ½ Σ_l T_kl conj(Ug_jl); then the factors of
+            // Ũ R + Rᴴ Ũᴴ + q c̃ c̃ᴴ = F_L F_Rᵀ with rows F_L,i = [Ug_i, conj(Rᵀ_i), q c̃_i] and
+            // F_R,j = [Rᵀ_j, conj(Ug_j), conj(c̃_j)].
             for j in 0..m {
                 for k in 0..s {
                     let mut acc = self.yt[j * s + k] * lam[j].conj();
@@ -276,27 +350,44 @@ impl<'a> Recursion<'a> {
                     }
                     self.rt[j * s + k] = acc;
                 }
+                let (fl, fr) = (
+                    &mut self.fl[j * kk2..(j + 1) * kk2],
+                    &mut self.fr[j * kk2..(j + 1) * kk2],
+                );
+                for k in 0..s {
+                    let (ugv, rtv) = (self.ug[j * s + k], self.rt[j * s + k]);
+                    fl[k] = ugv;
+                    fl[s + k] = rtv.conj();
+                    fr[k] = rtv;
+                    fr[s + k] = ugv.conj();
+                }
+                fl[2 * s] = noise[j] * q;
+                fr[2 * s] = noise[j].conj();
             }
-            let (ug, rt) = (&self.ug, &self.rt);
+            let frt = MatRef::from_row_major_slice(&self.fr, m, kk2).transpose();
+            let fl = &self.fl;
             self.next
-                .par_chunks_mut(m)
-                .zip(x.par_chunks(m))
+                .par_chunks_mut(BLOCK * m)
+                .zip(x.par_chunks(BLOCK * m))
                 .enumerate()
-                .for_each(|(i, (out, row))| {
-                    let li = lam[i];
-                    let ni = noise[i] * q;
-                    let ugi = &ug[i * s..(i + 1) * s];
-                    let rti = &rt[i * s..(i + 1) * s];
-                    for j in 0..m {
-                        let ugj = &ug[j * s..(j + 1) * s];
-                        let rtj = &rt[j * s..(j + 1) * s];
-                        let mut a = c64::new(0.0, 0.0);
-                        let mut b = c64::new(0.0, 0.0);
-                        for k in 0..s {
-                            a += ugi[k] * rtj[k];
-                            b += ugj[k] * rti[k];
+                .for_each(|(blk, (out, xb))| {
+                    let i0 = blk * BLOCK;
+                    let rows = xb.len() / m;
+                    let flb =
+                        MatRef::from_row_major_slice(&fl[i0 * kk2..(i0 + rows) * kk2], rows, kk2);
+                    matmul(
+                        MatMut::from_row_major_slice_mut(out, rows, m),
+                        Accum::Replace,
+                        flb,
+                        frt,
+                        c64::new(1.0, 0.0),
+                        Par::Seq,
+                    );
+                    for (ii, (orow, xrow)) in out.chunks_mut(m).zip(xb.chunks(m)).enumerate() {
+                        let li = lam[i0 + ii];
+                        for ((o, xv), lj) in orow.iter_mut().zip(xrow).zip(lam) {
+                            *o += li * xv * lj.conj();
                         }
-                        out[j] = li * row[j] * lam[j].conj() + a + b.conj() + ni * noise[j].conj();
                     }
                 });
         } else {

@@ -33,7 +33,8 @@ use crate::output::Window;
 use crate::simulation::{RunError, RunRequest, check_request, initial_velocity};
 use crate::solvers::stability::StabilityLimits;
 use crate::solvers::{FixedStep, NoNoise, StaticState, StepView, solve_static};
-use discrete::{Recursion, TangentMap};
+use discrete::Recursion;
+pub use discrete::TangentMap;
 use faer::{Mat, c64};
 use jacobian::{ForceJacobian, bit_rock_gradient, force_jacobian};
 use ltv::LtvError;
@@ -50,6 +51,33 @@ pub struct CovarianceRequest {
     pub s0: f64,
     /// The periodic steady state at the final operating point instead of the transient.
     pub stationary: bool,
+    /// The modes of the tangent map's constant part the covariance is propagated in.
+    pub modes: Modes,
+}
+
+/// The modal basis of the covariance recursion (docs/model.md §19).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Modes {
+    /// Every mode of `L`: the exact recursion (the reference).
+    All,
+    /// The modes of `L` whose rate `|ln λ| / Δt` is at most this [rad/s].
+    Cutoff(f64),
+}
+
+impl Modes {
+    /// The indices of the kept modes of `map`, ascending.
+    pub fn keep(&self, map: &TangentMap) -> Vec<usize> {
+        match *self {
+            Modes::All => (0..map.m).collect(),
+            Modes::Cutoff(w) => map
+                .mode_rates()
+                .iter()
+                .enumerate()
+                .filter(|(_, r)| **r <= w)
+                .map(|(i, _)| i)
+                .collect(),
+        }
+    }
 }
 
 /// Why a covariance run failed.
@@ -129,6 +157,8 @@ pub struct CovarianceResult {
     pub validity: Validity,
     /// States of the linearised system.
     pub states: usize,
+    /// Modes the covariance was propagated in (`states` for [`Modes::All`]).
+    pub modes: usize,
     /// DOFs with a nonlinear force (the rank of the time variation).
     pub nonlinear_dofs: usize,
     /// Covariance step [s].
@@ -489,8 +519,17 @@ pub fn run_covariance(
     let rows = (n_steps / every) as usize + 1;
     let (r, s) = (map.writes.len(), map.reads.len());
     let mut jac = ForceJacobian::new();
+    let full_states = map.m;
+    let reduced;
+    let map = match req.modes {
+        Modes::All => &map,
+        modes => {
+            reduced = map.reduced(&modes.keep(&map));
+            &reduced
+        }
+    };
     let m = map.m;
-    let mut rec = Recursion::new(&map, req.s0);
+    let mut rec = Recursion::new(map, req.s0);
     let mut g = vec![0.0; r * s];
     let mut gproj = vec![c64::new(0.0, 0.0); m];
     let mut maps: [Vec<(usize, f64)>; 7] = Default::default();
@@ -631,7 +670,8 @@ pub fn run_covariance(
         std,
         windows,
         validity,
-        states: m,
+        states: full_states,
+        modes: m,
         nonlinear_dofs: r,
         step: run.dt,
         condition: map.basis.condition,

@@ -1,0 +1,148 @@
+//! The covariance recursion of docs/model.md §19 as implemented (blocked products in the
+//! eigenbasis of `L`) against the dense recursion computed in the test, and the modal basis:
+//! keeping every mode reproduces the full path, truncating the fast modes does not.
+
+mod common;
+
+use common::example_model;
+use drillsim::covariance::discrete::Recursion;
+use drillsim::covariance::{CovarianceRequest, Modes, run_covariance, setup};
+use drillsim::model::Model;
+use drillsim::output::Window;
+use drillsim::simulation::RunRequest;
+use faer::{Mat, c64};
+
+fn request(model: &Model, duration: f64) -> RunRequest {
+    let mut run = RunRequest::from_model(model);
+    run.duration = duration;
+    run.output_interval = 0.01;
+    run.windows = vec![Window {
+        t0: duration / 2.0,
+        t1: duration,
+    }];
+    run
+}
+
+/// Four steps of `Recursion::step` on the paper case's tangent map (320 states) with random
+/// time-varying Jacobians agree with `X ← Φ̃ X Φ̃ᴴ + q c̃ c̃ᴴ` formed densely in the test
+/// (`Φ̃ = Λ + Ũ G W̃` in the eigenbasis, the start column at step 0), to 1e-10 of max |X|.
+#[test]
+fn blocked_step_matches_the_dense_recursion() {
+    let model = example_model("mc-s0-200.toml");
+    let su = setup(&model, &request(&model, 0.002)).unwrap();
+    let map = &su.map;
+    let bs = &map.basis;
+    let (m, r, s) = (map.m, map.writes.len(), map.reads.len());
+    let s0 = 200.0;
+    let q = 2.0 * std::f64::consts::PI * s0 / map.dt;
+    let mut rec = Recursion::new(map, s0);
+    let mut seed = 11u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let mut x = Mat::<c64>::zeros(m, m);
+    for step in 0..4 {
+        // Step 1 without time variation (the diagonal branch), the others with it.
+        let g: Vec<f64> = (0..r * s)
+            .map(|_| if step == 1 { 0.0 } else { 2e6 * rnd() })
+            .collect();
+        let phi = Mat::<c64>::from_fn(m, m, |i, j| {
+            let mut v = if i == j {
+                bs.lambda[i]
+            } else {
+                c64::new(0.0, 0.0)
+            };
+            for l in 0..r {
+                for k in 0..s {
+                    v += bs.u[i * (r + 1) + l] * g[l * s + k] * bs.w[k * m + j];
+                }
+            }
+            v
+        });
+        let c: Vec<c64> = (0..m)
+            .map(|i| {
+                if step == 0 {
+                    bs.lambda[i] * bs.u[i * (r + 1) + r] + bs.b[i]
+                } else {
+                    bs.b[i]
+                }
+            })
+            .collect();
+        let noise = Mat::<c64>::from_fn(m, m, |i, j| c[i] * c[j].conj() * q);
+        x = &phi * &x * phi.adjoint() + noise;
+        rec.step(&g);
+        let scale = (0..m * m)
+            .map(|k| x[(k / m, k % m)].norm())
+            .fold(0.0, f64::max);
+        for i in 0..m {
+            for j in 0..m {
+                let d = (rec.x[i * m + j] - x[(i, j)]).norm();
+                assert!(
+                    d <= 1e-10 * scale,
+                    "step {step}, ({i}, {j}): {} vs {} (scale {scale:e})",
+                    rec.x[i * m + j],
+                    x[(i, j)]
+                );
+            }
+        }
+    }
+}
+
+/// The modal basis (docs/model.md §19): keeping every mode (`Cutoff(∞)`, through the reduced
+/// map) reproduces `Modes::All` to rounding on every channel, while dropping only the modes of
+/// `L` above 3000 rad/s (12 of 320, the fast bit-on-rock modes) moves σ of WOB by far more than
+/// 0.5 %: WOB and TOB carry the rock spring's fast response, so the full basis stays the path.
+#[test]
+fn truncating_the_fast_modes_is_not_converged() {
+    let model = example_model("mc-s0-200.toml");
+    let run = request(&model, 0.2);
+    let sig = |modes: Modes| {
+        let res = run_covariance(
+            &model,
+            &CovarianceRequest {
+                run: run.clone(),
+                s0: 200.0,
+                stationary: false,
+                modes,
+            },
+        )
+        .unwrap();
+        let w = res.windows[0];
+        (
+            res.modes,
+            [
+                w.std_bit_speed,
+                w.std_top_speed,
+                w.std_bit_axial_m,
+                w.std_bit_y_m,
+                w.std_bit_z_m,
+                w.std_wob_n,
+                w.std_tob_nm,
+            ],
+        )
+    };
+    let (m_all, all) = sig(Modes::All);
+    let (m_inf, inf) = sig(Modes::Cutoff(f64::INFINITY));
+    let (m_cut, cut) = sig(Modes::Cutoff(3000.0));
+    assert_eq!(m_all, 320);
+    assert_eq!(m_inf, 320);
+    assert!(m_cut < m_all, "{m_cut}");
+    for ch in 0..7 {
+        assert!(all[ch] > 0.0);
+        assert!(
+            (inf[ch] - all[ch]).abs() <= 1e-9 * all[ch],
+            "channel {ch}: {} vs {}",
+            inf[ch],
+            all[ch]
+        );
+    }
+    let wob = (cut[5] - all[5]).abs() / all[5];
+    eprintln!(
+        "σ WOB full {:e}, without the modes above 3000 rad/s {:e}",
+        all[5], cut[5]
+    );
+    assert!(wob > 0.005, "{wob}");
+}
