@@ -25,7 +25,8 @@ fn request(model: &Model, duration: f64) -> RunRequest {
 
 /// Four steps of `Recursion::step` on the paper case's tangent map (320 states) with random
 /// time-varying Jacobians agree with `X ← Φ̃ X Φ̃ᴴ + q c̃ c̃ᴴ` formed densely in the test
-/// (`Φ̃ = Λ + Ũ G W̃` in the eigenbasis, the start column at step 0), to 1e-10 of max |X|.
+/// (`Φ̃ = Λ + Ũ G W̃` in the eigenbasis, the start column at step 0), to 1e-10 of max |X|; and
+/// `map_columns` (the monodromy of `--stationary`) against `Φ̃ F` for random `F`.
 #[test]
 fn blocked_step_matches_the_dense_recursion() {
     let model = example_model("mc-s0-200.toml");
@@ -72,6 +73,20 @@ fn blocked_step_matches_the_dense_recursion() {
             })
             .collect();
         let noise = Mat::<c64>::from_fn(m, m, |i, j| c[i] * c[j].conj() * q);
+        // The noise-free map of random columns: `Φ̃ F`.
+        let f = Mat::<c64>::from_fn(m, m, |_, _| c64::new(rnd(), rnd()));
+        let mut fv: Vec<c64> = (0..m * m).map(|k| f[(k / m, k % m)]).collect();
+        rec.map_columns(&mut fv, &g);
+        let pf = &phi * &f;
+        let fscale = (0..m * m)
+            .map(|k| pf[(k / m, k % m)].norm())
+            .fold(0.0, f64::max);
+        for k in 0..m * m {
+            assert!(
+                (fv[k] - pf[(k / m, k % m)]).norm() <= 1e-12 * fscale,
+                "step {step}: Φ F at {k}"
+            );
+        }
         x = &phi * &x * phi.adjoint() + noise;
         rec.step(&g);
         let scale = (0..m * m)

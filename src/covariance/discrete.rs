@@ -413,19 +413,24 @@ impl<'a> Recursion<'a> {
         let map = self.map;
         let bs = &map.basis;
         let (m, r, s) = (map.m, map.writes.len(), map.reads.len());
-        // Reads of every column: Y = W̃ F (s × m).
-        let y = &mut self.yf;
-        y.fill(c64::new(0.0, 0.0));
-        for k in 0..s {
-            let w = &bs.w[k * m..(k + 1) * m];
-            for (i, wi) in w.iter().enumerate() {
-                if *wi != c64::new(0.0, 0.0) {
-                    let row = &f[i * m..(i + 1) * m];
-                    let yk = &mut y[k * m..(k + 1) * m];
-                    for (a, b) in yk.iter_mut().zip(row) {
-                        *a += wi * b;
-                    }
-                }
+        // Reads of every column: Y = W̃ F (s × m), in fixed column blocks.
+        let w = MatRef::from_row_major_slice(&bs.w, s, m);
+        {
+            let fr = MatRef::from_row_major_slice(&*f, m, m);
+            let y = &mut self.yf;
+            let mut ym = MatMut::from_row_major_slice_mut(y, s, m);
+            let mut j0 = 0;
+            while j0 < m {
+                let cols = BLOCK.min(m - j0);
+                matmul(
+                    ym.as_mut().subcols_mut(j0, cols),
+                    Accum::Replace,
+                    w,
+                    fr.subcols(j0, cols),
+                    c64::new(1.0, 0.0),
+                    Par::Seq,
+                );
+                j0 += cols;
             }
         }
         let ug = &mut self.ug;
@@ -438,17 +443,29 @@ impl<'a> Recursion<'a> {
                 ug[i * s + kk] = acc;
             }
         }
-        let (y, ug) = (&*y, &*ug);
-        f.par_chunks_mut(m).enumerate().for_each(|(i, row)| {
-            let li = bs.lambda[i];
-            for (j, v) in row.iter_mut().enumerate() {
-                let mut acc = li * *v;
-                for k in 0..s {
-                    acc += ug[i * s + k] * y[k * m + j];
+        // F ← Λ F + (Ũ G) Y, in fixed row blocks.
+        let (y, ug) = (&self.yf, &*ug);
+        let ym = MatRef::from_row_major_slice(y, s, m);
+        f.par_chunks_mut(BLOCK * m)
+            .enumerate()
+            .for_each(|(blk, fb)| {
+                let i0 = blk * BLOCK;
+                let rows = fb.len() / m;
+                for (ii, row) in fb.chunks_mut(m).enumerate() {
+                    let li = bs.lambda[i0 + ii];
+                    for v in row.iter_mut() {
+                        *v *= li;
+                    }
                 }
-                *v = acc;
-            }
-        });
+                matmul(
+                    MatMut::from_row_major_slice_mut(fb, rows, m),
+                    Accum::Add,
+                    MatRef::from_row_major_slice(&ug[i0 * s..(i0 + rows) * s], rows, s),
+                    ym,
+                    c64::new(1.0, 0.0),
+                    Par::Seq,
+                );
+            });
     }
 
     /// The variance `hᵀ P h` of a real output map `h` (entries `(state, coefficient)`).
