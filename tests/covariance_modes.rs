@@ -161,3 +161,37 @@ fn truncating_the_fast_modes_is_not_converged() {
     );
     assert!(wob > 0.005, "{wob}");
 }
+
+/// Results bit-identical for any thread count: σ of every channel and output row of a short
+/// transient on one thread and on two (the blocked products and the output quadratic forms sum
+/// in a fixed order).
+#[test]
+fn sigma_is_bit_identical_for_one_and_two_threads() {
+    let model = example_model("mc-s0-200.toml");
+    let run = request(&model, 0.06);
+    let std_on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            run_covariance(
+                &model,
+                &CovarianceRequest {
+                    run: run.clone(),
+                    s0: 200.0,
+                    stationary: false,
+                    modes: Modes::All,
+                },
+            )
+            .unwrap()
+            .std
+        })
+    };
+    let (one, two) = (std_on(1), std_on(2));
+    assert_eq!(one.len(), two.len());
+    assert!(one.iter().any(|&v| v > 0.0));
+    for (k, (a, b)) in one.iter().zip(&two).enumerate() {
+        assert_eq!(a.to_bits(), b.to_bits(), "entry {k}: {a:e} vs {b:e}");
+    }
+}

@@ -19,7 +19,8 @@
 //!
 //! In the eigenbasis of `L = X Λ X⁻¹` (diagonalised per decoupled block: axial, torsion with the
 //! motor, the two bending planes) a step is `X̃ ← Λ X̃ Λᴴ + Ũ R + Rᴴ Ũᴴ + q c̃ c̃ᴴ` with a few
-//! rows `R` built from the reads: `O(s m²)` per step for `s` reads, parallel over rows.
+//! rows `R` built from the reads: `O(s m²)` per step for `s` reads, as matrix products (faer gemm)
+//! over fixed blocks of rows, in parallel, with sums that do not depend on the thread count.
 
 use super::ltv::{EigenBasis, LowRankSystem, LtvError};
 use crate::model::Model;

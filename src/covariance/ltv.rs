@@ -194,11 +194,12 @@ impl EigenBasis {
         }
     }
 
-    /// `gᴴ X g` (real up to rounding) for Hermitian `X`.
+    /// `gᴴ X g` (real up to rounding) for Hermitian `X`; summed in row order, so the result does
+    /// not depend on the thread count.
     pub fn quadratic(&self, x: &[c64], g: &[c64]) -> f64 {
         let m = self.m;
-        x.par_chunks(m)
-            .zip(g.par_iter())
+        x.chunks(m)
+            .zip(g.iter())
             .map(|(row, gi)| {
                 let mut s = c64::new(0.0, 0.0);
                 for (xij, gj) in row.iter().zip(g) {

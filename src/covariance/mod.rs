@@ -9,13 +9,16 @@
 //! step refinement (first order), and scales σ ∝ √S₀ exactly (tests/covariance_drill.rs).
 //! The deterministic run is integrated twice: first for its switching (stick, bounce, wall: the
 //! [`Validity`] of `summary.json`) and the pattern of the time-varying Jacobian, then alongside
-//! the recursion. Cost: `O(s m²)` per step for the `m = 3n + 2` states and `s` reads (2.3 ms per
-//! step in the paper case, 320 states): seconds for a short run, minutes for the paper's 80 s.
+//! the recursion. Cost: `O(s m²)` per step for the `m = 3n + 2` states and `s` reads, as blocked
+//! matrix products (about 1.1 ms per step in the paper case, 320 states, on two loaded cores):
+//! seconds for a short run, minutes for the paper's 80 s. [`Modes`] can restrict the recursion
+//! to the slow modes of `L`, but on the paper case that is not converged (docs/model.md §19), so
+//! every caller keeps [`Modes::All`].
 //!
 //! `--stationary` ([`CovarianceRequest::stationary`]): the final revolution of the bit is taken
 //! as periodic; its monodromy `Φ_T` and noise covariance `Q_T` give `P = Φ_T P Φ_Tᵀ + Q_T`,
 //! solved through the eigendecomposition of `Φ_T` ([`periodic_lyapunov`]; neutral multipliers,
-//! the string's mean-angle drift, left out). About 10 s for the paper case.
+//! the string's mean-angle drift, left out). About 7 s for the paper case.
 //!
 //! [`control`]: the control-variate Monte Carlo, every sample paired with its linear response on
 //! the same noise. [`ltv`] keeps the continuous-time low-rank core (eigenbasis, ETD2RK, Lyapunov)
