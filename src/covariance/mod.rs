@@ -9,13 +9,16 @@
 //! step refinement (first order), and scales σ ∝ √S₀ exactly (tests/covariance_drill.rs).
 //! The deterministic run is integrated twice: first for its switching (stick, bounce, wall: the
 //! [`Validity`] of `summary.json`) and the pattern of the time-varying Jacobian, then alongside
-//! the recursion. Cost: `O(s m²)` per step for the `m = 3n + 2` states and `s` reads (2.3 ms per
-//! step in the paper case, 320 states): seconds for a short run, minutes for the paper's 80 s.
+//! the recursion. Cost: `O(s m²)` per step for the `m = 3n + 2` states and `s` reads, as blocked
+//! matrix products (about 1.1 ms per step in the paper case, 320 states, on two loaded cores):
+//! seconds for a short run, minutes for the paper's 80 s. [`Modes`] can restrict the recursion
+//! to the slow modes of `L`, but on the paper case that is not converged (docs/model.md §19), so
+//! every caller keeps [`Modes::All`].
 //!
 //! `--stationary` ([`CovarianceRequest::stationary`]): the final revolution of the bit is taken
 //! as periodic; its monodromy `Φ_T` and noise covariance `Q_T` give `P = Φ_T P Φ_Tᵀ + Q_T`,
 //! solved through the eigendecomposition of `Φ_T` ([`periodic_lyapunov`]; neutral multipliers,
-//! the string's mean-angle drift, left out). About 10 s for the paper case.
+//! the string's mean-angle drift, left out). About 7 s for the paper case.
 //!
 //! [`control`]: the control-variate Monte Carlo, every sample paired with its linear response on
 //! the same noise. [`ltv`] keeps the continuous-time low-rank core (eigenbasis, ETD2RK, Lyapunov)
@@ -33,7 +36,8 @@ use crate::output::Window;
 use crate::simulation::{RunError, RunRequest, check_request, initial_velocity};
 use crate::solvers::stability::StabilityLimits;
 use crate::solvers::{FixedStep, NoNoise, StaticState, StepView, solve_static};
-use discrete::{Recursion, TangentMap};
+use discrete::Recursion;
+pub use discrete::TangentMap;
 use faer::{Mat, c64};
 use jacobian::{ForceJacobian, bit_rock_gradient, force_jacobian};
 use ltv::LtvError;
@@ -51,6 +55,33 @@ pub struct CovarianceRequest {
     pub s0: f64,
     /// The periodic steady state at the final operating point instead of the transient.
     pub stationary: bool,
+    /// The modes of the tangent map's constant part the covariance is propagated in.
+    pub modes: Modes,
+}
+
+/// The modal basis of the covariance recursion (docs/model.md §19).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Modes {
+    /// Every mode of `L`: the exact recursion (the reference).
+    All,
+    /// The modes of `L` whose rate `|ln λ| / Δt` is at most this [rad/s].
+    Cutoff(f64),
+}
+
+impl Modes {
+    /// The indices of the kept modes of `map`, ascending.
+    pub fn keep(&self, map: &TangentMap) -> Vec<usize> {
+        match *self {
+            Modes::All => (0..map.m).collect(),
+            Modes::Cutoff(w) => map
+                .mode_rates()
+                .iter()
+                .enumerate()
+                .filter(|(_, r)| **r <= w)
+                .map(|(i, _)| i)
+                .collect(),
+        }
+    }
 }
 
 /// Why a covariance run failed.
@@ -130,6 +161,8 @@ pub struct CovarianceResult {
     pub validity: Validity,
     /// States of the linearised system.
     pub states: usize,
+    /// Modes the covariance was propagated in (`states` for [`Modes::All`]).
+    pub modes: usize,
     /// DOFs with a nonlinear force (the rank of the time variation).
     pub nonlinear_dofs: usize,
     /// Covariance step [s].
@@ -530,8 +563,17 @@ pub fn run_covariance_until(
     let rows = (n_steps / every) as usize + 1;
     let (r, s) = (map.writes.len(), map.reads.len());
     let mut jac = ForceJacobian::new();
+    let full_states = map.m;
+    let reduced;
+    let map = match req.modes {
+        Modes::All => &map,
+        modes => {
+            reduced = map.reduced(&modes.keep(&map));
+            &reduced
+        }
+    };
     let m = map.m;
-    let mut rec = Recursion::new(&map, req.s0);
+    let mut rec = Recursion::new(map, req.s0);
     let mut g = vec![0.0; r * s];
     let mut gproj = vec![c64::new(0.0, 0.0); m];
     let mut maps: [Vec<(usize, f64)>; 7] = Default::default();
@@ -672,7 +714,8 @@ pub fn run_covariance_until(
         std,
         windows,
         validity,
-        states: m,
+        states: full_states,
+        modes: m,
         nonlinear_dofs: r,
         step: run.dt,
         condition: map.basis.condition,
