@@ -1803,6 +1803,7 @@ fn covariance<'py>(
         run,
         s0,
         stationary,
+        modes: drillsim::covariance::Modes::All,
     };
     let stop = AtomicBool::new(false);
     let prog = Progress::default();
