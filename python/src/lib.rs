@@ -943,7 +943,10 @@ fn run<'py>(
             &model.schedule,
             req.duration,
         ),
-        units: drillsim::case::units::DisplayUnits::Si.summary(),
+        // The same entry as `drillsim run`'s: the files are SI, each column's unit named.
+        units: drillsim::case::units::DisplayUnits::Si
+            .summary()
+            .with_columns("timeseries.csv", &columns),
         along_string: None,
     };
     let arrays = sink
