@@ -421,3 +421,56 @@ fn simulate_into<S: RowSink>(
         recorder,
     ))
 }
+
+/// The `summary.json` of a finished run (docs/model.md §13), the one description of it that
+/// `drillsim run` and the Python package both write: status, static state, stability limits,
+/// window metrics and their warnings, set-point changes, `units` (what the files' columns are
+/// in) and the along-string summary when the run recorded one.
+pub fn run_summary(
+    case_name: &str,
+    title: &str,
+    model: &Model,
+    req: &RunRequest,
+    result: &RunResult,
+    units: crate::case::units::UnitsSummary,
+    along_string: Option<crate::output::profile::AlongStringSummary>,
+) -> crate::output::files::RunSummary {
+    use crate::output::files::{
+        DivergenceSummary, LimitsSummary, RunSummary, StaticSummary, set_point_changes,
+        unreached_changes,
+    };
+    let (status, divergence) = match &result.status {
+        RunStatus::Ok => ("ok", None),
+        RunStatus::Diverged(d) => (
+            "diverged",
+            Some(DivergenceSummary {
+                time_s: d.time,
+                step: d.step,
+                quantity: d.what.clone(),
+            }),
+        ),
+    };
+    RunSummary {
+        case: case_name.to_owned(),
+        title: title.to_owned(),
+        dofs: model.n_dofs(),
+        dt: req.dt,
+        duration_s: req.duration,
+        integrator: req.integrator.name().to_string(),
+        steps: result.steps,
+        wall_time_s: result.wall_time_s,
+        status: status.to_string(),
+        divergence,
+        static_state: StaticSummary::from(&result.static_state),
+        stability: LimitsSummary::from(&result.limits),
+        windows: result.windows.clone(),
+        adaptive: result.adaptive,
+        warnings: crate::output::metrics::window_warnings(&result.windows)
+            .into_iter()
+            .chain(unreached_changes(&model.schedule, req.duration))
+            .collect(),
+        set_point_changes: set_point_changes(&model.schedule, req.duration),
+        units,
+        along_string,
+    }
+}

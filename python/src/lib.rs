@@ -24,8 +24,8 @@ use drillsim::monte_carlo::{
     run_monte_carlo_with,
 };
 use drillsim::output::Window;
-use drillsim::output::files::{DivergenceSummary, LimitsSummary, RunSummary, StaticSummary};
-use drillsim::simulation::{RunError, RunRequest, RunStatus, default_window, last_change_time};
+use drillsim::output::files::{LimitsSummary, StaticSummary};
+use drillsim::simulation::{RunError, RunRequest, default_window, last_change_time};
 use drillsim::solvers::StabilityLimits;
 use numpy::{IntoPyArray, PyArrayMethods};
 use pyo3::exceptions::{
@@ -906,49 +906,18 @@ fn run<'py>(
         Err(e) => return Err(failure(e)),
     };
     prog.set(total, total);
-    let (status, divergence) = match &result.status {
-        RunStatus::Ok => ("ok", None),
-        RunStatus::Diverged(d) => (
-            "diverged",
-            Some(DivergenceSummary {
-                time_s: d.time,
-                step: d.step,
-                quantity: d.what.clone(),
-            }),
-        ),
-    };
-    let summary = RunSummary {
-        case: source.name.clone(),
-        title: c.title.clone(),
-        dofs: model.n_dofs(),
-        dt: req.dt,
-        duration_s: req.duration,
-        integrator: req.integrator.name().to_string(),
-        steps: result.steps,
-        wall_time_s: result.wall_time_s,
-        status: status.to_string(),
-        divergence,
-        static_state: StaticSummary::from(&result.static_state),
-        stability: LimitsSummary::from(&result.limits),
-        windows: result.windows.clone(),
-        adaptive: result.adaptive,
-        warnings: drillsim::output::metrics::window_warnings(&result.windows)
-            .into_iter()
-            .chain(drillsim::output::files::unreached_changes(
-                &model.schedule,
-                req.duration,
-            ))
-            .collect(),
-        set_point_changes: drillsim::output::files::set_point_changes(
-            &model.schedule,
-            req.duration,
-        ),
-        // The same entry as `drillsim run`'s: the files are SI, each column's unit named.
-        units: drillsim::case::units::DisplayUnits::Si
+    // The same summary as `drillsim run`'s (the files are SI, each column's unit named).
+    let summary = drillsim::simulation::run_summary(
+        &source.name,
+        &c.title,
+        &model,
+        &req,
+        &result,
+        drillsim::case::units::DisplayUnits::Si
             .summary()
             .with_columns("timeseries.csv", &columns),
-        along_string: None,
-    };
+        None,
+    );
     let arrays = sink
         .cols
         .into_iter()

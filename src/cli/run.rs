@@ -7,9 +7,7 @@ use drillsim::case::{IntegratorKind, StepSize};
 use drillsim::model::Model;
 use drillsim::output::CsvSink;
 use drillsim::output::Window;
-use drillsim::output::files::{
-    DivergenceSummary, LimitsSummary, RunSummary, StaticSummary, write_json,
-};
+use drillsim::output::files::write_json;
 use drillsim::output::profile::{ProfileRecorder, write_envelope_csv};
 use drillsim::simulation::{
     RunError, RunRequest, RunStatus, check_request, simulate_streaming_with,
@@ -339,57 +337,27 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             });
         }
     };
-    let (status, divergence) = match &result.status {
-        RunStatus::Ok => ("ok", None),
-        RunStatus::Diverged(d) => (
-            "diverged",
-            Some(DivergenceSummary {
-                time_s: d.time,
-                step: d.step,
-                quantity: d.what.clone(),
-            }),
-        ),
+    let units_entry = {
+        let mut u = units.summary().with_columns("timeseries.csv", &columns);
+        if args.profile {
+            u = u
+                .with_columns("profile.csv", &profile_columns)
+                .with_columns(
+                    "profile_envelope.csv",
+                    &drillsim::output::profile::ENVELOPE_COLUMNS,
+                );
+        }
+        u
     };
-    let summary = RunSummary {
-        case: source.name.clone(),
-        title: case.title.clone(),
-        dofs: model.n_dofs(),
-        dt: req.dt,
-        duration_s: req.duration,
-        integrator: req.integrator.name().to_string(),
-        steps: result.steps,
-        wall_time_s: result.wall_time_s,
-        status: status.to_string(),
-        divergence,
-        static_state: StaticSummary::from(&result.static_state),
-        stability: LimitsSummary::from(&result.limits),
-        windows: result.windows.clone(),
-        adaptive: result.adaptive,
-        warnings: drillsim::output::metrics::window_warnings(&result.windows)
-            .into_iter()
-            .chain(drillsim::output::files::unreached_changes(
-                &model.schedule,
-                req.duration,
-            ))
-            .collect(),
-        set_point_changes: drillsim::output::files::set_point_changes(
-            &model.schedule,
-            req.duration,
-        ),
-        units: {
-            let mut u = units.summary().with_columns("timeseries.csv", &columns);
-            if args.profile {
-                u = u
-                    .with_columns("profile.csv", &profile_columns)
-                    .with_columns(
-                        "profile_envelope.csv",
-                        &drillsim::output::profile::ENVELOPE_COLUMNS,
-                    );
-            }
-            u
-        },
+    let summary = drillsim::simulation::run_summary(
+        &source.name,
+        &case.title,
+        &model,
+        &req,
+        &result,
+        units_entry,
         along_string,
-    };
+    );
     if let Err(e) = write_json(&dir.staging().join("summary.json"), &summary) {
         dir.discard();
         return Err(io_err(e));
