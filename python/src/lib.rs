@@ -1715,7 +1715,7 @@ fn covariance<'py>(
     String,
 )> {
     use drillsim::covariance::{
-        CovarianceError, CovarianceRequest, CovarianceSummary, METHOD, check_covariance_request,
+        CovarianceError, CovarianceRequest, CovarianceSummary, check_covariance_request,
         run_covariance_until,
     };
     let default;
@@ -1790,44 +1790,7 @@ fn covariance<'py>(
         CovarianceError::Run(RunError::Interrupted { .. }) => interrupted_error("covariance"),
         e => failure(e),
     })?;
-    let wall = res.deterministic_time_s + res.covariance_time_s;
-    let summary = CovarianceSummary {
-        mc: drillsim::monte_carlo::files::McSummary {
-            case: source.name.clone(),
-            title: c.title.clone(),
-            dofs: model.n_dofs(),
-            integrator: req.run.integrator.name().to_string(),
-            dt: req.run.dt,
-            duration_s: req.run.duration,
-            output_interval_s: req.run.output_every() as f64 * req.run.dt,
-            steps_per_sample: req.run.n_steps(),
-            samples: 0,
-            samples_completed: 0,
-            s0,
-            seed: 0,
-            generator: "none: linear covariance (no sampling; standard errors 0)".to_string(),
-            threads,
-            wall_time_s: wall,
-            status: "ok".to_string(),
-            divergence: None,
-            static_state: StaticSummary::from(&res.static_state),
-            stability: LimitsSummary::from(&res.limits),
-            windows: res.windows.clone(),
-            set_point_changes: drillsim::output::files::set_point_changes(
-                &model.schedule,
-                req.run.duration,
-            ),
-            control_variate: None,
-        },
-        method: METHOD.to_string(),
-        stationary,
-        validity: res.validity.clone(),
-        states: res.states,
-        nonlinear_dofs: res.nonlinear_dofs,
-        eigenvector_condition: res.condition,
-        deterministic_time_s: res.deterministic_time_s,
-        covariance_time_s: res.covariance_time_s,
-    };
+    let summary = CovarianceSummary::of_run(&source.name, &c.title, &model, &req, &res, threads);
     // The stats.csv columns: per channel mean, std, se_mean (0), se_std (0).
     let rows = res.times.len();
     let mut cols: Vec<Vec<f64>> = vec![Vec::with_capacity(rows); 4 * MC_CHANNELS.len()];

@@ -6,13 +6,12 @@ use clap::Args;
 use drillsim::case::validate::fmt_num;
 use drillsim::case::{IntegratorKind, parse_case};
 use drillsim::covariance::{
-    CovarianceError, CovarianceRequest, CovarianceSummary, METHOD, check_covariance_request,
+    CovarianceError, CovarianceRequest, CovarianceSummary, check_covariance_request,
     run_covariance, write_stats_csv,
 };
-use drillsim::monte_carlo::files::McSummary;
 use drillsim::monte_carlo::{McError, McRequest, check_mc_request};
 use drillsim::output::Window;
-use drillsim::output::files::{LimitsSummary, StaticSummary, write_json};
+use drillsim::output::files::write_json;
 use drillsim::simulation::RunError;
 use std::path::PathBuf;
 
@@ -157,44 +156,7 @@ pub fn run(args: CovarianceArgs) -> Result<(), CliError> {
     };
     let staging = dir.staging().to_path_buf();
     write_stats_csv(&staging.join("stats.csv"), &res).map_err(fail)?;
-    let wall = res.deterministic_time_s + res.covariance_time_s;
-    let summary = CovarianceSummary {
-        mc: McSummary {
-            case: source.name.clone(),
-            title: case.title.clone(),
-            dofs: model.n_dofs(),
-            integrator: req.run.integrator.name().to_string(),
-            dt: req.run.dt,
-            duration_s: req.run.duration,
-            output_interval_s: req.run.output_every() as f64 * req.run.dt,
-            steps_per_sample: req.run.n_steps(),
-            samples: 0,
-            samples_completed: 0,
-            s0,
-            seed: 0,
-            generator: "none: linear covariance (no sampling; standard errors 0)".to_string(),
-            threads,
-            wall_time_s: wall,
-            status: "ok".to_string(),
-            divergence: None,
-            static_state: StaticSummary::from(&res.static_state),
-            stability: LimitsSummary::from(&res.limits),
-            windows: res.windows.clone(),
-            set_point_changes: drillsim::output::files::set_point_changes(
-                &model.schedule,
-                req.run.duration,
-            ),
-            control_variate: None,
-        },
-        method: METHOD.to_string(),
-        stationary: args.stationary,
-        validity: res.validity.clone(),
-        states: res.states,
-        nonlinear_dofs: res.nonlinear_dofs,
-        eigenvector_condition: res.condition,
-        deterministic_time_s: res.deterministic_time_s,
-        covariance_time_s: res.covariance_time_s,
-    };
+    let summary = CovarianceSummary::of_run(&source.name, &case.title, &model, &req, &res, threads);
     write_json(&staging.join("summary.json"), &summary).map_err(fail)?;
     dir.commit().map_err(|e| {
         CliError::Failure(miette::miette!(
@@ -207,7 +169,7 @@ pub fn run(args: CovarianceArgs) -> Result<(), CliError> {
          outputs in {}",
         res.states,
         req.run.n_steps(),
-        wall,
+        summary.mc.wall_time_s,
         res.deterministic_time_s,
         args.out.display()
     );

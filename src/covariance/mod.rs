@@ -963,6 +963,55 @@ pub struct CovarianceSummary {
 /// The value of `method` in a covariance `summary.json`.
 pub const METHOD: &str = "linear-covariance";
 
+impl CovarianceSummary {
+    /// The summary of a finished covariance run of `model` under `req` (one description for
+    /// `drillsim covariance` and the Python package); `threads` is what the caller reports.
+    pub fn of_run(
+        case_name: &str,
+        title: &str,
+        model: &Model,
+        req: &CovarianceRequest,
+        res: &CovarianceResult,
+        threads: usize,
+    ) -> Self {
+        use crate::output::files::{LimitsSummary, StaticSummary, set_point_changes};
+        Self {
+            mc: crate::monte_carlo::files::McSummary {
+                case: case_name.to_owned(),
+                title: title.to_owned(),
+                dofs: model.n_dofs(),
+                integrator: req.run.integrator.name().to_string(),
+                dt: req.run.dt,
+                duration_s: req.run.duration,
+                output_interval_s: req.run.output_every() as f64 * req.run.dt,
+                steps_per_sample: req.run.n_steps(),
+                samples: 0,
+                samples_completed: 0,
+                s0: req.s0,
+                seed: 0,
+                generator: "none: linear covariance (no sampling; standard errors 0)".to_string(),
+                threads,
+                wall_time_s: res.deterministic_time_s + res.covariance_time_s,
+                status: "ok".to_string(),
+                divergence: None,
+                static_state: StaticSummary::from(&res.static_state),
+                stability: LimitsSummary::from(&res.limits),
+                windows: res.windows.clone(),
+                set_point_changes: set_point_changes(&model.schedule, req.run.duration),
+                control_variate: None,
+            },
+            method: METHOD.to_string(),
+            stationary: req.stationary,
+            validity: res.validity.clone(),
+            states: res.states,
+            nonlinear_dofs: res.nonlinear_dofs,
+            eigenvector_condition: res.condition,
+            deterministic_time_s: res.deterministic_time_s,
+            covariance_time_s: res.covariance_time_s,
+        }
+    }
+}
+
 /// Writes `stats.csv` of a covariance run in the Monte Carlo's columns
 /// ([`crate::monte_carlo::files::stats_columns`]): mean (the deterministic response), σ, and
 /// standard errors 0.
