@@ -345,9 +345,142 @@ impl Model {
         phi_dot: f64,
     ) -> BitRockForces {
         let d = &self.dofs;
-        let (x, phi) = (q[d.bit_u], q[d.bit_theta]);
+        self.bit_rock_at(op, q[d.bit_u], q[d.bit_theta], x_dot, phi_dot)
+    }
+}
+
+/// `W` states side by side (structure of arrays) in a renumbering of the DOFs: DOF `d` of
+/// lane `l` at `x[map[d]][l]`. The batched integrators (docs/model.md §12) keep their banded
+/// order and hand the forces this view instead of gathering each lane back to node-major order.
+#[derive(Debug, Clone, Copy)]
+pub struct Lanes<'a, const W: usize> {
+    /// `map[d]`: the row of natural DOF `d`.
+    pub map: &'a [usize],
+    /// The rows.
+    pub rows: &'a [[f64; W]],
+}
+
+impl<const W: usize> Lanes<'_, W> {
+    /// DOF `d` of lane `l`.
+    #[inline(always)]
+    pub fn at(&self, d: usize, l: usize) -> f64 {
+        self.rows[self.map[d]][l]
+    }
+}
+
+impl Model {
+    /// [`Self::forces`] for `W` independent states side by side ([`Lanes`]; `f` in the same
+    /// numbering): lane `l` gets exactly the operations of `forces` on its own state, in the same
+    /// order, so the result is bit-identical to `W` separate calls. Does not allocate.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub fn forces_lanes<const W: usize>(
+        &self,
+        op: &OperatingPoint,
+        q: Lanes<'_, W>,
+        q_dot: Lanes<'_, W>,
+        current: &[f64; W],
+        noise_torque: &[f64; W],
+        f: &mut [[f64; W]],
+        report: &mut [ForceReport; W],
+    ) {
+        self.forces_except_bit_and_motor_lanes(op, q, q_dot, noise_torque, f);
+        let d = &self.dofs;
+        let map = q.map;
+        let (bu, bt) = (map[d.bit_u], map[d.bit_theta]);
+        for l in 0..W {
+            let bit = self.bit_rock_at(op, q.at(d.bit_u, l), q.at(d.bit_theta, l), q_dot.at(d.bit_u, l), q_dot.at(d.bit_theta, l));
+            f[bu][l] += bit.force_u;
+            f[bt][l] += bit.torque;
+            let top_speed = d.top_theta.map_or(0.0, |t| q_dot.at(t, l));
+            let motor_torque = self
+                .top_drive
+                .drive_torque(current[l], op.command_voltage, top_speed);
+            if let Some(top) = d.top_theta {
+                f[map[top]][l] += motor_torque;
+            }
+            report[l] = ForceReport {
+                wob: bit.wob,
+                tob: bit.tob,
+                motor_torque,
+            };
+        }
+    }
+
+    /// [`Self::forces_except_bit_and_motor`] for `W` states side by side ([`Lanes`]),
+    /// bit-identical lane by lane.
+    #[inline(always)]
+    pub fn forces_except_bit_and_motor_lanes<const W: usize>(
+        &self,
+        op: &OperatingPoint,
+        q: Lanes<'_, W>,
+        q_dot: Lanes<'_, W>,
+        noise_torque: &[f64; W],
+        f: &mut [[f64; W]],
+    ) {
+        let map = q.map;
+        for (&g, &r) in self.gravity.vector.iter().zip(map) {
+            f[r] = [g; W];
+        }
+        let d = &self.dofs;
+        if let Some(top_u) = d.top_u {
+            let r = map[top_u];
+            for l in 0..W {
+                f[r][l] -= op.hook_load;
+            }
+        }
+        let bt = map[d.bit_theta];
+        for l in 0..W {
+            f[bt][l] += noise_torque[l];
+        }
+        self.geometric.add_to_lanes(op.static_wob, q, f);
+        for s in &self.unbalances {
+            let (rv, rw, rt) = (map[s.dofs.v], map[s.dofs.w], map[s.dofs.theta]);
+            for l in 0..W {
+                let (theta, theta_dot) = (q.rows[rt][l], q_dot.rows[rt][l]);
+                let (fv, fw) = unbalance_force(s.mass, s.eccentricity, theta, theta_dot);
+                f[rv][l] += fv;
+                f[rw][l] += fw;
+                if s.wall_contact {
+                    f[rt][l] += wall_friction_torque(
+                        self.wall.friction,
+                        self.wall.radius,
+                        s.mass,
+                        s.eccentricity,
+                        theta_dot,
+                    );
+                }
+            }
+        }
+        for n in &self.lateral_nodes {
+            let (rv, rw, rt) = (map[n.v], map[n.w], map[n.theta]);
+            let (v, w, td) = (q.rows[rv], q.rows[rw], q_dot.rows[rt]);
+            let mut c = [[0.0; W]; 3];
+            for l in 0..W {
+                let fc = self.wall.force_at(n.clearance, v[l], w[l], td[l]);
+                c[0][l] = fc.f_v;
+                c[1][l] = fc.f_w;
+                c[2][l] = fc.torque;
+            }
+            for l in 0..W {
+                f[rv][l] += c[0][l];
+                f[rw][l] += c[1][l];
+                f[rt][l] += c[2][l];
+            }
+        }
+    }
+
+    /// [`Self::bit_rock`] at the bit's displacement `x`, twist `phi` and their rates.
+    #[inline(always)]
+    pub fn bit_rock_at(
+        &self,
+        op: &OperatingPoint,
+        x: f64,
+        phi: f64,
+        x_dot: f64,
+        phi_dot: f64,
+    ) -> BitRockForces {
         if op.off_bottom {
-            // The bit is lifted: no rock contact (docs/model.md §11).
             return BitRockForces::default();
         }
         let wob = self.rock.weight_on_bit(x, x_dot, phi, phi_dot);

@@ -145,6 +145,46 @@ impl GeometricForce {
     }
 }
 
+impl GeometricForce {
+    /// [`Self::add_to`] for `W` states side by side ([`crate::model::Lanes`]; `f` in the same
+    /// numbering), bit-identical lane by lane.
+    #[inline]
+    pub fn add_to_lanes<const W: usize>(
+        &self,
+        static_wob: f64,
+        q: crate::model::Lanes<'_, W>,
+        f: &mut [[f64; W]],
+    ) {
+        if self.elements.is_empty() {
+            return;
+        }
+        let dynamic = self.mode == GeometricStiffness::Dynamic;
+        let map = q.map;
+        for l in 0..W {
+            let at = |d: Option<usize>| d.map_or(0.0, |i| q.at(i, l));
+            for el in &self.elements {
+                let n = if dynamic {
+                    el.axial_stiffness * (at(el.u[1]) - at(el.u[0]))
+                } else {
+                    el.hanging - static_wob
+                };
+                for (b, dofs) in [(&el.unit_vy, &el.vy), (&el.unit_wz, &el.wz)] {
+                    // The same sums as `apply_free_block` and `apply_block`: a clamped DOF
+                    // contributes a zero displacement and receives no force.
+                    let x = dofs.map(at);
+                    for (r, d) in dofs.iter().enumerate() {
+                        if let Some(i) = *d {
+                            let row = &b[4 * r..4 * r + 4];
+                            let s = row[0] * x[0] + row[1] * x[1] + row[2] * x[2] + row[3] * x[3];
+                            f[map[i]][l] -= n * s;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// `f[dofs] −= n · B q[dofs]` for a 4×4 row-major block `B` on four free DOFs.
 #[inline(always)]
 fn apply_free_block(b: &[f64; 16], n: f64, dofs: &[usize], q: &[f64], f: &mut [f64]) {

@@ -7,6 +7,7 @@
 //! Cholesky solves are short dense loops without index indirection. The renumbering is internal: the
 //! public vectors stay in the node-major order.
 
+use pulp::Simd;
 use super::CsrMatrix;
 
 /// A symmetric renumbering: `new_to_old[k]` is the original index of position `k`.
@@ -129,6 +130,8 @@ pub struct BandedMatrix {
     /// Diagonal `k` (0 ..= 2b) holds `A[i, i + k − b]` at `diags[k * n + i]`; out-of-range
     /// entries are zero.
     diags: Vec<f64>,
+    /// The same entries row by row: `A[i, i + k − b]` at `by_row[i * (2b + 1) + k]`.
+    by_row: Vec<f64>,
 }
 
 impl BandedMatrix {
@@ -142,7 +145,19 @@ impl BandedMatrix {
             assert!(r.abs_diff(c) <= b, "entry outside the band");
             diags[(c + b - r) * n + r] += v;
         }
-        Self { n, b, diags }
+        let nd = 2 * b + 1;
+        let mut by_row = vec![0.0; n * nd];
+        for k in 0..nd {
+            for i in 0..n {
+                by_row[i * nd + k] = diags[k * n + i];
+            }
+        }
+        Self {
+            n,
+            b,
+            diags,
+            by_row,
+        }
     }
 
     /// Dimension.
@@ -169,6 +184,114 @@ impl BandedMatrix {
             }
         }
     }
+}
+
+impl BandedMatrix {
+    /// `y += a · A x` for `W` independent vectors side by side (structure of arrays: row `i` of
+    /// vector `l` at `x[i][l]`), `x` padded by `b` zero rows at each end, in the vector registers
+    /// of `simd` (`W` a multiple of its width). Each vector gets exactly the operations of
+    /// [`Self::mul_add_padded`] (row `i` adds its diagonals' terms `(a A_ik) x_k` in the same
+    /// order, without fused multiply-adds), so the results are bit-identical to `W` separate
+    /// products.
+    #[inline(always)]
+    pub fn mul_add_lanes<S: Simd, const W: usize>(
+        &self,
+        simd: S,
+        a: f64,
+        x_padded: &[[f64; W]],
+        y: &mut [[f64; W]],
+    ) {
+        debug_assert_eq!(x_padded.len(), self.n + 2 * self.b);
+        debug_assert_eq!(y.len(), self.n);
+        match self.b {
+            0 => self.mul_add_lanes_of::<S, W, 1>(simd, a, x_padded, y),
+            1 => self.mul_add_lanes_of::<S, W, 3>(simd, a, x_padded, y),
+            2 => self.mul_add_lanes_of::<S, W, 5>(simd, a, x_padded, y),
+            3 => self.mul_add_lanes_of::<S, W, 7>(simd, a, x_padded, y),
+            4 => self.mul_add_lanes_of::<S, W, 9>(simd, a, x_padded, y),
+            _ => {
+                let nd = 2 * self.b + 1;
+                for ((yi, row), xs) in y
+                    .iter_mut()
+                    .zip(self.by_row.chunks_exact(nd))
+                    .zip(x_padded.windows(nd))
+                {
+                    let mut acc = *yi;
+                    for (&d, xk) in row.iter().zip(xs) {
+                        let c = a * d;
+                        for l in 0..W {
+                            acc[l] += c * xk[l];
+                        }
+                    }
+                    *yi = acc;
+                }
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn mul_add_lanes_of<S: Simd, const W: usize, const ND: usize>(
+        &self,
+        simd: S,
+        a: f64,
+        x_padded: &[[f64; W]],
+        y: &mut [[f64; W]],
+    ) {
+        let nv = W / S::F64_LANES;
+        assert_eq!(nv * S::F64_LANES, W, "the lanes fill whole vectors");
+        for ((yi, row), xs) in y
+            .iter_mut()
+            .zip(self.by_row.as_chunks::<ND>().0)
+            .zip(x_padded.windows(ND))
+        {
+            let mut acc = [simd.splat_f64s(0.0); W];
+            let (yv, _) = S::as_mut_simd_f64s(&mut yi[..]);
+            acc[..nv].copy_from_slice(&yv[..nv]);
+            for k in 0..ND {
+                let c = simd.splat_f64s(a * row[k]);
+                let (xv, _) = S::as_simd_f64s(&xs[k][..]);
+                for j in 0..nv {
+                    acc[j] = simd.add_f64s(acc[j], simd.mul_f64s(c, xv[j]));
+                }
+            }
+            yv[..nv].copy_from_slice(&acc[..nv]);
+        }
+    }
+}
+
+/// A row of `W` lanes in the registers of `simd` (the first `W / width` entries).
+#[inline(always)]
+fn load_lanes<S: Simd, const W: usize>(simd: S, row: &[f64; W]) -> [S::f64s; W] {
+    let nv = W / S::F64_LANES;
+    let mut r = [simd.splat_f64s(0.0); W];
+    r[..nv].copy_from_slice(&S::as_simd_f64s(&row[..]).0[..nv]);
+    r
+}
+
+/// One substitution row over the lanes: `x_i ← x_i / L_ii − Σ_p c_p w_p`, `p` farthest first
+/// (the order of the single-vector sums); returns the new row.
+#[inline(always)]
+fn substitute_row<S: Simd, const W: usize, const B: usize>(
+    simd: S,
+    xi: &mut [f64; W],
+    row: &[f64; B],
+    d: f64,
+    w: &[[S::f64s; W]; B],
+) -> [S::f64s; W] {
+    let nv = W / S::F64_LANES;
+    let mut s = load_lanes(simd, xi);
+    let dv = simd.splat_f64s(d);
+    for j in 0..nv {
+        s[j] = simd.mul_f64s(s[j], dv);
+    }
+    for p in 0..B {
+        let c = simd.splat_f64s(row[p]);
+        for j in 0..nv {
+            s[j] = simd.sub_f64s(s[j], simd.mul_f64s(c, w[p][j]));
+        }
+    }
+    S::as_mut_simd_f64s(&mut xi[..]).0[..nv].copy_from_slice(&s[..nv]);
+    s
 }
 
 /// A vector with `b` zeros of padding at each end, for band products and solves without bounds
@@ -444,6 +567,93 @@ impl BandedCholesky {
         sweep_lanes(body, bwd, inv, &lanes.rows, (0..lanes.len).rev());
     }
 
+    /// Overwrites `W` vectors side by side (structure of arrays, padded by `b` zero rows at each
+    /// end) with `A⁻¹ x`. Each vector gets exactly the operations of [`Self::solve_padded`] (the
+    /// lane sweep of half-bandwidth 3 computes each row as the general substitution does), so the
+    /// results are bit-identical to `W` separate solves; the loop over `l` vectorizes and the
+    /// `W` dependency chains run side by side.
+    #[inline(always)]
+    pub fn solve_lanes<S: Simd, const W: usize>(&self, simd: S, x: &mut [[f64; W]]) {
+        let (n, b) = (self.n, self.b);
+        assert_eq!(x.len(), n + 2 * b);
+        match b {
+            0 => {
+                for (v, d) in x.iter_mut().zip(&self.inv_diag[..n]) {
+                    let dd = d * d;
+                    for l in 0..W {
+                        v[l] *= dd;
+                    }
+                }
+            }
+            1 => self.solve_lanes_of::<S, W, 1>(simd, x),
+            2 => self.solve_lanes_of::<S, W, 2>(simd, x),
+            3 => self.solve_lanes_of::<S, W, 3>(simd, x),
+            4 => self.solve_lanes_of::<S, W, 4>(simd, x),
+            _ => {
+                for i in 0..n {
+                    let row = &self.fwd[i * b..(i + 1) * b];
+                    let inv = self.inv_diag[i];
+                    let mut s = x[i + b];
+                    for l in 0..W {
+                        s[l] *= inv;
+                    }
+                    for p in 0..b {
+                        let (c, xp) = (row[p], x[i + p]);
+                        for l in 0..W {
+                            s[l] -= c * xp[l];
+                        }
+                    }
+                    x[i + b] = s;
+                }
+                for i in (0..n).rev() {
+                    let row = &self.bwd[i * b..(i + 1) * b];
+                    let inv = self.inv_diag[i];
+                    let mut s = x[i + b];
+                    for l in 0..W {
+                        s[l] *= inv;
+                    }
+                    for p in 0..b {
+                        let (c, xp) = (row[p], x[i + 2 * b - p]);
+                        for l in 0..W {
+                            s[l] -= c * xp[l];
+                        }
+                    }
+                    x[i + b] = s;
+                }
+            }
+        }
+    }
+
+    /// [`Self::solve_lanes`] for half-bandwidth `B` in the registers of `simd`: the `B` most
+    /// recent unknowns of each sweep are carried in registers (farthest first, the order of the
+    /// single-vector sums).
+    #[inline(always)]
+    fn solve_lanes_of<S: Simd, const W: usize, const B: usize>(&self, simd: S, x: &mut [[f64; W]]) {
+        let n = self.n;
+        let nv = W / S::F64_LANES;
+        assert_eq!(nv * S::F64_LANES, W, "the lanes fill whole vectors");
+        let (fwd, bwd, inv) = (
+            self.fwd[..B * n].as_chunks::<B>().0,
+            self.bwd[..B * n].as_chunks::<B>().0,
+            &self.inv_diag[..n],
+        );
+        let (head, rest) = x.split_at_mut(B);
+        let (body, tail) = rest.split_at_mut(n);
+        // Forward: row i − B + p at w[p].
+        let mut w: [[S::f64s; W]; B] = std::array::from_fn(|p| load_lanes(simd, &head[p]));
+        for ((xi, row), &d) in body.iter_mut().zip(fwd).zip(inv) {
+            let s = substitute_row(simd, xi, row, d, &w);
+            w = std::array::from_fn(|p| if p + 1 < B { w[p + 1] } else { s });
+        }
+        // Backward: row i + B − p at w[p].
+        let mut w: [[S::f64s; W]; B] =
+            std::array::from_fn(|p| load_lanes(simd, &tail[B - 1 - p]));
+        for ((xi, row), &d) in body.iter_mut().zip(bwd).zip(inv).rev() {
+            let s = substitute_row(simd, xi, row, d, &w);
+            w = std::array::from_fn(|p| if p + 1 < B { w[p + 1] } else { s });
+        }
+    }
+
     fn solve_dynamic(&self, x: &mut [f64]) {
         let (n, b) = (self.n, self.b);
         for i in 0..n {
@@ -606,6 +816,84 @@ mod tests {
                 .chain(&v.padded()[3 + n..])
                 .all(|&p| p == 0.0)
         );
+    }
+
+    #[test]
+    fn lanes_give_the_bits_of_separate_products_and_solves() {
+        // Half-bandwidths 0 (diagonal), 3 (the lane sweep of decoupled blocks) and 5 (general),
+        // each with W = 8 different right-hand sides side by side: every vector's product and
+        // solve must equal, bit for bit, the single-vector routine's.
+        const W: usize = 8;
+        for bw in [0usize, 3, 5] {
+            let n = 23;
+            let mut t = TripletBuilder::new(n);
+            for i in 0..n {
+                t.add(i, i, 10.0 + (i as f64 * 1.3).sin());
+                for k in 1..=bw {
+                    // Break the band at row 11 so half-bandwidth 3 has two decoupled blocks.
+                    if i + k < n && !(i < 11 && i + k >= 11) {
+                        let v = 0.7 / k as f64 + 0.01 * i as f64;
+                        t.add(i, i + k, v);
+                        t.add(i + k, i, v);
+                    }
+                }
+            }
+            let a = t.build();
+            let ord = Ordering::identity(n);
+            let band = BandedMatrix::new(&a, &ord, bw);
+            let chol = BandedCholesky::new(&a, &ord, bw).unwrap();
+            let mut xl = vec![[0.0; W]; n + 2 * bw];
+            let mut yl = vec![[0.0; W]; n];
+            for i in 0..n {
+                for l in 0..W {
+                    xl[i + bw][l] = ((i * W + l) as f64 * 0.37).cos() * (1.0 + l as f64);
+                    yl[i][l] = (l as f64 - 3.5) * 1e-3 * i as f64;
+                }
+            }
+            let y0 = yl.clone();
+            // Every instruction set of this machine the dispatcher could pick, and the scalar path.
+            let mut yl_scalar = yl.clone();
+            band.mul_add_lanes(pulp::Scalar::new(), -1.0, &xl, &mut yl_scalar);
+            let mut sl_scalar = xl.clone();
+            chol.solve_lanes(pulp::Scalar::new(), &mut sl_scalar);
+            struct Both<'a, const W: usize>(&'a BandedMatrix, &'a BandedCholesky, &'a [[f64; W]], Vec<[f64; W]>);
+            impl<const W: usize> pulp::WithSimd for Both<'_, W> {
+                type Output = (Vec<[f64; W]>, Vec<[f64; W]>);
+                #[inline(always)]
+                fn with_simd<S: Simd>(self, simd: S) -> Self::Output {
+                    let Both(band, chol, x, mut y) = self;
+                    band.mul_add_lanes(simd, -1.0, x, &mut y);
+                    let mut s = x.to_vec();
+                    chol.solve_lanes(simd, &mut s);
+                    (y, s)
+                }
+            }
+            let (yl, sl) = pulp::Arch::new().dispatch(Both(&band, &chol, &xl, yl.clone()));
+            assert_eq!(yl, yl_scalar);
+            assert_eq!(sl, sl_scalar);
+            for l in 0..W {
+                let mut x = PaddedVector::zeros(n, bw);
+                for i in 0..n {
+                    x.inner_mut()[i] = xl[i + bw][l];
+                }
+                let mut y: Vec<f64> = (0..n).map(|i| y0[i][l]).collect();
+                band.mul_add_padded(-1.0, x.padded(), &mut y);
+                for i in 0..n {
+                    assert_eq!(y[i].to_bits(), yl[i][l].to_bits(), "b {bw} product row {i} lane {l}");
+                }
+                chol.solve_padded(&mut x);
+                for i in 0..n {
+                    assert_eq!(x.inner()[i].to_bits(), sl[i + bw][l].to_bits(), "b {bw} solve row {i} lane {l}");
+                }
+                // And it is a solve: A (A⁻¹ x) = x.
+                let mut back = vec![0.0; n];
+                let sol: Vec<f64> = (0..n).map(|i| sl[i + bw][l]).collect();
+                a.mul_vec(&sol, &mut back);
+                for i in 0..n {
+                    assert!((back[i] - xl[i + bw][l]).abs() < 1e-12 * (1.0 + l as f64));
+                }
+            }
+        }
     }
 
     #[test]

@@ -11,9 +11,10 @@
 
 use super::noise::WhiteNoise;
 use super::stats::{Accumulator, BLOCK, EnsembleStats};
+use crate::solvers::lanes::{LANES, LaneObserver};
 use crate::solvers::{Divergence, Dynamics, FixedStep, StepView};
 use std::collections::BTreeMap;
-use std::ops::{ControlFlow, Range};
+use std::ops::Range;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
@@ -269,40 +270,74 @@ struct Job<'a, S, P> {
 }
 
 impl<S: Dynamics, P: Probe> Job<'_, S, P> {
-    /// Runs sample `sample` on `scheme` into `path` (`rows × channels`, overwritten).
-    fn run_sample(
+    /// Runs samples `first .. first + paths.len()` (at most [`LANES`]) side by side on `scheme`,
+    /// each into its path (`rows × channels`, overwritten): every sample bit-identical to a run
+    /// of its own ([`crate::solvers::lanes`]).
+    fn run_batch(
         &self,
         scheme: &mut FixedStep,
-        sample: u64,
-        path: &mut [f64],
+        first: u64,
+        paths: &mut [Vec<f64>],
         abort: Option<&AtomicBool>,
-    ) -> Result<(), Divergence> {
-        let (spec, probe) = (self.spec, self.probe);
-        let width = probe.channels().len();
-        let mut noise = WhiteNoise::new(spec.s0, spec.dt, spec.seed, sample);
-        let mut countdown = 0u64;
-        let mut row = 0usize;
-        let mut observer = |v: &StepView<'_>| {
-            if abort.is_some_and(|a| a.load(Ordering::Relaxed)) {
-                return ControlFlow::Break(());
-            }
-            if countdown == 0 {
-                probe.record(v, &mut path[row * width..(row + 1) * width]);
-                row += 1;
-                countdown = spec.output_every;
-            }
-            countdown -= 1;
-            ControlFlow::Continue(())
+    ) -> Vec<Result<(), Divergence>> {
+        let spec = self.spec;
+        let count = paths.len();
+        debug_assert!((1..=LANES).contains(&count));
+        // Lanes past the batch's samples repeat its first sample's noise; their results are
+        // dropped.
+        let mut noises: [WhiteNoise; LANES] = std::array::from_fn(|l| {
+            let sample = if l < count { first + l as u64 } else { first };
+            WhiteNoise::new(spec.s0, spec.dt, spec.seed, sample)
+        });
+        let mut observer = PathRecorder {
+            probe: self.probe,
+            width: self.probe.channels().len(),
+            every: spec.output_every,
+            paths,
+            abort,
         };
-        scheme.run(
+        let outcome = scheme.run_lanes(
             self.system,
             self.q0,
             self.q_dot0,
             spec.n_steps,
-            &mut noise,
+            &mut noises,
             &mut observer,
-        )?;
-        Ok(())
+        );
+        outcome.lanes.into_iter().take(count).collect()
+    }
+}
+
+/// Records a batch's channels at the output times into the samples' paths.
+struct PathRecorder<'a, P> {
+    probe: &'a P,
+    width: usize,
+    every: u64,
+    paths: &'a mut [Vec<f64>],
+    abort: Option<&'a AtomicBool>,
+}
+
+impl<P: Probe> LaneObserver for PathRecorder<'_, P> {
+    #[inline]
+    fn wants(&mut self, step: u64) -> bool {
+        step.is_multiple_of(self.every)
+    }
+
+    fn observe(&mut self, lane: usize, view: &StepView<'_>) {
+        if let Some(path) = self.paths.get_mut(lane) {
+            let row = (view.step / self.every) as usize;
+            self.probe
+                .record(view, &mut path[row * self.width..(row + 1) * self.width]);
+        }
+    }
+
+    #[inline]
+    fn stop(&self) -> bool {
+        self.abort.is_some_and(|a| a.load(Ordering::Relaxed))
+    }
+
+    fn lanes_kept(&self) -> usize {
+        self.paths.len()
     }
 }
 
@@ -466,7 +501,7 @@ where
         }),
         Condvar::new(),
     );
-    let ahead = 2 * spec.threads as u64;
+    let ahead = 2 * spec.threads as u64 * LANES as u64;
     let recycled: Mutex<Vec<Vec<f64>>> = Mutex::new(Vec::new());
     let mut stats = EnsembleStats::resumed(rows, channels.len(), plan.resume, keep_blocks);
     let paths_in_memory = hooks.keep_paths_in_memory();
@@ -500,7 +535,7 @@ where
                     }
                 };
                 loop {
-                    let sample = {
+                    let batch = {
                         let (lock, cond) = shared;
                         let mut s = lock.lock().expect("scheduler lock poisoned");
                         while !s.cancelled && s.next < s.end && s.next >= s.merged + ahead {
@@ -509,25 +544,36 @@ where
                         if s.cancelled || s.next >= s.end {
                             break;
                         }
-                        s.next += 1;
-                        s.next - 1
+                        let first = s.next;
+                        s.next = (first + LANES as u64).min(s.end);
+                        first..s.next
                     };
-                    let mut path = recycled
-                        .lock()
-                        .expect("buffer pool poisoned")
-                        .pop()
-                        .unwrap_or_else(|| vec![0.0; path_len]);
-                    let outcome = job
-                        .run_sample(&mut scheme, sample, &mut path, abort)
-                        .map(|()| path);
+                    let mut paths: Vec<Vec<f64>> = {
+                        let mut pool = recycled.lock().expect("buffer pool poisoned");
+                        batch
+                            .clone()
+                            .map(|_| pool.pop().unwrap_or_else(|| vec![0.0; path_len]))
+                            .collect()
+                    };
+                    let outcomes = job.run_batch(&mut scheme, batch.start, &mut paths, abort);
                     if abort.is_some_and(|a| a.load(Ordering::Relaxed)) {
-                        // Abandoned: the sample may be cut short; wake the waiting workers.
+                        // Abandoned: the samples may be cut short; wake the waiting workers.
                         let (lock, cond) = shared;
                         lock.lock().expect("scheduler lock poisoned").cancelled = true;
                         cond.notify_all();
                         break;
                     }
-                    if tx.send(Message::Sample(sample, outcome)).is_err() {
+                    let mut sent = true;
+                    for ((sample, outcome), path) in batch.zip(outcomes).zip(paths) {
+                        if tx
+                            .send(Message::Sample(sample, outcome.map(|()| path)))
+                            .is_err()
+                        {
+                            sent = false;
+                            break;
+                        }
+                    }
+                    if !sent {
                         break;
                     }
                 }

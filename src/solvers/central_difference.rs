@@ -7,7 +7,7 @@
 use crate::forces::top_drive::TopDrive;
 use crate::linalg::banded::NotPositiveDefinite;
 use crate::linalg::{BandedCholesky, BandedMatrix, CsrMatrix, Ordering, PaddedVector};
-use crate::model::{ForceReport, Model};
+use crate::model::{ForceReport, Lanes, Model};
 use std::ops::ControlFlow;
 
 /// A second-order system `M q̈ + C q̇ + K q = F(q, q̇, I, t)` driven, optionally, by a DC motor
@@ -40,6 +40,39 @@ pub trait Dynamics {
     ) -> ForceReport;
     /// Human-readable name of a DOF, for divergence messages.
     fn describe_dof(&self, dof: usize) -> String;
+
+    /// [`Self::forces`] for `W` states side by side ([`Lanes`]: DOF `d` of lane `l` at
+    /// `q.rows[q.map[d]][l]`, `f` in the same numbering), lane by lane bit-identical to `W`
+    /// calls of `forces`. The default gathers each lane into `scratch` (at least `3n` long) and
+    /// calls `forces`; the drill string overrides it with force laws written over the lanes.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn forces_lanes<const W: usize>(
+        &self,
+        index: usize,
+        q: Lanes<'_, W>,
+        q_dot: Lanes<'_, W>,
+        current: &[f64; W],
+        noise_torque: &[f64; W],
+        f: &mut [[f64; W]],
+        report: &mut [ForceReport; W],
+        scratch: &mut [f64],
+    ) {
+        let n = q.map.len();
+        let (qn, rest) = scratch.split_at_mut(n);
+        let (vn, rest) = rest.split_at_mut(n);
+        let fnat = &mut rest[..n];
+        for l in 0..W {
+            for d in 0..n {
+                qn[d] = q.at(d, l);
+                vn[d] = q_dot.at(d, l);
+            }
+            report[l] = self.forces(index, qn, vn, current[l], noise_torque[l], fnat);
+            for (d, &r) in q.map.iter().enumerate() {
+                f[r][l] = fnat[d];
+            }
+        }
+    }
 
     /// DOFs whose forces depend stiffly on their rates and are solved implicitly by the `central`
     /// scheme (for the drill string: the bit's `u` and `θu`). Default: none.
@@ -119,6 +152,29 @@ impl Dynamics for Model {
     }
     fn describe_dof(&self, dof: usize) -> String {
         self.mesh.describe_dof(dof)
+    }
+    #[inline(always)]
+    fn forces_lanes<const W: usize>(
+        &self,
+        index: usize,
+        q: Lanes<'_, W>,
+        q_dot: Lanes<'_, W>,
+        current: &[f64; W],
+        noise_torque: &[f64; W],
+        f: &mut [[f64; W]],
+        report: &mut [ForceReport; W],
+        _scratch: &mut [f64],
+    ) {
+        Model::forces_lanes(
+            self,
+            &self.schedule.point(index),
+            q,
+            q_dot,
+            current,
+            noise_torque,
+            f,
+            report,
+        );
     }
     fn implicit_dofs(&self) -> Vec<usize> {
         vec![self.dofs.bit_u, self.dofs.bit_theta]
@@ -233,16 +289,16 @@ pub struct Divergence {
 /// small half-bandwidth (3 for the paper case); vectors handed to forces and observers stay in the
 /// node-major order of docs/model.md §2.
 pub struct PaperScheme {
-    dt: f64,
-    ord: Ordering,
-    a_factor: BandedCholesky,
-    m_factor: BandedCholesky,
+    pub(super) dt: f64,
+    pub(super) ord: Ordering,
+    pub(super) a_factor: BandedCholesky,
+    pub(super) m_factor: BandedCholesky,
     /// `2M − Δt² K`.
-    b_current: BandedMatrix,
+    pub(super) b_current: BandedMatrix,
     /// `Δt/2 C − M`.
-    b_previous: BandedMatrix,
-    damping: BandedMatrix,
-    stiffness: BandedMatrix,
+    pub(super) b_previous: BandedMatrix,
+    pub(super) damping: BandedMatrix,
+    pub(super) stiffness: BandedMatrix,
 }
 
 impl std::fmt::Debug for PaperScheme {

@@ -5,6 +5,7 @@ pub mod central;
 pub mod central_difference;
 pub mod dormand_prince;
 pub mod fixed_step;
+pub mod lanes;
 pub mod modal;
 pub mod stability;
 pub mod static_state;

@@ -1,0 +1,414 @@
+//! Batched integration: `W` independent runs of one system stepped side by side (docs/model.md
+//! §12, §14), for ensembles.
+//!
+//! Every vector is stored structure-of-arrays (`[f64; W]` per DOF, in the scheme's banded order),
+//! so each band product and each substitution row works on all `W` runs at once and the `W`
+//! dependency chains of a substitution overlap; the force laws run over the lanes in the same
+//! numbering ([`crate::model::Lanes`]). Each lane gets exactly the floating-point operations of
+//! the single-run integrator, in the same order, so a batch is bit-identical to `W` separate
+//! runs (tests/batched_runs.rs) and a Monte Carlo's statistics do not depend on how samples are
+//! grouped. The step loop is compiled for the machine's vector width at run time
+//! ([`pulp::Arch::dispatch`]: AVX2 where present, the baseline otherwise), so one binary runs on
+//! any x86-64.
+
+use super::central_difference::{
+    Divergence, Dynamics, NoiseSource, PaperScheme, StepView, check_finite,
+};
+use crate::linalg::Ordering;
+use crate::model::{ForceReport, Lanes};
+
+/// Runs per batch: 8 doubles, one AVX-512 register or two AVX2 ones.
+pub const LANES: usize = 8;
+
+/// What a batched run tells its caller at each step.
+pub trait LaneObserver {
+    /// Whether the caller wants the lanes' views of step `step` (e.g. an output time).
+    fn wants(&mut self, step: u64) -> bool;
+    /// Lane `lane`'s view of a wanted step (only for lanes still running).
+    fn observe(&mut self, lane: usize, view: &StepView<'_>);
+    /// Polled every step: `true` abandons the whole batch.
+    fn stop(&self) -> bool {
+        false
+    }
+    /// How many of the first lanes the caller keeps (the rest pad a short batch; a scheme that
+    /// runs lanes one after the other skips them).
+    fn lanes_kept(&self) -> usize {
+        usize::MAX
+    }
+}
+
+/// How a batched run ended, lane by lane.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaneOutcome {
+    /// Per lane: completed, or the divergence that ended it.
+    pub lanes: Vec<Result<(), Divergence>>,
+    /// The observer stopped the batch before its end.
+    pub stopped: bool,
+}
+
+/// Row-major padded storage of `W` vectors.
+fn padded<const W: usize>(n: usize, b: usize) -> Vec<[f64; W]> {
+    vec![[0.0; W]; n + 2 * b]
+}
+
+/// Per-lane finiteness check of [`check_finite`], on the lanes still running.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn check_lanes<S: Dynamics, const W: usize>(
+    model: &S,
+    ord: &Ordering,
+    step: u64,
+    time: f64,
+    q: &[[f64; W]],
+    current: &[f64; W],
+    report: &[ForceReport; W],
+    running: &mut [bool; W],
+    outcome: &mut [Result<(), Divergence>],
+    lane_q: &mut [f64],
+) {
+    let mut sum = [0.0; W];
+    for row in q {
+        for l in 0..W {
+            sum[l] += row[l];
+        }
+    }
+    for l in 0..W {
+        let total = sum[l] + current[l] + report[l].wob + report[l].tob;
+        if running[l] && !total.is_finite() {
+            for (x, row) in lane_q.iter_mut().zip(q) {
+                *x = row[l];
+            }
+            if let Err(e) = check_finite(model, ord, step, time, lane_q, current[l], &report[l]) {
+                outcome[l] = Err(e);
+                running[l] = false;
+            }
+        }
+    }
+}
+
+impl PaperScheme {
+    /// [`PaperScheme::run`] for `W` runs side by side, one noise source per lane, all from the
+    /// same `q(0) = q0`, `q̇(0) = q_dot0`: lane `l` is bit-identical to `run` with `noises[l]`.
+    /// A lane that diverges stops being observed and reports its [`Divergence`]; the others go on.
+    pub fn run_lanes<S: Dynamics, N: NoiseSource, const W: usize>(
+        &self,
+        model: &S,
+        q0: &[f64],
+        q_dot0: &[f64],
+        n_steps: u64,
+        noises: &mut [N; W],
+        observer: &mut impl LaneObserver,
+    ) -> LaneOutcome {
+        pulp::Arch::new().dispatch(PaperLanes {
+            scheme: self,
+            model,
+            q0,
+            q_dot0,
+            n_steps,
+            noises,
+            observer,
+        })
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn run_lanes_body<Sm: pulp::Simd, S: Dynamics, N: NoiseSource, const W: usize>(
+        &self,
+        simd: Sm,
+        model: &S,
+        q0: &[f64],
+        q_dot0: &[f64],
+        n_steps: u64,
+        noises: &mut [N; W],
+        observer: &mut impl LaneObserver,
+    ) -> LaneOutcome {
+        let n = q0.len();
+        let b = self.bandwidth();
+        let dt = self.dt;
+        let dt2 = dt * dt;
+        let motor = model.motor();
+        let top_theta = motor.and_then(|(_, d)| d);
+        let ord = &self.ord;
+        let map = ord.old_to_new();
+        let top_row = top_theta.map(|d| map[d]);
+
+        let mut q = padded::<W>(n, b);
+        let mut q_prev = padded::<W>(n, b);
+        let mut q_dot = padded::<W>(n, b);
+        let mut q_next = padded::<W>(n, b);
+        let mut acc = padded::<W>(n, b);
+        let mut f = vec![[0.0; W]; n];
+        for d in 0..n {
+            q[map[d] + b] = [q0[d]; W];
+            q_dot[map[d] + b] = [q_dot0[d]; W];
+        }
+        let mut scratch = vec![0.0; 3 * n];
+        let (mut q_nat, mut q_dot_nat) = (vec![0.0; n], vec![0.0; n]);
+        let mut lane_q = vec![0.0; n];
+
+        let current0 = motor.map_or(0.0, |(td, _)| td.initial_state());
+        let mut current = [current0; W];
+        let mut current_prev = current;
+        let mut noise_torque = [0.0; W];
+        let mut report = [ForceReport::default(); W];
+        let mut running = [true; W];
+        let mut outcome: Vec<Result<(), Divergence>> = (0..W).map(|_| Ok(())).collect();
+        for step in 0..=n_steps {
+            if observer.stop() {
+                return LaneOutcome {
+                    lanes: outcome,
+                    stopped: true,
+                };
+            }
+            let time = step as f64 * dt;
+            let op_index = model.set_point_at_step(step, dt);
+            for (t, noise) in noise_torque.iter_mut().zip(noises.iter_mut()) {
+                *t = noise.next_torque();
+            }
+            model.forces_lanes(
+                op_index,
+                Lanes {
+                    map: &map,
+                    rows: &q[b..b + n],
+                },
+                Lanes {
+                    map: &map,
+                    rows: &q_dot[b..b + n],
+                },
+                &current,
+                &noise_torque,
+                &mut f,
+                &mut report,
+                &mut scratch,
+            );
+            // q̈ = M⁻¹ (F − C q̇ − K q).
+            acc[b..b + n].copy_from_slice(&f);
+            self.damping.mul_add_lanes(simd, -1.0, &q_dot, &mut acc[b..b + n]);
+            self.stiffness.mul_add_lanes(simd, -1.0, &q, &mut acc[b..b + n]);
+            self.m_factor.solve_lanes(simd, &mut acc);
+            if step == 0 {
+                for (((p, &x), &v), &a) in q_prev.as_flattened_mut()
+                    .iter_mut()
+                    .zip(q.as_flattened())
+                    .zip(q_dot.as_flattened())
+                    .zip(acc.as_flattened())
+                {
+                    *p = x - dt * v + 0.5 * dt2 * a;
+                }
+                check_lanes(
+                    model,
+                    ord,
+                    0,
+                    0.0,
+                    &q_prev[b..b + n],
+                    &current,
+                    &report,
+                    &mut running,
+                    &mut outcome,
+                    &mut lane_q,
+                );
+            } else {
+                check_lanes(
+                    model,
+                    ord,
+                    step,
+                    time,
+                    &q[b..b + n],
+                    &current,
+                    &report,
+                    &mut running,
+                    &mut outcome,
+                    &mut lane_q,
+                );
+            }
+            if !running.iter().any(|&r| r) {
+                break;
+            }
+            if observer.wants(step) {
+                for l in (0..W).filter(|&l| running[l]) {
+                    for d in 0..n {
+                        q_nat[d] = q[map[d] + b][l];
+                        q_dot_nat[d] = q_dot[map[d] + b][l];
+                    }
+                    let view = StepView {
+                        step,
+                        time,
+                        operating_point: op_index,
+                        q: &q_nat,
+                        q_dot: &q_dot_nat,
+                        current: current[l],
+                        forces: report[l],
+                        noise_torque: noise_torque[l],
+                    };
+                    observer.observe(l, &view);
+                }
+            }
+            if step == n_steps {
+                break;
+            }
+
+            // Eq. 43: A q_{i+1} = Δt² F_i + (2M − Δt² K) q_i + (Δt/2 C − M) q_{i−1}.
+            for (r, &fi) in q_next[b..b + n]
+                .as_flattened_mut()
+                .iter_mut()
+                .zip(f.as_flattened())
+            {
+                *r = dt2 * fi;
+            }
+            self.b_current
+                .mul_add_lanes(simd, 1.0, &q, &mut q_next[b..b + n]);
+            self.b_previous
+                .mul_add_lanes(simd, 1.0, &q_prev, &mut q_next[b..b + n]);
+            self.a_factor.solve_lanes(simd, &mut q_next);
+            // Eq. 51 (leapfrog current) with V_c and φ̇_top at t_i.
+            if let Some((td, _)) = &motor {
+                let voltage = model.command_voltage(op_index);
+                for l in 0..W {
+                    let top_speed_i = top_row.map_or(0.0, |r| q_dot[r + b][l]);
+                    let current_next = match &td.speed_control {
+                        None => {
+                            current_prev[l]
+                                + 2.0 * dt * td.current_rate(voltage, top_speed_i, current[l])
+                        }
+                        Some(pi) => pi.euler_step(current[l], voltage - top_speed_i, dt),
+                    };
+                    current_prev[l] = current[l];
+                    current[l] = current_next;
+                }
+            }
+            // Eq. 48: q̇_{i+1} = q̇_i + Δt q̈_i.
+            for (v, &a) in q_dot[b..b + n]
+                .as_flattened_mut()
+                .iter_mut()
+                .zip(acc[b..b + n].as_flattened())
+            {
+                *v += dt * a;
+            }
+            std::mem::swap(&mut q_prev, &mut q);
+            std::mem::swap(&mut q, &mut q_next);
+        }
+        LaneOutcome {
+            lanes: outcome,
+            stopped: false,
+        }
+    }
+}
+
+/// The arguments of [`PaperScheme::run_lanes`], for [`pulp::Arch::dispatch`]: the step loop is
+/// inlined into a function compiled for the detected instruction set.
+struct PaperLanes<'a, S, N, O, const W: usize> {
+    scheme: &'a PaperScheme,
+    model: &'a S,
+    q0: &'a [f64],
+    q_dot0: &'a [f64],
+    n_steps: u64,
+    noises: &'a mut [N; W],
+    observer: &'a mut O,
+}
+
+impl<S: Dynamics, N: NoiseSource, O: LaneObserver, const W: usize> pulp::WithSimd
+    for PaperLanes<'_, S, N, O, W>
+{
+    type Output = LaneOutcome;
+
+    #[inline(always)]
+    fn with_simd<Simd: pulp::Simd>(self, simd: Simd) -> LaneOutcome {
+        self.scheme.run_lanes_body(
+            simd,
+            self.model,
+            self.q0,
+            self.q_dot0,
+            self.n_steps,
+            self.noises,
+            self.observer,
+        )
+    }
+}
+
+impl super::FixedStep {
+    /// `W` runs side by side ([`PaperScheme::run_lanes`], [`super::CentralScheme::run_lanes`]),
+    /// each bit-identical to [`super::FixedStep::run`] with its noise source.
+    ///
+    /// A lane that diverges is run once more on its own to name what diverged: up to the step it
+    /// fails at, its values are those of the single run, but a NaN can reach other DOFs of the
+    /// batch's lane through the zero couplings between the decoupled field blocks that the
+    /// single-vector substitution sweeps apart, so the single run is what names the first
+    /// non-finite quantity (a divergence ends an ensemble, so this costs one run at most).
+    pub fn run_lanes<S: Dynamics, N: NoiseSource + Clone, const W: usize>(
+        &mut self,
+        model: &S,
+        q0: &[f64],
+        q_dot0: &[f64],
+        n_steps: u64,
+        noises: &mut [N; W],
+        observer: &mut impl LaneObserver,
+    ) -> LaneOutcome {
+        match self {
+            super::FixedStep::Paper(s) => {
+                let fresh = noises.clone();
+                let mut outcome = s.run_lanes(model, q0, q_dot0, n_steps, noises, observer);
+                let kept = observer.lanes_kept().min(W);
+                for (l, lane) in outcome.lanes.iter_mut().enumerate().take(kept) {
+                    if lane.is_err() {
+                        let mut noise = fresh[l].clone();
+                        let mut nothing = |_: &StepView<'_>| std::ops::ControlFlow::Continue(());
+                        *lane = s
+                            .run(model, q0, q_dot0, n_steps, &mut noise, &mut nothing)
+                            .map(|_| ());
+                    }
+                }
+                outcome
+            }
+            super::FixedStep::Central(s) => {
+                s.run_lanes(model, q0, q_dot0, n_steps, noises, observer)
+            }
+        }
+    }
+}
+
+impl super::CentralScheme {
+    /// `W` runs one after the other through [`super::CentralScheme::run`] (the lanes of the
+    /// `central` scheme are not batched yet), with the [`LaneObserver`] contract.
+    pub fn run_lanes<S: Dynamics, N: NoiseSource, const W: usize>(
+        &mut self,
+        model: &S,
+        q0: &[f64],
+        q_dot0: &[f64],
+        n_steps: u64,
+        noises: &mut [N; W],
+        observer: &mut impl LaneObserver,
+    ) -> LaneOutcome {
+        let mut lanes = Vec::with_capacity(W);
+        let kept = observer.lanes_kept().min(W);
+        for (l, noise) in noises.iter_mut().enumerate() {
+            if l >= kept {
+                lanes.push(Ok(()));
+                continue;
+            }
+            let mut one = |v: &StepView<'_>| {
+                if observer.stop() {
+                    return std::ops::ControlFlow::Break(());
+                }
+                if observer.wants(v.step) {
+                    observer.observe(l, v);
+                }
+                std::ops::ControlFlow::Continue(())
+            };
+            match self.run(model, q0, q_dot0, n_steps, noise, &mut one) {
+                Ok(end) if end.stopped_early => {
+                    lanes.extend((l..W).map(|_| Ok(())));
+                    return LaneOutcome {
+                        lanes,
+                        stopped: true,
+                    };
+                }
+                Ok(_) => lanes.push(Ok(())),
+                Err(e) => lanes.push(Err(e)),
+            }
+        }
+        LaneOutcome {
+            lanes,
+            stopped: false,
+        }
+    }
+}
