@@ -31,24 +31,24 @@ const NEWTON_MAX_ITER: usize = 30;
 
 /// The `central` scheme, factored for one system and step.
 pub struct CentralScheme {
-    dt: f64,
-    ord: Ordering,
-    a_factor: BandedCholesky,
-    m_factor: BandedCholesky,
-    b_current: BandedMatrix,
-    b_previous: BandedMatrix,
-    damping: BandedMatrix,
-    stiffness: BandedMatrix,
+    pub(super) dt: f64,
+    pub(super) ord: Ordering,
+    pub(super) a_factor: BandedCholesky,
+    pub(super) m_factor: BandedCholesky,
+    pub(super) b_current: BandedMatrix,
+    pub(super) b_previous: BandedMatrix,
+    pub(super) damping: BandedMatrix,
+    pub(super) stiffness: BandedMatrix,
     /// Implicit unknowns (natural DOF indices): the system's implicit DOFs, then the motor's DOF.
-    unknowns: Vec<usize>,
+    pub(super) unknowns: Vec<usize>,
     /// Internal positions of the unknowns.
-    positions: Vec<usize>,
+    pub(super) positions: Vec<usize>,
     /// Number of the system's own implicit DOFs (the motor's DOF follows, if any).
-    n_system: usize,
+    pub(super) n_system: usize,
     /// `G = A⁻¹ E`, column-major in internal order (`k` columns of length `n`).
-    g: Vec<f64>,
+    pub(super) g: Vec<f64>,
     /// `G` restricted to the unknowns' rows, `k × k` row-major.
-    g_uu: Vec<f64>,
+    pub(super) g_uu: Vec<f64>,
 }
 
 impl std::fmt::Debug for CentralScheme {
@@ -150,11 +150,6 @@ impl CentralScheme {
         // Newton workspace.
         let mut fu = vec![0.0; kk];
         let mut v0 = vec![0.0; kk];
-        let mut vu = vec![0.0; kk];
-        let mut gsys = vec![0.0; ns];
-        let mut dsys = vec![0.0; ns * ns];
-        let mut jac = vec![0.0; kk * kk];
-        let mut res = vec![0.0; kk];
 
         // Start: q̈₀ from the full forces at t = 0, then q₋₁, q₋₂ by Taylor expansion.
         ord.gather(q0, q.inner_mut());
@@ -177,13 +172,15 @@ impl CentralScheme {
             }
         }
 
-        let mut current_prev = current0;
-        let mut top_speed_prev = motor.and_then(|(_, d)| d).map_or(0.0, |d| q_dot0[d]);
-        let mut voltage_prev = system.command_voltage(op0);
-        // PI speed control (docs/model.md §18): whether the limit held at the step before (the
-        // integral is then frozen over this step), and the torque of the last Newton iterate.
-        let mut frozen_prev = false;
-        let mut drive_torque = 0.0;
+        // PI speed control (docs/model.md §18): `frozen_prev` says whether the limit held at the
+        // step before (the integral is then frozen over this step).
+        let mut drive = DriveHistory {
+            current_prev: current0,
+            top_speed_prev: motor.and_then(|(_, d)| d).map_or(0.0, |d| q_dot0[d]),
+            voltage_prev: system.command_voltage(op0),
+            frozen_prev: false,
+        };
+        let mut newton_work = NewtonWork::new(kk, ns);
         for step in 0..=n_steps {
             let time = step as f64 * h;
             let op = system.set_point_at_step(step, h);
@@ -215,108 +212,24 @@ impl CentralScheme {
                 v0[j] = (q_next.inner()[p] - q_prev.inner()[p]) / (2.0 * h);
             }
             let voltage = system.command_voltage(op);
-            let mut report = ForceReport::default();
-            let mut current = current0;
-            let mut converged = kk == 0;
-            for _ in 0..NEWTON_MAX_ITER {
-                for j in 0..kk {
-                    let mut s = v0[j];
-                    for l in 0..kk {
-                        s += 0.5 * h * self.g_uu[j * kk + l] * fu[l];
-                    }
-                    vu[j] = s;
-                }
-                // g(v) and ∂g/∂v (block diagonal: the system's block, then the motor).
-                report = system.implicit_forces(op, &q_nat, &vu[..ns], &mut gsys, &mut dsys);
-                let mut dmotor = 0.0;
-                let mut gmotor = 0.0;
-                if let Some((td, top)) = &motor {
-                    // With the top's twist clamped the motor still runs, at φ̇_top = 0.
-                    let top_speed = if top.is_some() { vu[ns] } else { 0.0 };
-                    if let Some(pi) = &td.speed_control {
-                        // Trapezoidal integral, implicit in the top's speed.
-                        let error = voltage - top_speed;
-                        let (integral, torque, dtorque_de) = if step == 0 {
-                            let u = pi.command(current0, error);
-                            let d = if u.abs() >= pi.torque_limit {
-                                0.0
-                            } else {
-                                pi.kp
-                            };
-                            (current0, pi.torque(current0, error), d)
-                        } else {
-                            pi.trapezoid_step(
-                                current_prev,
-                                voltage_prev - top_speed_prev,
-                                error,
-                                h,
-                                frozen_prev,
-                            )
-                        };
-                        current = integral;
-                        drive_torque = torque;
-                        gmotor = torque;
-                        if top.is_some() {
-                            dmotor = -dtorque_de;
-                        }
-                    } else {
-                        let km = td.torque_constant();
-                        let damp = h * td.resistance / (2.0 * td.inductance);
-                        if step == 0 {
-                            current = current0;
-                        } else {
-                            current = (current_prev * (1.0 - damp)
-                                + h / (2.0 * td.inductance)
-                                    * (voltage_prev + voltage - km * (top_speed_prev + top_speed)))
-                                / (1.0 + damp);
-                            if top.is_some() {
-                                dmotor = -km * km * h / (2.0 * td.inductance * (1.0 + damp));
-                            }
-                        }
-                        gmotor = km * current;
-                        drive_torque = gmotor;
-                    }
-                }
-                // Residual and Jacobian J = I − (Δt/2) D G_uu.
-                for j in 0..kk {
-                    let gj = if j < ns { gsys[j] } else { gmotor };
-                    res[j] = fu[j] - gj;
-                    for l in 0..kk {
-                        let mut dg = 0.0;
-                        if j < ns {
-                            for m in 0..ns {
-                                dg += dsys[j * ns + m] * self.g_uu[m * kk + l];
-                            }
-                        } else {
-                            dg = dmotor * self.g_uu[ns * kk + l];
-                        }
-                        jac[j * kk + l] = if j == l { 1.0 } else { 0.0 } - 0.5 * h * dg;
-                    }
-                }
-                if !solve_dense_in_place(&mut jac, &mut res, kk) {
-                    break;
-                }
-                let mut small = true;
-                for j in 0..kk {
-                    fu[j] -= res[j];
-                    if !(res[j].abs() <= NEWTON_TOL * (1.0 + fu[j].abs())) {
-                        small = false;
-                    }
-                }
-                if small {
-                    converged = true;
-                    break;
-                }
-            }
-            if !converged {
+            let solved = self.newton(
+                &motor,
+                step,
+                voltage,
+                current0,
+                &drive,
+                &v0,
+                &mut fu,
+                &mut newton_work,
+                |vu, g, dg| system.implicit_forces(op, &q_nat, vu, g, dg),
+            );
+            let Some((mut report, current, drive_torque)) = solved else {
                 return Err(Divergence {
                     step,
                     time,
                     what: "the implicit bit and motor forces (Newton did not converge)".to_string(),
                 });
-            }
-            // Final implicit state: the last iteration's report and current go with the converged f_u
-            // to within the Newton tolerance.
+            };
             {
                 let qn = q_next.inner_mut();
                 for (j, fj) in fu.iter().enumerate() {
@@ -358,12 +271,12 @@ impl CentralScheme {
                 });
             }
             // Advance.
-            current_prev = current;
-            top_speed_prev = motor.and_then(|(_, d)| d).map_or(0.0, |d| v_nat[d]);
+            drive.current_prev = current;
+            drive.top_speed_prev = motor.and_then(|(_, d)| d).map_or(0.0, |d| v_nat[d]);
             if let Some(pi) = motor.as_ref().and_then(|(td, _)| td.speed_control.as_ref()) {
-                frozen_prev = pi.frozen(current, voltage - top_speed_prev);
+                drive.frozen_prev = pi.frozen(current, voltage - drive.top_speed_prev);
             }
-            voltage_prev = voltage;
+            drive.voltage_prev = voltage;
             std::mem::swap(&mut q_prev2, &mut q_prev);
             std::mem::swap(&mut q_prev, &mut q);
             std::mem::swap(&mut q, &mut q_next);
@@ -376,9 +289,220 @@ impl CentralScheme {
     }
 }
 
+/// Where the drive state stood after the previous step (the trapezoidal motor and PI laws of
+/// the `central` scheme need it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct DriveHistory {
+    pub(super) current_prev: f64,
+    pub(super) top_speed_prev: f64,
+    pub(super) voltage_prev: f64,
+    pub(super) frozen_prev: bool,
+}
+
+/// Buffers of one Newton solve.
+#[derive(Debug, Clone)]
+pub(super) struct NewtonWork {
+    vu: Vec<f64>,
+    gsys: Vec<f64>,
+    dsys: Vec<f64>,
+    jac: Vec<f64>,
+    res: Vec<f64>,
+}
+
+impl NewtonWork {
+    pub(super) fn new(kk: usize, ns: usize) -> Self {
+        Self {
+            vu: vec![0.0; kk],
+            gsys: vec![0.0; ns],
+            dsys: vec![0.0; ns * ns],
+            jac: vec![0.0; kk * kk],
+            res: vec![0.0; kk],
+        }
+    }
+}
+
+impl CentralScheme {
+    /// The step's implicit forces `f_u` on the bit's DOFs and the motor (Newton from the previous
+    /// step's `fu`, in place), with `implicit(v_u, f, ∂f/∂v)` the system's implicit forces at the
+    /// step's displacements: the force report, the drive state and the drive torque, or `None`
+    /// if Newton does not converge.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub(super) fn newton(
+        &self,
+        motor: &Option<(crate::forces::top_drive::TopDrive, Option<usize>)>,
+        step: u64,
+        voltage: f64,
+        current0: f64,
+        drive: &DriveHistory,
+        v0: &[f64],
+        fu: &mut [f64],
+        work: &mut NewtonWork,
+        implicit: impl FnMut(&[f64], &mut [f64], &mut [f64]) -> ForceReport,
+    ) -> Option<(ForceReport, f64, f64)> {
+        // The drill string's sizes (the bit's u and θu, then the motor) known at compile time, so
+        // the small loops unroll; the same operations either way.
+        if self.unknowns.len() == 3 && self.n_system == 2 {
+            self.newton_sized::<3, 2>(motor, step, voltage, current0, drive, v0, fu, work, implicit)
+        } else {
+            self.newton_sized::<0, 0>(motor, step, voltage, current0, drive, v0, fu, work, implicit)
+        }
+    }
+
+    /// [`Self::newton`] with `K` unknowns of which `NS` the system's (`0, 0`: as the scheme has).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn newton_sized<const K: usize, const NS: usize>(
+        &self,
+        motor: &Option<(crate::forces::top_drive::TopDrive, Option<usize>)>,
+        step: u64,
+        voltage: f64,
+        current0: f64,
+        drive: &DriveHistory,
+        v0: &[f64],
+        fu: &mut [f64],
+        work: &mut NewtonWork,
+        mut implicit: impl FnMut(&[f64], &mut [f64], &mut [f64]) -> ForceReport,
+    ) -> Option<(ForceReport, f64, f64)> {
+        let h = self.dt;
+        let kk = if K == 0 { self.unknowns.len() } else { K };
+        let ns = if K == 0 { self.n_system } else { NS };
+        let g_uu = &self.g_uu[..kk * kk];
+        let (v0, fu) = (&v0[..kk], &mut fu[..kk]);
+        let DriveHistory {
+            current_prev,
+            top_speed_prev,
+            voltage_prev,
+            frozen_prev,
+        } = *drive;
+        let NewtonWork {
+            vu,
+            gsys,
+            dsys,
+            jac,
+            res,
+        } = work;
+        let (vu, gsys, dsys) = (&mut vu[..kk], &mut gsys[..ns], &mut dsys[..ns * ns]);
+        let (jac, res) = (&mut jac[..kk * kk], &mut res[..kk]);
+        let mut drive_torque = 0.0;
+        let mut report = ForceReport::default();
+        let mut current = current0;
+        let mut converged = kk == 0;
+        for _ in 0..NEWTON_MAX_ITER {
+            for j in 0..kk {
+                let mut s = v0[j];
+                for l in 0..kk {
+                    s += 0.5 * h * g_uu[j * kk + l] * fu[l];
+                }
+                vu[j] = s;
+            }
+            // g(v) and ∂g/∂v (block diagonal: the system's block, then the motor).
+            report = implicit(&vu[..ns], gsys, dsys);
+            let mut dmotor = 0.0;
+            let mut gmotor = 0.0;
+            if let Some((td, top)) = &motor {
+                // With the top's twist clamped the motor still runs, at φ̇_top = 0.
+                let top_speed = if top.is_some() { vu[ns] } else { 0.0 };
+                if let Some(pi) = &td.speed_control {
+                    // Trapezoidal integral, implicit in the top's speed.
+                    let error = voltage - top_speed;
+                    let (integral, torque, dtorque_de) = if step == 0 {
+                        let u = pi.command(current0, error);
+                        let d = if u.abs() >= pi.torque_limit {
+                            0.0
+                        } else {
+                            pi.kp
+                        };
+                        (current0, pi.torque(current0, error), d)
+                    } else {
+                        pi.trapezoid_step(
+                            current_prev,
+                            voltage_prev - top_speed_prev,
+                            error,
+                            h,
+                            frozen_prev,
+                        )
+                    };
+                    current = integral;
+                    drive_torque = torque;
+                    gmotor = torque;
+                    if top.is_some() {
+                        dmotor = -dtorque_de;
+                    }
+                } else {
+                    let km = td.torque_constant();
+                    let damp = h * td.resistance / (2.0 * td.inductance);
+                    if step == 0 {
+                        current = current0;
+                    } else {
+                        current = (current_prev * (1.0 - damp)
+                            + h / (2.0 * td.inductance)
+                                * (voltage_prev + voltage - km * (top_speed_prev + top_speed)))
+                            / (1.0 + damp);
+                        if top.is_some() {
+                            dmotor = -km * km * h / (2.0 * td.inductance * (1.0 + damp));
+                        }
+                    }
+                    gmotor = km * current;
+                    drive_torque = gmotor;
+                }
+            }
+            // Residual and Jacobian J = I − (Δt/2) D G_uu.
+            for j in 0..kk {
+                let gj = if j < ns { gsys[j] } else { gmotor };
+                res[j] = fu[j] - gj;
+                for l in 0..kk {
+                    let mut dg = 0.0;
+                    if j < ns {
+                        for m in 0..ns {
+                            dg += dsys[j * ns + m] * g_uu[m * kk + l];
+                        }
+                    } else {
+                        dg = dmotor * g_uu[ns * kk + l];
+                    }
+                    jac[j * kk + l] = if j == l { 1.0 } else { 0.0 } - 0.5 * h * dg;
+                }
+            }
+            if !solve_dense_in_place(jac, res, kk) {
+                break;
+            }
+            let mut small = true;
+            for j in 0..kk {
+                fu[j] -= res[j];
+                if !(res[j].abs() <= NEWTON_TOL * (1.0 + fu[j].abs())) {
+                    small = false;
+                }
+            }
+            if small {
+                converged = true;
+                break;
+            }
+        }
+        // Final implicit state: the last iteration's report and current go with the converged f_u
+        // to within the Newton tolerance.
+        converged.then_some((report, current, drive_torque))
+    }
+}
+
+
 /// Solves the small dense system `a x = b` (row-major `k × k`) in place by Gaussian elimination
 /// with partial pivoting; `b` becomes `x`. Returns false if `a` is singular.
 fn solve_dense_in_place(a: &mut [f64], b: &mut [f64], k: usize) -> bool {
+    // The drill string's three unknowns (the bit's u and θu, the motor): the same operations
+    // with the size known, so the loops unroll.
+    if k == 3 {
+        return solve_dense_in_place_of::<3>(a, b);
+    }
+    solve_dense_in_place_dyn(a, b, k)
+}
+
+#[inline(always)]
+fn solve_dense_in_place_of<const K: usize>(a: &mut [f64], b: &mut [f64]) -> bool {
+    solve_dense_in_place_dyn(&mut a[..K * K], &mut b[..K], K)
+}
+
+#[inline(always)]
+fn solve_dense_in_place_dyn(a: &mut [f64], b: &mut [f64], k: usize) -> bool {
     for c in 0..k {
         let p = (c..k)
             .max_by(|&i, &j| a[i * k + c].abs().total_cmp(&a[j * k + c].abs()))

@@ -74,6 +74,56 @@ pub trait Dynamics {
         }
     }
 
+    /// [`Self::explicit_forces`] for `W` states side by side ([`Lanes`]), lane by lane
+    /// bit-identical; the default gathers each lane into `scratch` (at least `3n` long).
+    #[inline]
+    fn explicit_forces_lanes<const W: usize>(
+        &self,
+        index: usize,
+        q: Lanes<'_, W>,
+        q_dot: Lanes<'_, W>,
+        noise_torque: &[f64; W],
+        f: &mut [[f64; W]],
+        scratch: &mut [f64],
+    ) {
+        let n = q.map.len();
+        let (qn, rest) = scratch.split_at_mut(n);
+        let (vn, rest) = rest.split_at_mut(n);
+        let fnat = &mut rest[..n];
+        for l in 0..W {
+            for d in 0..n {
+                qn[d] = q.at(d, l);
+                vn[d] = q_dot.at(d, l);
+            }
+            self.explicit_forces(index, qn, vn, noise_torque[l], fnat);
+            for (d, &r) in q.map.iter().enumerate() {
+                f[r][l] = fnat[d];
+            }
+        }
+    }
+
+    /// [`Self::implicit_forces`] for lane `lane` of `W` states side by side ([`Lanes`]); the
+    /// default gathers the lane's displacements into `scratch` (at least `n` long).
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    fn implicit_forces_lane<const W: usize>(
+        &self,
+        index: usize,
+        q: Lanes<'_, W>,
+        lane: usize,
+        v: &[f64],
+        f: &mut [f64],
+        dfdv: &mut [f64],
+        scratch: &mut [f64],
+    ) -> ForceReport {
+        let n = q.map.len();
+        let qn = &mut scratch[..n];
+        for (d, x) in qn.iter_mut().enumerate() {
+            *x = q.at(d, lane);
+        }
+        self.implicit_forces(index, qn, v, f, dfdv)
+    }
+
     /// DOFs whose forces depend stiffly on their rates and are solved implicitly by the `central`
     /// scheme (for the drill string: the bit's `u` and `θu`). Default: none.
     fn implicit_dofs(&self) -> Vec<usize> {
@@ -178,6 +228,53 @@ impl Dynamics for Model {
     }
     fn implicit_dofs(&self) -> Vec<usize> {
         vec![self.dofs.bit_u, self.dofs.bit_theta]
+    }
+    #[inline(always)]
+    fn explicit_forces_lanes<const W: usize>(
+        &self,
+        index: usize,
+        q: Lanes<'_, W>,
+        q_dot: Lanes<'_, W>,
+        noise_torque: &[f64; W],
+        f: &mut [[f64; W]],
+        _scratch: &mut [f64],
+    ) {
+        self.forces_except_bit_and_motor_lanes(
+            &self.schedule.point(index),
+            q,
+            q_dot,
+            noise_torque,
+            f,
+        );
+    }
+    #[inline]
+    fn implicit_forces_lane<const W: usize>(
+        &self,
+        index: usize,
+        q: Lanes<'_, W>,
+        lane: usize,
+        v: &[f64],
+        f: &mut [f64],
+        dfdv: &mut [f64],
+        _scratch: &mut [f64],
+    ) -> ForceReport {
+        let d = &self.dofs;
+        let b = self.bit_rock_at(
+            &self.schedule.point(index),
+            q.at(d.bit_u, lane),
+            q.at(d.bit_theta, lane),
+            v[0],
+            v[1],
+        );
+        f[0] = b.force_u;
+        f[1] = b.torque;
+        dfdv[..2].copy_from_slice(&b.dforce_u);
+        dfdv[2..4].copy_from_slice(&b.dtorque);
+        ForceReport {
+            wob: b.wob,
+            tob: b.tob,
+            motor_torque: 0.0,
+        }
     }
     #[inline]
     fn explicit_forces(

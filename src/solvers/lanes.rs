@@ -51,6 +51,27 @@ fn padded<const W: usize>(n: usize, b: usize) -> Vec<[f64; W]> {
     vec![[0.0; W]; n + 2 * b]
 }
 
+/// `x[i][l] += c[l] · g[i]` in the registers of `simd` (`W` a multiple of its width): the
+/// operations of the single run's `x += (Δt² f_j) g`, lane by lane.
+#[inline(always)]
+fn add_scaled_column<S: pulp::Simd, const W: usize>(
+    simd: S,
+    c: &[f64; W],
+    g: &[f64],
+    x: &mut [[f64; W]],
+) {
+    let nv = W / S::F64_LANES;
+    assert_eq!(nv * S::F64_LANES, W, "the lanes fill whole vectors");
+    let (cv, _) = S::as_simd_f64s(&c[..]);
+    for (xi, &gi) in x.iter_mut().zip(g) {
+        let gv = simd.splat_f64s(gi);
+        let (xv, _) = S::as_mut_simd_f64s(&mut xi[..]);
+        for j in 0..nv {
+            xv[j] = simd.add_f64s(xv[j], simd.mul_f64s(cv[j], gv));
+        }
+    }
+}
+
 /// Per-lane finiteness check of [`check_finite`], on the lanes still running.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -360,15 +381,31 @@ impl super::FixedStep {
                 outcome
             }
             super::FixedStep::Central(s) => {
-                s.run_lanes(model, q0, q_dot0, n_steps, noises, observer)
+                let fresh = noises.clone();
+                let mut outcome = s.run_lanes(model, q0, q_dot0, n_steps, noises, observer);
+                let kept = observer.lanes_kept().min(W);
+                for (l, lane) in outcome.lanes.iter_mut().enumerate().take(kept) {
+                    if lane.is_err() {
+                        let mut noise = fresh[l].clone();
+                        let mut nothing = |_: &StepView<'_>| std::ops::ControlFlow::Continue(());
+                        *lane = s
+                            .run(model, q0, q_dot0, n_steps, &mut noise, &mut nothing)
+                            .map(|_| ());
+                    }
+                }
+                outcome
             }
         }
     }
 }
 
 impl super::CentralScheme {
-    /// `W` runs one after the other through [`super::CentralScheme::run`] (the lanes of the
-    /// `central` scheme are not batched yet), with the [`LaneObserver`] contract.
+    /// [`super::CentralScheme::run`] for `W` runs side by side, one noise source per lane, all
+    /// from the same `q(0) = q0`, `q̇(0) = q_dot0`: lane `l` is bit-identical to `run` with
+    /// `noises[l]`. The band products, the substitution and the implicit columns run over the
+    /// lanes; each lane's Newton solve for the bit and motor forces is the single run's own
+    /// ([`super::CentralScheme::newton`]). A lane that diverges (or whose Newton fails) stops
+    /// being observed and reports its [`Divergence`]; the others go on.
     pub fn run_lanes<S: Dynamics, N: NoiseSource, const W: usize>(
         &mut self,
         model: &S,
@@ -378,37 +415,287 @@ impl super::CentralScheme {
         noises: &mut [N; W],
         observer: &mut impl LaneObserver,
     ) -> LaneOutcome {
-        let mut lanes = Vec::with_capacity(W);
-        let kept = observer.lanes_kept().min(W);
-        for (l, noise) in noises.iter_mut().enumerate() {
-            if l >= kept {
-                lanes.push(Ok(()));
-                continue;
+        pulp::Arch::new().dispatch(CentralLanes {
+            scheme: self,
+            model,
+            q0,
+            q_dot0,
+            n_steps,
+            noises,
+            observer,
+        })
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn run_lanes_body<Sm: pulp::Simd, S: Dynamics, N: NoiseSource, const W: usize>(
+        &self,
+        simd: Sm,
+        system: &S,
+        q0: &[f64],
+        q_dot0: &[f64],
+        n_steps: u64,
+        noises: &mut [N; W],
+        observer: &mut impl LaneObserver,
+    ) -> LaneOutcome {
+        use super::central::{DriveHistory, NewtonWork};
+        use crate::linalg::PaddedVector;
+        let n = q0.len();
+        let b = self.b_current.bandwidth();
+        let (h, h2) = (self.dt, self.dt * self.dt);
+        let kk = self.unknowns.len();
+        let ns = self.n_system;
+        let motor = system.motor();
+        let ord = &self.ord;
+        let map = ord.old_to_new();
+        let top_row = motor.and_then(|(_, d)| d).map(|d| map[d]);
+
+        // The start is the same for every lane (no noise at t = 0): the single run's, broadcast.
+        let current0 = motor.map_or(0.0, |(td, _)| td.initial_state());
+        let op0 = system.set_point_at_step(0, h);
+        let mut q = padded::<W>(n, b);
+        let mut q_prev = padded::<W>(n, b);
+        let mut q_prev2 = padded::<W>(n, b);
+        let mut q_next = padded::<W>(n, b);
+        let mut vel = padded::<W>(n, b);
+        {
+            let mut f_nat = vec![0.0; n];
+            system.forces(op0, q0, q_dot0, current0, 0.0, &mut f_nat);
+            let (mut qs, mut vs, mut acc) = (
+                PaddedVector::zeros(n, b),
+                PaddedVector::zeros(n, b),
+                PaddedVector::zeros(n, b),
+            );
+            ord.gather(q0, qs.inner_mut());
+            ord.gather(q_dot0, vs.inner_mut());
+            ord.gather(&f_nat, acc.inner_mut());
+            self.damping
+                .mul_add_padded(-1.0, vs.padded(), acc.inner_mut());
+            self.stiffness
+                .mul_add_padded(-1.0, qs.padded(), acc.inner_mut());
+            self.m_factor.solve_padded(&mut acc);
+            let (qi, vi, ai) = (qs.inner(), vs.inner(), acc.inner());
+            for r in 0..n {
+                q[r + b] = [qi[r]; W];
+                q_prev[r + b] = [qi[r] - h * vi[r] + 0.5 * h2 * ai[r]; W];
+                q_prev2[r + b] = [qi[r] - 2.0 * h * vi[r] + 2.0 * h2 * ai[r]; W];
             }
-            let mut one = |v: &StepView<'_>| {
-                if observer.stop() {
-                    return std::ops::ControlFlow::Break(());
+        }
+        let mut f = vec![[0.0; W]; n];
+        let mut scratch = vec![0.0; 3 * n];
+        let (mut q_nat, mut v_nat) = (vec![0.0; n], vec![0.0; n]);
+        let mut lane_q = vec![0.0; n];
+        let mut fu = vec![vec![0.0; kk]; W];
+        let mut v0 = vec![0.0; kk];
+        let mut newton_work = NewtonWork::new(kk, ns);
+        let mut drive = [DriveHistory {
+            current_prev: current0,
+            top_speed_prev: motor.and_then(|(_, d)| d).map_or(0.0, |d| q_dot0[d]),
+            voltage_prev: system.command_voltage(op0),
+            frozen_prev: false,
+        }; W];
+        let mut current = [current0; W];
+        let mut report = [ForceReport::default(); W];
+        let mut noise_torque = [0.0; W];
+        let mut running = [true; W];
+        let mut outcome: Vec<Result<(), Divergence>> = (0..W).map(|_| Ok(())).collect();
+        let two_h = 2.0 * h;
+        for step in 0..=n_steps {
+            if observer.stop() {
+                return LaneOutcome {
+                    lanes: outcome,
+                    stopped: true,
+                };
+            }
+            let time = step as f64 * h;
+            let op = system.set_point_at_step(step, h);
+            // Explicit forces at (q_i, BDF2 velocity).
+            for (((v, &x), &xp), &xpp) in vel[b..b + n]
+                .as_flattened_mut()
+                .iter_mut()
+                .zip(q[b..b + n].as_flattened())
+                .zip(q_prev[b..b + n].as_flattened())
+                .zip(q_prev2[b..b + n].as_flattened())
+            {
+                *v = (3.0 * x - 4.0 * xp + xpp) / two_h;
+            }
+            for (t, noise) in noise_torque.iter_mut().zip(noises.iter_mut()) {
+                *t = noise.next_torque();
+            }
+            system.explicit_forces_lanes(
+                op,
+                Lanes {
+                    map: &map,
+                    rows: &q[b..b + n],
+                },
+                Lanes {
+                    map: &map,
+                    rows: &vel[b..b + n],
+                },
+                &noise_torque,
+                &mut f,
+                &mut scratch,
+            );
+            for (r, &fi) in q_next[b..b + n]
+                .as_flattened_mut()
+                .iter_mut()
+                .zip(f.as_flattened())
+            {
+                *r = h2 * fi;
+            }
+            self.b_current
+                .mul_add_lanes(simd, 1.0, &q, &mut q_next[b..b + n]);
+            self.b_previous
+                .mul_add_lanes(simd, 1.0, &q_prev, &mut q_next[b..b + n]);
+            self.a_factor.solve_lanes(simd, &mut q_next);
+
+            // Each lane's Newton on its implicit forces f_u.
+            let voltage = system.command_voltage(op);
+            let mut drive_torque = [0.0; W];
+            for l in 0..W {
+                if !running[l] {
+                    continue;
                 }
-                if observer.wants(v.step) {
-                    observer.observe(l, v);
+                for (j, &p) in self.positions.iter().enumerate() {
+                    v0[j] = (q_next[p + b][l] - q_prev[p + b][l]) / two_h;
                 }
-                std::ops::ControlFlow::Continue(())
-            };
-            match self.run(model, q0, q_dot0, n_steps, noise, &mut one) {
-                Ok(end) if end.stopped_early => {
-                    lanes.extend((l..W).map(|_| Ok(())));
-                    return LaneOutcome {
-                        lanes,
-                        stopped: true,
+                let lanes_q = Lanes {
+                    map: &map,
+                    rows: &q[b..b + n],
+                };
+                let solved = self.newton(
+                    &motor,
+                    step,
+                    voltage,
+                    current0,
+                    &drive[l],
+                    &v0,
+                    &mut fu[l],
+                    &mut newton_work,
+                    |vu, g, dg| system.implicit_forces_lane(op, lanes_q, l, vu, g, dg, &mut scratch),
+                );
+                match solved {
+                    Some((r, c, t)) => {
+                        report[l] = r;
+                        current[l] = c;
+                        drive_torque[l] = t;
+                    }
+                    None => {
+                        running[l] = false;
+                        outcome[l] = Err(Divergence {
+                            step,
+                            time,
+                            what: "the implicit bit and motor forces (Newton did not converge)"
+                                .to_string(),
+                        });
+                    }
+                }
+            }
+            // q_{i+1} += Δt² Σ_j f_u,j g_j.
+            for (j, col) in self.g.chunks_exact(n).enumerate() {
+                let mut c = [0.0; W];
+                for l in 0..W {
+                    c[l] = h2 * fu[l][j];
+                }
+                add_scaled_column(simd, &c, col, &mut q_next[b..b + n]);
+            }
+            // Central velocity q̇_i.
+            for ((v, &xn), &xp) in vel[b..b + n]
+                .as_flattened_mut()
+                .iter_mut()
+                .zip(q_next[b..b + n].as_flattened())
+                .zip(q_prev[b..b + n].as_flattened())
+            {
+                *v = (xn - xp) / two_h;
+            }
+            for l in 0..W {
+                report[l].motor_torque = match &motor {
+                    Some((td, _)) if td.speed_control.is_none() => td.torque(current[l]),
+                    Some(_) => drive_torque[l],
+                    None => 0.0,
+                };
+            }
+            check_lanes(
+                system,
+                ord,
+                step,
+                time,
+                &q_next[b..b + n],
+                &current,
+                &report,
+                &mut running,
+                &mut outcome,
+                &mut lane_q,
+            );
+            if !running.iter().any(|&r| r) {
+                break;
+            }
+            if observer.wants(step) {
+                for l in (0..W).filter(|&l| running[l]) {
+                    for d in 0..n {
+                        q_nat[d] = q[map[d] + b][l];
+                        v_nat[d] = vel[map[d] + b][l];
+                    }
+                    let view = StepView {
+                        step,
+                        time,
+                        operating_point: op,
+                        q: &q_nat,
+                        q_dot: &v_nat,
+                        current: current[l],
+                        forces: report[l],
+                        noise_torque: noise_torque[l],
                     };
+                    observer.observe(l, &view);
                 }
-                Ok(_) => lanes.push(Ok(())),
-                Err(e) => lanes.push(Err(e)),
             }
+            // Advance.
+            for l in 0..W {
+                let d = &mut drive[l];
+                d.current_prev = current[l];
+                d.top_speed_prev = top_row.map_or(0.0, |r| vel[r + b][l]);
+                if let Some(pi) = motor.as_ref().and_then(|(td, _)| td.speed_control.as_ref()) {
+                    d.frozen_prev = pi.frozen(current[l], voltage - d.top_speed_prev);
+                }
+                d.voltage_prev = voltage;
+            }
+            std::mem::swap(&mut q_prev2, &mut q_prev);
+            std::mem::swap(&mut q_prev, &mut q);
+            std::mem::swap(&mut q, &mut q_next);
         }
         LaneOutcome {
-            lanes,
+            lanes: outcome,
             stopped: false,
         }
+    }
+}
+
+/// The arguments of [`super::CentralScheme::run_lanes`], for [`pulp::Arch::dispatch`].
+struct CentralLanes<'a, S, N, O, const W: usize> {
+    scheme: &'a super::CentralScheme,
+    model: &'a S,
+    q0: &'a [f64],
+    q_dot0: &'a [f64],
+    n_steps: u64,
+    noises: &'a mut [N; W],
+    observer: &'a mut O,
+}
+
+impl<S: Dynamics, N: NoiseSource, O: LaneObserver, const W: usize> pulp::WithSimd
+    for CentralLanes<'_, S, N, O, W>
+{
+    type Output = LaneOutcome;
+
+    #[inline(always)]
+    fn with_simd<Simd: pulp::Simd>(self, simd: Simd) -> LaneOutcome {
+        self.scheme.run_lanes_body(
+            simd,
+            self.model,
+            self.q0,
+            self.q_dot0,
+            self.n_steps,
+            self.noises,
+            self.observer,
+        )
     }
 }
