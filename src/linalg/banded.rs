@@ -95,7 +95,7 @@ impl Ordering {
     }
 
     /// `out[k] = x[old(k)]`.
-    #[inline]
+    #[inline(always)]
     pub fn gather(&self, x: &[f64], out: &mut [f64]) {
         for (o, &i) in out.iter_mut().zip(&self.new_to_old) {
             *o = x[i];
@@ -103,7 +103,7 @@ impl Ordering {
     }
 
     /// `out[old(k)] = x[k]`.
-    #[inline]
+    #[inline(always)]
     pub fn scatter(&self, x: &[f64], out: &mut [f64]) {
         for (&v, &i) in x.iter().zip(&self.new_to_old) {
             out[i] = v;
@@ -171,7 +171,7 @@ impl BandedMatrix {
     }
 
     /// `y += a · A x`, with `x` given padded by `b` zeros at each end (see [`PaddedVector`]).
-    #[inline]
+    #[inline(always)]
     pub fn mul_add_padded(&self, a: f64, x_padded: &[f64], y: &mut [f64]) {
         let n = self.n;
         debug_assert_eq!(x_padded.len(), n + 2 * self.b);
@@ -312,26 +312,26 @@ impl PaddedVector {
     }
 
     /// The padded storage.
-    #[inline]
+    #[inline(always)]
     pub fn padded(&self) -> &[f64] {
         &self.data
     }
 
     /// The padded storage, mutable; the caller must keep the padding zero.
-    #[inline]
+    #[inline(always)]
     pub fn padded_mut(&mut self) -> &mut [f64] {
         &mut self.data
     }
 
     /// The vector itself.
-    #[inline]
+    #[inline(always)]
     pub fn inner(&self) -> &[f64] {
         let n = self.data.len() - 2 * self.b;
         &self.data[self.b..self.b + n]
     }
 
     /// The vector itself, mutable (the padding stays zero).
-    #[inline]
+    #[inline(always)]
     pub fn inner_mut(&mut self) -> &mut [f64] {
         let n = self.data.len() - 2 * self.b;
         &mut self.data[self.b..self.b + n]
@@ -529,7 +529,7 @@ impl BandedCholesky {
     }
 
     /// Overwrites the vector with `A⁻¹ x`; `x` is padded by exactly `b` zeros at each end.
-    #[inline]
+    #[inline(always)]
     pub fn solve_padded(&self, x: &mut PaddedVector) {
         debug_assert_eq!(x.b, self.b);
         let data = x.padded_mut();
@@ -549,7 +549,7 @@ impl BandedCholesky {
     /// lane carries its three most recent unknowns in registers, not memory (re-loading a
     /// just-stored value stalls store forwarding), and each sum runs from the farthest to the
     /// nearest neighbour so only the last multiply-add waits for the previous row.
-    #[inline]
+    #[inline(always)]
     fn solve_b3(&self, x: &mut [f64]) {
         let n = self.n;
         let lanes = self
@@ -654,6 +654,7 @@ impl BandedCholesky {
         }
     }
 
+    #[inline(always)]
     fn solve_dynamic(&self, x: &mut [f64]) {
         let (n, b) = (self.n, self.b);
         for i in 0..n {

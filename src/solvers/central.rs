@@ -119,15 +119,58 @@ impl CentralScheme {
 
     /// Integrates `n_steps` steps from `q(0) = q0`, `q̇(0) = q_dot0`, `I(0) = I₀`, calling
     /// `observer` at every step 0…N with the central velocity.
-    pub fn run<S: Dynamics>(
+    pub fn run<S: Dynamics, N: NoiseSource, O: Observer>(
         &mut self,
         system: &S,
         q0: &[f64],
         q_dot0: &[f64],
         n_steps: u64,
-        noise: &mut impl NoiseSource,
-        observer: &mut impl Observer,
+        noise: &mut N,
+        observer: &mut O,
     ) -> Result<RunEnd, Divergence> {
+        struct Op<'a, S, N, O> {
+            scheme: &'a CentralScheme,
+            system: &'a S,
+            q0: &'a [f64],
+            q_dot0: &'a [f64],
+            n_steps: u64,
+            noise: &'a mut N,
+            observer: &'a mut O,
+        }
+        impl<S: Dynamics, N: NoiseSource, O: Observer> pulp::WithSimd for Op<'_, S, N, O> {
+            type Output = Result<RunEnd, Divergence>;
+            #[inline(always)]
+            fn with_simd<Simd: pulp::Simd>(self, _simd: Simd) -> Self::Output {
+                self.scheme.run_body(
+                    self.system,
+                    self.q0,
+                    self.q_dot0,
+                    self.n_steps,
+                    self.noise,
+                    self.observer,
+                )
+            }
+        }
+        pulp::Arch::new().dispatch(Op {
+            scheme: self,
+            system,
+            q0,
+            q_dot0,
+            n_steps,
+            noise,
+            observer,
+        })
+    }
+
+    #[inline(always)]
+    fn run_body<S: Dynamics>(
+        &self,
+        system: &S,
+        q0: &[f64],
+        q_dot0: &[f64],
+        n_steps: u64,
+        noise: &mut impl NoiseSource,
+        observer: &mut impl Observer) -> Result<RunEnd, Divergence> {
         let n = q0.len();
         let b = self.b_current.bandwidth();
         let (h, h2) = (self.dt, self.dt * self.dt);

@@ -448,9 +448,55 @@ impl PaperScheme {
     }
 
     /// Integrates `n_steps` steps from `q(0) = q0`, `q̇(0) = q_dot0`, `I(0) = I(−Δt) = I₀`,
-    /// calling `observer` at every step (including step 0).
-    pub fn run<S: Dynamics>(
+    /// calling `observer` at every step (including step 0). The step loop is compiled for the
+    /// machine's vector width at run time ([`pulp::Arch::dispatch`]); the operations are the
+    /// same on every machine.
+    pub fn run<S: Dynamics, N: NoiseSource, O: Observer>(
         &mut self,
+        model: &S,
+        q0: &[f64],
+        q_dot0: &[f64],
+        n_steps: u64,
+        noise: &mut N,
+        observer: &mut O,
+    ) -> Result<RunEnd, Divergence> {
+        struct Op<'a, S, N, O> {
+            scheme: &'a PaperScheme,
+            model: &'a S,
+            q0: &'a [f64],
+            q_dot0: &'a [f64],
+            n_steps: u64,
+            noise: &'a mut N,
+            observer: &'a mut O,
+        }
+        impl<S: Dynamics, N: NoiseSource, O: Observer> pulp::WithSimd for Op<'_, S, N, O> {
+            type Output = Result<RunEnd, Divergence>;
+            #[inline(always)]
+            fn with_simd<Simd: pulp::Simd>(self, _simd: Simd) -> Self::Output {
+                self.scheme.run_body(
+                    self.model,
+                    self.q0,
+                    self.q_dot0,
+                    self.n_steps,
+                    self.noise,
+                    self.observer,
+                )
+            }
+        }
+        pulp::Arch::new().dispatch(Op {
+            scheme: self,
+            model,
+            q0,
+            q_dot0,
+            n_steps,
+            noise,
+            observer,
+        })
+    }
+
+    #[inline(always)]
+    fn run_body<S: Dynamics>(
+        &self,
         model: &S,
         q0: &[f64],
         q_dot0: &[f64],
@@ -571,7 +617,7 @@ impl PaperScheme {
     }
 
     /// `q̈ = M⁻¹ (F − C q̇ − K q)` into `acc` (internal order).
-    #[inline]
+    #[inline(always)]
     fn acceleration(
         &self,
         f: &[f64],
