@@ -23,10 +23,12 @@ fn request(model: &Model, duration: f64) -> RunRequest {
     run
 }
 
-/// Four steps of `Recursion::step` on the paper case's tangent map (320 states) with random
+/// Seven steps of `Recursion::step` on the paper case's tangent map (320 states) with random
 /// time-varying Jacobians agree with `X ← Φ̃ X Φ̃ᴴ + q c̃ c̃ᴴ` formed densely in the test
-/// (`Φ̃ = Λ + Ũ G W̃` in the eigenbasis, the start column at step 0), to 1e-10 of max |X|; and
-/// `map_columns` (the monodromy of `--stationary`) against `Φ̃ F` for random `F`.
+/// (`Φ̃ = Λ + Ũ G W̃` in the eigenbasis, the start column at step 0), to 1e-10 of max |X|, read
+/// both inside the rotating frame (every third step re-anchored, so steps 1, 2, 4, 5 are read
+/// with `e > 0`) and through an output's variance; and `map_columns` (the monodromy of
+/// `--stationary`) against `Φ̃ F` for random `F`.
 #[test]
 fn blocked_step_matches_the_dense_recursion() {
     let model = example_model("mc-s0-200.toml");
@@ -37,6 +39,8 @@ fn blocked_step_matches_the_dense_recursion() {
     let s0 = 200.0;
     let q = 2.0 * std::f64::consts::PI * s0 / map.dt;
     let mut rec = Recursion::new(map, s0);
+    assert!(rec.anchor_every() > 8, "{}", rec.anchor_every());
+    rec.set_anchor_every(3);
     let mut seed = 11u64;
     let mut rnd = || {
         seed = seed
@@ -45,7 +49,7 @@ fn blocked_step_matches_the_dense_recursion() {
         ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
     };
     let mut x = Mat::<c64>::zeros(m, m);
-    for step in 0..4 {
+    for step in 0..7 {
         // Step 1 without time variation (the diagonal branch), the others with it.
         let g: Vec<f64> = (0..r * s)
             .map(|_| if step == 1 { 0.0 } else { 2e6 * rnd() })
@@ -92,13 +96,32 @@ fn blocked_step_matches_the_dense_recursion() {
         let scale = (0..m * m)
             .map(|k| x[(k / m, k % m)].norm())
             .fold(0.0, f64::max);
+        // The variance of bit speed read in the frame, against gᴴ X g with g = Vᴴ h.
+        let bit_speed = [(2 * map.n + model.dofs.bit_theta, 1.0)];
+        let mut gp = vec![c64::new(0.0, 0.0); m];
+        let var = rec.variance(&bit_speed, &mut gp);
+        let gv: Vec<c64> = (0..m)
+            .map(|j| bs.v[bit_speed[0].0 * m + j].conj())
+            .collect();
+        let mut dense = 0.0;
         for i in 0..m {
             for j in 0..m {
-                let d = (rec.x[i * m + j] - x[(i, j)]).norm();
+                dense += (gv[i].conj() * x[(i, j)] * gv[j]).re;
+            }
+        }
+        assert!(
+            (var - dense).abs() <= 1e-9 * dense.abs().max(1e-300),
+            "step {step}: variance {var:e} vs {dense:e}"
+        );
+        let mut copy = rec.clone();
+        let xr = copy.covariance();
+        for i in 0..m {
+            for j in 0..m {
+                let d = (xr[i * m + j] - x[(i, j)]).norm();
                 assert!(
                     d <= 1e-10 * scale,
                     "step {step}, ({i}, {j}): {} vs {} (scale {scale:e})",
-                    rec.x[i * m + j],
+                    xr[i * m + j],
                     x[(i, j)]
                 );
             }

@@ -236,14 +236,27 @@ impl TangentMap {
 }
 
 /// The covariance recursion in the eigenbasis, with its buffers (allocated once).
+///
+/// It is carried in the frame that rotates with `Λ` (docs/model.md §19): `X̃ = Λᵉ Z Λᵉᴴ`, `e`
+/// the steps since the last anchoring. A step is then `Z ← Z + (Λ^{−e−1} F_L)(Λ̄^{−e−1} F_R)ᵀ`,
+/// one matrix product added in place, instead of the entrywise `Λ X̃ Λᴴ` and a product; the reads
+/// are `Y = W̃ X̃ = (W̃ Λᵉ) Z Λᵉᴴ`. Every [`Recursion::anchor_every`] steps (chosen so that
+/// `|λ|^{−2e}` of the most damped mode stays below 1e100) `Z` is mapped back to `X̃` and `e`
+/// reset. The recursion is the same as `X̃ ← Λ X̃ Λᴴ + F_L F_Rᵀ`; only the rounding differs.
 #[derive(Debug, Clone)]
 pub struct Recursion<'a> {
     map: &'a TangentMap,
     /// Noise variance per step `2π S₀ / Δt`.
     pub q: f64,
-    /// `X̃` (row-major `m × m`, Hermitian).
-    pub x: Vec<c64>,
-    next: Vec<c64>,
+    /// `Z` (row-major `m × m`, Hermitian): `X̃ = Λᵉ Z Λᵉᴴ`.
+    z: Vec<c64>,
+    /// `λ_aᵉ`.
+    pw: Vec<c64>,
+    /// `e`.
+    since_anchor: usize,
+    /// Steps between anchorings.
+    anchor_every: usize,
+    wh: Vec<c64>,
     yt: Vec<c64>,
     ug: Vec<c64>,
     rt: Vec<c64>,
@@ -252,8 +265,16 @@ pub struct Recursion<'a> {
     fl: Vec<c64>,
     fr: Vec<c64>,
     start: Vec<c64>,
+    /// Whether `yt` holds the reads of the present `X̃`.
+    yt_valid: bool,
     steps: u64,
 }
+
+/// Largest `|λ|^{−2e}` allowed in the rotating frame of [`Recursion`].
+const MAX_FRAME_GROWTH: f64 = 1e100;
+
+/// Longest stretch between anchorings of [`Recursion`].
+const MAX_ANCHOR_EVERY: usize = 64;
 
 impl<'a> Recursion<'a> {
     /// `P₀ = 0` with noise intensity `s0`.
@@ -266,11 +287,23 @@ impl<'a> Recursion<'a> {
         let start = (0..m)
             .map(|i| bs.lambda[i] * bs.u[i * (r + 1) + r] + bs.b[i])
             .collect();
+        let min_mod = bs.lambda.iter().map(|l| l.norm()).fold(1.0, f64::min);
+        let anchor_every = if min_mod >= 1.0 {
+            MAX_ANCHOR_EVERY
+        } else if min_mod <= 0.0 {
+            1
+        } else {
+            ((MAX_FRAME_GROWTH.log10() / (-2.0 * min_mod.log10())).floor() as usize)
+                .clamp(1, MAX_ANCHOR_EVERY)
+        };
         Self {
             map,
             q: 2.0 * std::f64::consts::PI * s0 / map.dt,
-            x: vec![c64::new(0.0, 0.0); m * m],
-            next: vec![c64::new(0.0, 0.0); m * m],
+            z: vec![c64::new(0.0, 0.0); m * m],
+            pw: vec![c64::new(1.0, 0.0); m],
+            since_anchor: 0,
+            anchor_every,
+            wh: vec![c64::new(0.0, 0.0); s * m],
             yt: vec![c64::new(0.0, 0.0); m * s],
             ug: vec![c64::new(0.0, 0.0); m * s],
             rt: vec![c64::new(0.0, 0.0); m * s],
@@ -279,8 +312,50 @@ impl<'a> Recursion<'a> {
             fl: vec![c64::new(0.0, 0.0); m * (2 * s + 1)],
             fr: vec![c64::new(0.0, 0.0); m * (2 * s + 1)],
             start,
+            yt_valid: false,
             steps: 0,
         }
+    }
+
+    /// Steps between anchorings of the rotating frame.
+    pub fn anchor_every(&self) -> usize {
+        self.anchor_every
+    }
+
+    /// Sets the steps between anchorings (at least 1; for tests of the frame).
+    pub fn set_anchor_every(&mut self, k: usize) {
+        self.anchor();
+        self.anchor_every = k.max(1);
+    }
+
+    /// Maps `Z` back to `X̃` (`Z ← Λᵉ Z Λᵉᴴ`, `e ← 0`).
+    fn anchor(&mut self) {
+        if self.since_anchor == 0 {
+            return;
+        }
+        let (m, pw) = (self.map.m, &self.pw);
+        self.z.par_chunks_mut(m).enumerate().for_each(|(i, row)| {
+            let pi = pw[i];
+            for (v, pj) in row.iter_mut().zip(pw) {
+                *v = pi * *v * pj.conj();
+            }
+        });
+        self.pw.fill(c64::new(1.0, 0.0));
+        self.since_anchor = 0;
+    }
+
+    /// `X̃` (row-major `m × m`, Hermitian).
+    pub fn covariance(&mut self) -> &[c64] {
+        self.anchor();
+        &self.z
+    }
+
+    /// Sets `X̃`.
+    pub fn set_covariance(&mut self, x: &[c64]) {
+        self.pw.fill(c64::new(1.0, 0.0));
+        self.since_anchor = 0;
+        self.z.copy_from_slice(x);
+        self.yt_valid = false;
     }
 
     /// One step `P ← Φ P Φᵀ + q c cᵀ` with the time-varying Jacobian `g` (row-major
@@ -294,28 +369,46 @@ impl<'a> Recursion<'a> {
         let noise: &[c64] = if self.steps == 0 { &self.start } else { &bs.b };
         let q = self.q;
         let active = g.iter().any(|&v| v != 0.0);
-        if active {
-            let x = &self.x;
-            let kk2 = 2 * s + 1;
-            // Yᵀ = conj(X̃) W̃ᵀ (m × s; Y = W̃ X̃, X̃ Hermitian), in fixed row blocks (faer gemm,
-            // sequential inside a block: the same sums for any thread count).
-            let wt = MatRef::from_row_major_slice(&bs.w, s, m).transpose();
+        let kk2 = 2 * s + 1;
+        if active && !self.yt_valid {
+            let z = &self.z;
+            let pw = &self.pw;
+            // Ŵ = W̃ Λᵉ, then Yᵀ = conj(X̃) W̃ᵀ = diag(conj λᵉ) conj(Z) Ŵᵀ (m × s; Y = W̃ X̃, X̃
+            // Hermitian), in fixed row blocks (faer gemm, sequential inside a block: the same
+            // sums for any thread count).
+            for k in 0..s {
+                for a in 0..m {
+                    self.wh[k * m + a] = bs.w[k * m + a] * pw[a];
+                }
+            }
+            let wt = MatRef::from_row_major_slice(&self.wh, s, m).transpose();
             self.yt
                 .par_chunks_mut(BLOCK * s)
-                .zip(x.par_chunks(BLOCK * m))
-                .for_each(|(yb, xb)| {
-                    let rows = xb.len() / m;
-                    let xm = MatRef::from_row_major_slice(xb, rows, m);
+                .zip(z.par_chunks(BLOCK * m))
+                .enumerate()
+                .for_each(|(blk, (yb, zb))| {
+                    let rows = zb.len() / m;
+                    let zm = MatRef::from_row_major_slice(zb, rows, m);
                     let ym = MatMut::from_row_major_slice_mut(yb, rows, s);
                     matmul(
                         ym,
                         Accum::Replace,
-                        xm.conjugate(),
+                        zm.conjugate(),
                         wt,
                         c64::new(1.0, 0.0),
                         Par::Seq,
                     );
+                    for (ii, yrow) in yb.chunks_mut(s).enumerate() {
+                        let c = pw[blk * BLOCK + ii].conj();
+                        for v in yrow {
+                            *v *= c;
+                        }
+                    }
                 });
+            self.yt_valid = true;
+        }
+        if active {
+            let pw = &self.pw;
             // Ũ G (m × s).
             for i in 0..m {
                 for kk in 0..s {
@@ -342,7 +435,8 @@ impl<'a> Recursion<'a> {
             }
             // Rᵀ_jk = Y_kj conj(λ_j) + ½ Σ_l T_kl conj(Ug_jl); then the factors of
             // Ũ R + Rᴴ Ũᴴ + q c̃ c̃ᴴ = F_L F_Rᵀ with rows F_L,i = [Ug_i, conj(Rᵀ_i), q c̃_i] and
-            // F_R,j = [Rᵀ_j, conj(Ug_j), conj(c̃_j)].
+            // F_R,j = [Rᵀ_j, conj(Ug_j), conj(c̃_j)], brought into the frame of step e + 1:
+            // row j of F_L divided by λ_j^{e+1}, of F_R by its conjugate.
             for j in 0..m {
                 for k in 0..s {
                     let mut acc = self.yt[j * s + k] * lam[j].conj();
@@ -351,62 +445,87 @@ impl<'a> Recursion<'a> {
                     }
                     self.rt[j * s + k] = acc;
                 }
+                let inv = c64::new(1.0, 0.0) / (pw[j] * lam[j]);
+                let inv_c = inv.conj();
                 let (fl, fr) = (
                     &mut self.fl[j * kk2..(j + 1) * kk2],
                     &mut self.fr[j * kk2..(j + 1) * kk2],
                 );
                 for k in 0..s {
                     let (ugv, rtv) = (self.ug[j * s + k], self.rt[j * s + k]);
-                    fl[k] = ugv;
-                    fl[s + k] = rtv.conj();
-                    fr[k] = rtv;
-                    fr[s + k] = ugv.conj();
+                    fl[k] = ugv * inv;
+                    fl[s + k] = rtv.conj() * inv;
+                    fr[k] = rtv * inv_c;
+                    fr[s + k] = ugv.conj() * inv_c;
                 }
-                fl[2 * s] = noise[j] * q;
-                fr[2 * s] = noise[j].conj();
+                fl[2 * s] = noise[j] * q * inv;
+                fr[2 * s] = noise[j].conj() * inv_c;
             }
-            let frt = MatRef::from_row_major_slice(&self.fr, m, kk2).transpose();
-            let fl = &self.fl;
-            self.next
-                .par_chunks_mut(BLOCK * m)
-                .zip(x.par_chunks(BLOCK * m))
-                .enumerate()
-                .for_each(|(blk, (out, xb))| {
-                    let i0 = blk * BLOCK;
-                    let rows = xb.len() / m;
-                    let flb =
-                        MatRef::from_row_major_slice(&fl[i0 * kk2..(i0 + rows) * kk2], rows, kk2);
-                    matmul(
-                        MatMut::from_row_major_slice_mut(out, rows, m),
-                        Accum::Replace,
-                        flb,
-                        frt,
-                        c64::new(1.0, 0.0),
-                        Par::Seq,
-                    );
-                    for (ii, (orow, xrow)) in out.chunks_mut(m).zip(xb.chunks(m)).enumerate() {
-                        let li = lam[i0 + ii];
-                        for ((o, xv), lj) in orow.iter_mut().zip(xrow).zip(lam) {
-                            *o += li * xv * lj.conj();
-                        }
-                    }
-                });
         } else {
-            let x = &self.x;
-            self.next
-                .par_chunks_mut(m)
-                .zip(x.par_chunks(m))
-                .enumerate()
-                .for_each(|(i, (out, row))| {
-                    let li = lam[i];
-                    let ni = noise[i] * q;
-                    for j in 0..m {
-                        out[j] = li * row[j] * lam[j].conj() + ni * noise[j].conj();
-                    }
-                });
+            let pw = &self.pw;
+            for j in 0..m {
+                let inv = c64::new(1.0, 0.0) / (pw[j] * lam[j]);
+                let (fl, fr) = (
+                    &mut self.fl[j * kk2..(j + 1) * kk2],
+                    &mut self.fr[j * kk2..(j + 1) * kk2],
+                );
+                fl.fill(c64::new(0.0, 0.0));
+                fr.fill(c64::new(0.0, 0.0));
+                fl[2 * s] = noise[j] * q * inv;
+                fr[2 * s] = noise[j].conj() * inv.conj();
+            }
         }
-        std::mem::swap(&mut self.x, &mut self.next);
+        // Z += F_L F_Rᵀ, in fixed row blocks; each block's rows then give their rows of the next
+        // step's reads, Yᵀ = diag(conj λᵉ⁺¹) conj(Z) (W̃ Λᵉ⁺¹)ᵀ, while they are in cache.
+        for (p, l) in self.pw.iter_mut().zip(lam) {
+            *p *= l;
+        }
+        let pw = &self.pw;
+        for k in 0..s {
+            for a in 0..m {
+                self.wh[k * m + a] = bs.w[k * m + a] * pw[a];
+            }
+        }
+        let wt = MatRef::from_row_major_slice(&self.wh, s, m).transpose();
+        let frt = MatRef::from_row_major_slice(&self.fr, m, kk2).transpose();
+        let fl = &self.fl;
+        self.z
+            .par_chunks_mut(BLOCK * m)
+            .zip(self.yt.par_chunks_mut(BLOCK * s))
+            .enumerate()
+            .for_each(|(blk, (out, yb))| {
+                let i0 = blk * BLOCK;
+                let rows = out.len() / m;
+                let flb = MatRef::from_row_major_slice(&fl[i0 * kk2..(i0 + rows) * kk2], rows, kk2);
+                matmul(
+                    MatMut::from_row_major_slice_mut(out, rows, m),
+                    Accum::Add,
+                    flb,
+                    frt,
+                    c64::new(1.0, 0.0),
+                    Par::Seq,
+                );
+                matmul(
+                    MatMut::from_row_major_slice_mut(yb, rows, s),
+                    Accum::Replace,
+                    MatRef::from_row_major_slice(out, rows, m).conjugate(),
+                    wt,
+                    c64::new(1.0, 0.0),
+                    Par::Seq,
+                );
+                for (ii, yrow) in yb.chunks_mut(s).enumerate() {
+                    let c = pw[i0 + ii].conj();
+                    for v in yrow {
+                        *v *= c;
+                    }
+                }
+            });
+        self.yt_valid = true;
+        self.since_anchor += 1;
         self.steps += 1;
+        if self.since_anchor >= self.anchor_every {
+            self.anchor();
+        }
     }
 
     /// `Φ F` for the columns of `f` (row-major `m × m` in the eigenbasis): the noise-free map.
@@ -472,7 +591,11 @@ impl<'a> Recursion<'a> {
     /// The variance `hᵀ P h` of a real output map `h` (entries `(state, coefficient)`).
     pub fn variance(&self, h: &[(usize, f64)], g: &mut [c64]) -> f64 {
         self.map.basis.project_output(h, g);
-        self.map.basis.quadratic(&self.x, g).max(0.0)
+        // gᴴ X̃ g = (Λᵉᴴ g)ᴴ Z (Λᵉᴴ g).
+        for (gv, p) in g.iter_mut().zip(&self.pw) {
+            *gv *= p.conj();
+        }
+        self.map.basis.quadratic(&self.z, g).max(0.0)
     }
 
     /// Marks the start of the run as past: every later step injects the noise through `c` alone

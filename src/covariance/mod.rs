@@ -639,7 +639,7 @@ pub fn run_covariance_until(
         for k in 0..len {
             rec.step(gat(k));
         }
-        let q_t = rec.x.clone();
+        let q_t = rec.covariance().to_vec();
         // Φ_T: the identity through the noise-free map.
         let mut phi = vec![c64::new(0.0, 0.0); m * m];
         for i in 0..m {
@@ -650,7 +650,7 @@ pub fn run_covariance_until(
         }
         let (x, neutral) = periodic_lyapunov(&phi, &q_t, m)?;
         deflated = neutral;
-        rec.x.copy_from_slice(&x);
+        rec.set_covariance(&x);
         // σ over the revolution, then every output row at the same phase.
         let mut per_phase: Vec<(u64, [f64; 7])> = Vec::new();
         let mut next = 0;
