@@ -6,7 +6,9 @@ mod common;
 
 use common::example_model;
 use drillsim::covariance::discrete::Recursion;
-use drillsim::covariance::{CovarianceRequest, Modes, run_covariance, setup};
+use drillsim::covariance::{
+    CovarianceRequest, Modes, run_covariance, run_covariance_reference, setup,
+};
 use drillsim::model::Model;
 use drillsim::output::Window;
 use drillsim::simulation::RunRequest;
@@ -217,4 +219,53 @@ fn sigma_is_bit_identical_for_one_and_two_threads() {
     for (k, (a, b)) in one.iter().zip(&two).enumerate() {
         assert_eq!(a.to_bits(), b.to_bits(), "entry {k}: {a:e} vs {b:e}");
     }
+}
+
+/// The rotating frame over a whole run: 0.6 s of the paper case (3000 steps, about 47
+/// re-anchorings of the frame) give σ of every channel at every output time within 1e-9 of the
+/// recursion stepped without the frame (`step_reference`, `X̃ ← Λ X̃ Λᴴ + F_L F_Rᵀ`, reads taken
+/// afresh), wherever σ exceeds 1e-3 of the channel's largest (before the noise reaches the top,
+/// its σ is rounding), so the frame's rounding does not build up along the run.
+#[test]
+fn rotating_frame_matches_the_reference_recursion_over_a_run() {
+    let model = example_model("mc-s0-200.toml");
+    let req = CovarianceRequest {
+        run: request(&model, 0.6),
+        s0: 200.0,
+        stationary: false,
+        modes: Modes::All,
+    };
+    let fast = run_covariance(&model, &req).unwrap();
+    let reference = run_covariance_reference(&model, &req).unwrap();
+    assert_eq!(fast.std.len(), reference.std.len());
+    let mut scale = [0.0f64; 7];
+    for b in reference.std.chunks(7) {
+        for ch in 0..7 {
+            scale[ch] = scale[ch].max(b[ch]);
+        }
+    }
+    let mut checked = 0;
+    for (row, (a, b)) in fast
+        .std
+        .chunks(7)
+        .zip(reference.std.chunks(7))
+        .enumerate()
+        .skip(1)
+    {
+        for ch in 0..7 {
+            // Rows where the noise has not reached the channel yet carry σ at rounding level.
+            if b[ch] < 1e-3 * scale[ch] {
+                continue;
+            }
+            assert!(
+                (a[ch] / b[ch] - 1.0).abs() < 1e-9,
+                "row {row}, channel {ch}: {} vs {}",
+                a[ch],
+                b[ch]
+            );
+            checked += 1;
+        }
+    }
+    eprintln!("{checked} (row, channel) pairs compared; largest σ {scale:?}");
+    assert!(checked >= 6 * 55, "{checked}");
 }

@@ -360,8 +360,22 @@ impl<'a> Recursion<'a> {
 
     /// One step `P ← Φ P Φᵀ + q c cᵀ` with the time-varying Jacobian `g` (row-major
     /// `writes × reads`, without the constant part).
-    #[allow(clippy::needless_range_loop)]
     pub fn step(&mut self, g: &[f64]) {
+        self.step_impl(g, false);
+    }
+
+    /// The same step without the rotating frame, as first built: `X̃ ← Λ X̃ Λᴴ + F_L F_Rᵀ` with
+    /// the reads taken from `X̃` afresh (the reference the frame is tested against).
+    pub fn step_reference(&mut self, g: &[f64]) {
+        self.step_impl(g, true);
+    }
+
+    #[allow(clippy::needless_range_loop)]
+    fn step_impl(&mut self, g: &[f64], reference: bool) {
+        if reference {
+            self.anchor();
+            self.yt_valid = false;
+        }
         let map = self.map;
         let bs = &map.basis;
         let (m, r, s) = (map.m, map.writes.len(), map.reads.len());
@@ -445,7 +459,11 @@ impl<'a> Recursion<'a> {
                     }
                     self.rt[j * s + k] = acc;
                 }
-                let inv = c64::new(1.0, 0.0) / (pw[j] * lam[j]);
+                let inv = if reference {
+                    c64::new(1.0, 0.0)
+                } else {
+                    c64::new(1.0, 0.0) / (pw[j] * lam[j])
+                };
                 let inv_c = inv.conj();
                 let (fl, fr) = (
                     &mut self.fl[j * kk2..(j + 1) * kk2],
@@ -464,7 +482,11 @@ impl<'a> Recursion<'a> {
         } else {
             let pw = &self.pw;
             for j in 0..m {
-                let inv = c64::new(1.0, 0.0) / (pw[j] * lam[j]);
+                let inv = if reference {
+                    c64::new(1.0, 0.0)
+                } else {
+                    c64::new(1.0, 0.0) / (pw[j] * lam[j])
+                };
                 let (fl, fr) = (
                     &mut self.fl[j * kk2..(j + 1) * kk2],
                     &mut self.fr[j * kk2..(j + 1) * kk2],
@@ -477,8 +499,17 @@ impl<'a> Recursion<'a> {
         }
         // Z += F_L F_Rᵀ, in fixed row blocks; each block's rows then give their rows of the next
         // step's reads, Yᵀ = diag(conj λᵉ⁺¹) conj(Z) (W̃ Λᵉ⁺¹)ᵀ, while they are in cache.
-        for (p, l) in self.pw.iter_mut().zip(lam) {
-            *p *= l;
+        if reference {
+            self.z.par_chunks_mut(m).enumerate().for_each(|(i, row)| {
+                let li = lam[i];
+                for (v, lj) in row.iter_mut().zip(lam) {
+                    *v = li * *v * lj.conj();
+                }
+            });
+        } else {
+            for (p, l) in self.pw.iter_mut().zip(lam) {
+                *p *= l;
+            }
         }
         let pw = &self.pw;
         for k in 0..s {
@@ -520,7 +551,11 @@ impl<'a> Recursion<'a> {
                     }
                 }
             });
-        self.yt_valid = true;
+        self.yt_valid = !reference;
+        if reference {
+            self.steps += 1;
+            return;
+        }
         self.since_anchor += 1;
         self.steps += 1;
         if self.since_anchor >= self.anchor_every {

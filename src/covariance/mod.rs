@@ -541,6 +541,25 @@ pub fn run_covariance_until(
     req: &CovarianceRequest,
     stop: &AtomicBool,
 ) -> Result<CovarianceResult, CovarianceError> {
+    run_covariance_impl(model, req, stop, false)
+}
+
+/// [`run_covariance`] with every step taken by [`discrete::Recursion::step_reference`] (the
+/// recursion without the rotating frame, about twice the cost): the reference the fast step is
+/// tested against (tests/covariance_modes.rs).
+pub fn run_covariance_reference(
+    model: &Model,
+    req: &CovarianceRequest,
+) -> Result<CovarianceResult, CovarianceError> {
+    run_covariance_impl(model, req, &AtomicBool::new(false), true)
+}
+
+fn run_covariance_impl(
+    model: &Model,
+    req: &CovarianceRequest,
+    stop: &AtomicBool,
+    reference: bool,
+) -> Result<CovarianceResult, CovarianceError> {
     let run = &req.run;
     let Setup {
         static_state,
@@ -599,7 +618,11 @@ pub fn run_covariance_until(
                 jacobian_block(
                     model, &op, v.q, v.q_dot, &mut jac, &wpos, &rpos, n, s, &g_const, &mut g,
                 );
-                rec.step(&g);
+                if reference {
+                    rec.step_reference(&g);
+                } else {
+                    rec.step(&g);
+                }
             }
         })?;
     } else {
