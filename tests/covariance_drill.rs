@@ -259,6 +259,90 @@ fn cli_writes_the_monte_carlo_format() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `drillsim report` explains the σ of a folder: for a covariance folder, that they are the
+/// linear covariance with no sampling error (and its validity); for `mc --control-variate`, the
+/// Monte Carlo against the linear covariance in one paragraph (band, dashed curve, agreement,
+/// variance reduction) with the per-channel table. A plain `mc` folder has neither.
+#[test]
+fn report_explains_the_linear_covariance_and_the_control_variate() {
+    let base = std::env::temp_dir().join(format!("drillsim-cov-report-{}", std::process::id()));
+    let read = |dir: &std::path::Path| std::fs::read_to_string(dir.join("report.html")).unwrap();
+    let cov = base.join("cov");
+    let o = drillsim(&[
+        "covariance",
+        "--duration",
+        "0.06",
+        "--window",
+        "0.03:0.06",
+        "--out",
+        cov.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = drillsim(&["report", cov.to_str().unwrap()]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let html = read(&cov);
+    assert!(html.contains("<h2>Linear covariance</h2>"), "covariance heading");
+    assert!(html.contains("id=\"random-response\""));
+    assert!(html.contains("come from no samples"));
+    assert!(html.contains("transient σ(t)"));
+    assert!(html.contains("Validity: "));
+    assert!(!html.contains("Monte Carlo against the linear covariance"));
+
+    let cv = base.join("cv");
+    let o = drillsim(&[
+        "mc",
+        "--duration",
+        "0.06",
+        "--window",
+        "0.03:0.06",
+        "--samples",
+        "8",
+        "--control-variate",
+        "--out",
+        cv.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(cv.join("linear_stats.csv").is_file());
+    let r = drillsim(&["report", cv.to_str().unwrap()]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let html = read(&cv);
+    let at = html
+        .find("<h2>Monte Carlo against the linear covariance</h2>")
+        .expect("control-variate heading");
+    let para = &html[at..];
+    let end = para.find("</p>").unwrap();
+    let para = &para[..end];
+    for phrase in [
+        "sampled σ of the 8 samples",
+        "standard-error band",
+        "dashed",
+        "Over 0.03–0.06 s",
+        "variance-reduction factor of",
+    ] {
+        assert!(para.contains(phrase), "missing {phrase:?} in {para}");
+    }
+    assert!(html.contains("<th>variance reduction</th>"));
+    assert!(!html.contains("<h2>Linear covariance</h2>"));
+
+    let plain = base.join("plain");
+    let o = drillsim(&[
+        "mc",
+        "--duration",
+        "0.06",
+        "--window",
+        "0.03:0.06",
+        "--samples",
+        "4",
+        "--out",
+        plain.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = drillsim(&["report", plain.to_str().unwrap()]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(!read(&plain).contains("id=\"random-response\""));
+    let _ = std::fs::remove_dir_all(&base);
+}
+
 /// Refusals before any work, exit 2 naming the flag: a negative `--s0`; `--control-variate` with
 /// a scheme other than the paper's.
 #[test]

@@ -1043,6 +1043,7 @@ fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>, u: Displ
         ],
         &rows,
     );
+    random_response_section(out, mc);
     if !verdicts.is_empty() {
         out.push_str("<p>Stick-slip check of the ensemble-mean bit speed per window:</p>\n");
         let rows: Vec<Vec<String>> = verdicts
@@ -1087,6 +1088,152 @@ fn mc_body(out: &mut String, mc: &McOutput, case: Option<CaseInfo<'_>>, u: Displ
             &rows,
         );
     }
+}
+
+/// Whether a Monte Carlo-format folder holds a linear covariance (`drillsim covariance`:
+/// no samples) rather than samples.
+/// A variance-reduction factor: three digits, in powers of ten from 10⁴ on.
+fn factor(v: f64) -> String {
+    if v.is_finite() && v >= 1e4 {
+        format!("{v:.1e}")
+    } else {
+        fmt_sig(v, 3)
+    }
+}
+
+fn is_linear_covariance(mc: &McOutput) -> bool {
+    mc.summary.samples == 0 && mc.summary.generator.starts_with("none: linear covariance")
+}
+
+/// The paragraph (and, for `mc --control-variate`, the table) that explains what the σ of the
+/// folder are: the linear covariance alone (docs/model.md §19), or the Monte Carlo against it.
+fn random_response_section(out: &mut String, mc: &McOutput) {
+    if is_linear_covariance(mc) {
+        let extra: Option<serde_json::Value> =
+            std::fs::read_to_string(mc.dir.join("summary.json"))
+                .ok()
+                .and_then(|t| serde_json::from_str(&t).ok());
+        let stationary = extra
+            .as_ref()
+            .and_then(|v| v["stationary"].as_bool())
+            .unwrap_or(false);
+        let note = extra
+            .as_ref()
+            .and_then(|v| v["validity"]["note"].as_str().map(str::to_owned))
+            .unwrap_or_else(|| "summary.json gives no validity note".to_string());
+        let _ = writeln!(
+            out,
+            "<h2>Linear covariance</h2>\n<p id=\"random-response\">These curves come from no \
+             samples: the mean is the deterministic response (S₀ = 0) and σ the linearised \
+             random response about it (docs/model.md §19), {}. They carry no sampling error, so \
+             the standard errors are 0 and the figures show no band; they are what a Monte \
+             Carlo of the same case would give if the response were linear in the noise, and \
+             the error of the linearisation itself is not in them. Validity: {}. To see how far \
+             the real response is from linear, run <code>drillsim mc … --control-variate</code> \
+             on the same case.</p>",
+            if stationary {
+                "the periodic steady state of the final revolution of the bit \
+                 (<code>--stationary</code>), written at every output time at its phase"
+            } else {
+                "propagated along the whole run from P = 0 (the transient σ(t))"
+            },
+            esc(&note)
+        );
+        return;
+    }
+    let (Some(_), Some(cv)) = (&mc.linear, &mc.summary.control_variate) else {
+        return;
+    };
+    let Ok(cv) = serde_json::from_value::<crate::covariance::control::CvSummary>(cv.clone())
+    else {
+        return;
+    };
+    let Some(w) = cv.windows.last() else {
+        return;
+    };
+    let agree: Vec<&str> = w
+        .channels
+        .iter()
+        .filter(|c| (c.std_plain - c.std_linear).abs() <= 2.0 * c.se_std_plain)
+        .map(|c| c.channel.as_str())
+        .collect();
+    let differ: Vec<String> = w
+        .channels
+        .iter()
+        .filter(|c| (c.std_plain - c.std_linear).abs() > 2.0 * c.se_std_plain)
+        .map(|c| format!("{} ({:+.1} %)", c.channel, 100.0 * c.plain_vs_linear))
+        .collect();
+    let (lo, hi) = w.channels.iter().fold((f64::INFINITY, 0.0f64), |(a, b), c| {
+        (a.min(c.variance_reduction), b.max(c.variance_reduction))
+    });
+    let _ = writeln!(
+        out,
+        "<h2>Monte Carlo against the linear covariance</h2>\n<p id=\"random-response\">Each σ \
+         figure shows the sampled σ of the {} samples with its ± standard-error band and, \
+         dashed, the linear-covariance σ of the same case (docs/model.md §19: the noise-driven \
+         response linearised about the deterministic run, no sampling error). Where the dashed \
+         curve runs inside the band the response is linear in the noise to within the sampling \
+         error, and the linear σ is the sharper estimate; a curve outside the band measures the \
+         nonlinearity (sticking, bouncing, contact). Over {}–{} s the two agree within two \
+         standard errors for {}{}. The control-variate estimate pairs every sample with its \
+         linear response on the same noise and keeps only their difference as sampling error: \
+         its standard error of σ is smaller than plain sampling's by a variance-reduction \
+         factor of {} to {} over the channels (one paired sample does the work of that many plain \
+         ones), so it is the estimate to quote; the plain σ stay in <code>stats.csv</code> \
+         unchanged.</p>",
+        cv.samples,
+        fmt_secs(w.t0),
+        fmt_secs(w.t1),
+        if agree.is_empty() {
+            "no channel".to_string()
+        } else {
+            esc(&agree.join(", "))
+        },
+        if differ.is_empty() {
+            String::new()
+        } else {
+            esc(&format!(
+                "; they differ by more for {} (plain against linear)",
+                differ.join(", ")
+            ))
+        },
+        factor(lo),
+        factor(hi)
+    );
+    let rows: Vec<Vec<String>> = w
+        .channels
+        .iter()
+        .map(|c| {
+            vec![
+                esc(&c.channel),
+                esc(&format!(
+                    "{} ± {}",
+                    fmt_sig(c.std_plain, 4),
+                    fmt_sig(c.se_std_plain, 2)
+                )),
+                esc(&fmt_sig(c.std_linear, 4)),
+                esc(&format!(
+                    "{} ± {}",
+                    fmt_sig(c.std_cv, 4),
+                    fmt_sig(c.se_std_cv, 2)
+                )),
+                esc(&factor(c.variance_reduction)),
+                format!("{:+.1} %", 100.0 * c.plain_vs_linear),
+            ]
+        })
+        .collect();
+    table(
+        out,
+        &[
+            "channel (SI)",
+            "plain σ ± SE",
+            "linear σ",
+            "control-variate σ ± SE",
+            "variance reduction",
+            "plain vs linear",
+        ],
+        &rows,
+    );
 }
 
 fn map_body(out: &mut String, map: &MapOutput, case: Option<CaseInfo<'_>>, u: DisplayUnits) {
