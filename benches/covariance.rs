@@ -6,12 +6,13 @@
 //! Reports, in order:
 //! 1. `--stationary` on the full 80 s case (the deterministic run, then the final revolution:
 //!    its monodromy, its noise covariance and the periodic Lyapunov equation);
-//! 2. the transient recursion over the first 2 s (10,000 steps) and its cost per step, with the
-//!    projected time of the full 80 s;
+//! 2. the transient recursion over the first 2 s (10,000 steps), the median of three runs, and
+//!    its cost per step, with the projected time of the full 80 s; then the same over 1 s with
+//!    the reference step (no rotating frame, `run_covariance_reference`) for the speed-up;
 //! 3. the full 80 s transient (skip with `DRILLSIM_BENCH_QUICK=1`).
 
 use drillsim::case::parse_case;
-use drillsim::covariance::{CovarianceRequest, run_covariance};
+use drillsim::covariance::{CovarianceRequest, run_covariance, run_covariance_reference};
 use drillsim::model::Model;
 use drillsim::output::Window;
 use drillsim::simulation::RunRequest;
@@ -54,25 +55,52 @@ fn main() {
     let mut short = full.clone();
     short.duration = 2.0;
     short.windows = vec![Window { t0: 1.0, t1: 2.0 }];
-    let start = Instant::now();
-    let tr = run_covariance(
+    let short_req = CovarianceRequest {
+        run: short.clone(),
+        s0: 200.0,
+        stationary: false,
+        modes: drillsim::covariance::Modes::All,
+    };
+    let mut runs: Vec<(f64, f64)> = (0..3)
+        .map(|_| {
+            let start = Instant::now();
+            let tr = run_covariance(&model, &short_req).expect("transient covariance");
+            (start.elapsed().as_secs_f64(), tr.covariance_time_s)
+        })
+        .collect();
+    runs.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let (wall, cov_time) = runs[1];
+    let per_step = cov_time / short.n_steps() as f64;
+    let tr = run_covariance(&model, &short_req).expect("transient covariance");
+    println!(
+        "2. transient, 2 s, median of 3: {:.2} s wall, {:.3} ms per step ({} states, {} nonlinear DOFs, runs {:.2}/{:.2}/{:.2} s); projected 80 s: {:.0} s",
+        wall,
+        1e3 * per_step,
+        tr.states,
+        tr.nonlinear_dofs,
+        runs[0].1,
+        runs[1].1,
+        runs[2].1,
+        per_step * full.n_steps() as f64
+    );
+    let mut one = short.clone();
+    one.duration = 1.0;
+    one.windows = vec![Window { t0: 0.5, t1: 1.0 }];
+    let reference = run_covariance_reference(
         &model,
         &CovarianceRequest {
-            run: short.clone(),
+            run: one.clone(),
             s0: 200.0,
             stationary: false,
             modes: drillsim::covariance::Modes::All,
         },
     )
-    .expect("transient covariance");
-    let per_step = tr.covariance_time_s / short.n_steps() as f64;
+    .expect("reference covariance");
+    let ref_step = reference.covariance_time_s / one.n_steps() as f64;
     println!(
-        "2. transient, 2 s: {:.2} s wall, {:.3} ms per step ({} states, {} nonlinear DOFs); projected 80 s: {:.0} s",
-        start.elapsed().as_secs_f64(),
-        1e3 * per_step,
-        tr.states,
-        tr.nonlinear_dofs,
-        per_step * full.n_steps() as f64
+        "2b. reference step (no rotating frame), 1 s: {:.3} ms per step, {:.2}x the fast step",
+        1e3 * ref_step,
+        ref_step / per_step
     );
 
     if std::env::var("DRILLSIM_BENCH_QUICK").is_ok() {
