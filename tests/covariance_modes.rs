@@ -221,7 +221,7 @@ fn sigma_is_bit_identical_for_one_and_two_threads() {
     }
 }
 
-/// The rotating frame over a whole run: 0.6 s of the paper case (3000 steps, about 47
+/// The rotating frame over a whole run: 0.6 s of the paper case (3000 steps, 57
 /// re-anchorings of the frame) give σ of every channel at every output time within 1e-9 of the
 /// recursion stepped without the frame (`step_reference`, `X̃ ← Λ X̃ Λᴴ + F_L F_Rᵀ`, reads taken
 /// afresh), wherever σ exceeds 1e-3 of the channel's largest (before the noise reaches the top,

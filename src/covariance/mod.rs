@@ -10,8 +10,10 @@
 //! The deterministic run is integrated twice: first for its switching (stick, bounce, wall: the
 //! [`Validity`] of `summary.json`) and the pattern of the time-varying Jacobian, then alongside
 //! the recursion. Cost: `O(s m²)` per step for the `m = 3n + 2` states and `s` reads, as blocked
-//! matrix products (about 1.1 ms per step in the paper case, 320 states, on two loaded cores):
-//! seconds for a short run, minutes for the paper's 80 s. [`Modes`] can restrict the recursion
+//! matrix products in the frame rotating with the modes ([`discrete::Recursion`]; under half the
+//! CPU time of the recursion without it, [`run_covariance_reference`], kept as the reference):
+//! seconds for a short run, minutes for the paper's 80 s (docs/model.md §19 on the faster routes
+//! measured and refused). [`Modes`] can restrict the recursion
 //! to the slow modes of `L`, but on the paper case that is not converged (docs/model.md §19), so
 //! every caller keeps [`Modes::All`].
 //!

@@ -480,12 +480,14 @@ impl Figure for McStats<'_> {
             .and_then(|l| Some((l.col("time_s").ok()?, l.col(&format!("{ch}_std")).ok()?)));
         if let Some((tl, sl)) = linear {
             let (scale, _) = self.q.scale_in(max_abs(std.iter().copied()), self.units);
+            // Thin and translucent: where σ swings within each revolution (bit axial, WOB) the
+            // curves fill the panel, and an opaque line of width 2 hid the sampled σ beneath it.
             panels[1].curves.push(Curve {
                 t: tl,
                 y: sl.iter().map(|v| v * scale).collect(),
                 colour: BLACK,
-                alpha: 1.0,
-                width: 2,
+                alpha: 0.85,
+                width: 1,
                 stroke: Stroke::Dashed,
             });
         }
