@@ -10,8 +10,10 @@
 //! The deterministic run is integrated twice: first for its switching (stick, bounce, wall: the
 //! [`Validity`] of `summary.json`) and the pattern of the time-varying Jacobian, then alongside
 //! the recursion. Cost: `O(s m²)` per step for the `m = 3n + 2` states and `s` reads, as blocked
-//! matrix products (about 1.1 ms per step in the paper case, 320 states, on two loaded cores):
-//! seconds for a short run, minutes for the paper's 80 s. [`Modes`] can restrict the recursion
+//! matrix products in the frame rotating with the modes ([`discrete::Recursion`]; under half the
+//! CPU time of the recursion without it, [`run_covariance_reference`], kept as the reference):
+//! seconds for a short run, minutes for the paper's 80 s (docs/model.md §19 on the faster routes
+//! measured and refused). [`Modes`] can restrict the recursion
 //! to the slow modes of `L`, but on the paper case that is not converged (docs/model.md §19), so
 //! every caller keeps [`Modes::All`].
 //!
@@ -541,6 +543,25 @@ pub fn run_covariance_until(
     req: &CovarianceRequest,
     stop: &AtomicBool,
 ) -> Result<CovarianceResult, CovarianceError> {
+    run_covariance_impl(model, req, stop, false)
+}
+
+/// [`run_covariance`] with every step taken by [`discrete::Recursion::step_reference`] (the
+/// recursion without the rotating frame, about twice the cost): the reference the fast step is
+/// tested against (tests/covariance_modes.rs).
+pub fn run_covariance_reference(
+    model: &Model,
+    req: &CovarianceRequest,
+) -> Result<CovarianceResult, CovarianceError> {
+    run_covariance_impl(model, req, &AtomicBool::new(false), true)
+}
+
+fn run_covariance_impl(
+    model: &Model,
+    req: &CovarianceRequest,
+    stop: &AtomicBool,
+    reference: bool,
+) -> Result<CovarianceResult, CovarianceError> {
     let run = &req.run;
     let Setup {
         static_state,
@@ -599,7 +620,11 @@ pub fn run_covariance_until(
                 jacobian_block(
                     model, &op, v.q, v.q_dot, &mut jac, &wpos, &rpos, n, s, &g_const, &mut g,
                 );
-                rec.step(&g);
+                if reference {
+                    rec.step_reference(&g);
+                } else {
+                    rec.step(&g);
+                }
             }
         })?;
     } else {
@@ -639,7 +664,7 @@ pub fn run_covariance_until(
         for k in 0..len {
             rec.step(gat(k));
         }
-        let q_t = rec.x.clone();
+        let q_t = rec.covariance().to_vec();
         // Φ_T: the identity through the noise-free map.
         let mut phi = vec![c64::new(0.0, 0.0); m * m];
         for i in 0..m {
@@ -650,7 +675,7 @@ pub fn run_covariance_until(
         }
         let (x, neutral) = periodic_lyapunov(&phi, &q_t, m)?;
         deflated = neutral;
-        rec.x.copy_from_slice(&x);
+        rec.set_covariance(&x);
         // σ over the revolution, then every output row at the same phase.
         let mut per_phase: Vec<(u64, [f64; 7])> = Vec::new();
         let mut next = 0;
