@@ -531,6 +531,23 @@ pub struct BitRockForces {
     pub dtorque: [f64; 2],
 }
 
+impl BitRockForces {
+    /// The bit's generalized forces `(f_u, f_θ)` into `f` and their rate derivatives (row-major
+    /// 2×2) into `dfdv`, for the implicit solve of the `central` scheme (docs/model.md §12.2).
+    #[inline]
+    pub fn implicit_into(&self, f: &mut [f64], dfdv: &mut [f64]) -> ForceReport {
+        f[0] = self.force_u;
+        f[1] = self.torque;
+        dfdv[..2].copy_from_slice(&self.dforce_u);
+        dfdv[2..4].copy_from_slice(&self.dtorque);
+        ForceReport {
+            wob: self.wob,
+            tob: self.tob,
+            motor_torque: 0.0,
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Checks of the derived quantities, before the model is built.
 

@@ -259,22 +259,14 @@ impl Dynamics for Model {
         _scratch: &mut [f64],
     ) -> ForceReport {
         let d = &self.dofs;
-        let b = self.bit_rock_at(
+        self.bit_rock_at(
             &self.schedule.point(index),
             q.at(d.bit_u, lane),
             q.at(d.bit_theta, lane),
             v[0],
             v[1],
-        );
-        f[0] = b.force_u;
-        f[1] = b.torque;
-        dfdv[..2].copy_from_slice(&b.dforce_u);
-        dfdv[2..4].copy_from_slice(&b.dtorque);
-        ForceReport {
-            wob: b.wob,
-            tob: b.tob,
-            motor_torque: 0.0,
-        }
+        )
+        .implicit_into(f, dfdv)
     }
     #[inline]
     fn explicit_forces(
@@ -296,16 +288,8 @@ impl Dynamics for Model {
         f: &mut [f64],
         dfdv: &mut [f64],
     ) -> ForceReport {
-        let b = self.bit_rock(&self.schedule.point(index), q, v[0], v[1]);
-        f[0] = b.force_u;
-        f[1] = b.torque;
-        dfdv[..2].copy_from_slice(&b.dforce_u);
-        dfdv[2..4].copy_from_slice(&b.dtorque);
-        ForceReport {
-            wob: b.wob,
-            tob: b.tob,
-            motor_torque: 0.0,
-        }
+        self.bit_rock(&self.schedule.point(index), q, v[0], v[1])
+            .implicit_into(f, dfdv)
     }
 }
 

@@ -72,6 +72,48 @@ fn add_scaled_column<S: pulp::Simd, const W: usize>(
     }
 }
 
+/// The lanes' state at a step, for the observer.
+struct LaneState<'a, const W: usize> {
+    map: &'a [usize],
+    q: &'a [[f64; W]],
+    q_dot: &'a [[f64; W]],
+    current: &'a [f64; W],
+    report: &'a [ForceReport; W],
+    noise_torque: &'a [f64; W],
+    running: &'a [bool; W],
+}
+
+impl<const W: usize> LaneState<'_, W> {
+    /// Shows each running lane's [`StepView`] (in node-major order, through `q_nat`, `q_dot_nat`).
+    fn show(
+        &self,
+        observer: &mut impl LaneObserver,
+        step: u64,
+        time: f64,
+        operating_point: usize,
+        q_nat: &mut [f64],
+        q_dot_nat: &mut [f64],
+    ) {
+        for l in (0..W).filter(|&l| self.running[l]) {
+            for (d, &r) in self.map.iter().enumerate() {
+                q_nat[d] = self.q[r][l];
+                q_dot_nat[d] = self.q_dot[r][l];
+            }
+            let view = StepView {
+                step,
+                time,
+                operating_point,
+                q: q_nat,
+                q_dot: q_dot_nat,
+                current: self.current[l],
+                forces: self.report[l],
+                noise_torque: self.noise_torque[l],
+            };
+            observer.observe(l, &view);
+        }
+    }
+}
+
 /// Per-lane finiteness check of [`check_finite`], on the lanes still running.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -246,23 +288,16 @@ impl PaperScheme {
                 break;
             }
             if observer.wants(step) {
-                for l in (0..W).filter(|&l| running[l]) {
-                    for d in 0..n {
-                        q_nat[d] = q[map[d] + b][l];
-                        q_dot_nat[d] = q_dot[map[d] + b][l];
-                    }
-                    let view = StepView {
-                        step,
-                        time,
-                        operating_point: op_index,
-                        q: &q_nat,
-                        q_dot: &q_dot_nat,
-                        current: current[l],
-                        forces: report[l],
-                        noise_torque: noise_torque[l],
-                    };
-                    observer.observe(l, &view);
-                }
+                let state = LaneState {
+                    map: &map,
+                    q: &q[b..b + n],
+                    q_dot: &q_dot[b..b + n],
+                    current: &current,
+                    report: &report,
+                    noise_torque: &noise_torque,
+                    running: &running,
+                };
+                state.show(observer, step, time, op_index, &mut q_nat, &mut q_dot_nat);
             }
             if step == n_steps {
                 break;
@@ -364,38 +399,24 @@ impl super::FixedStep {
         noises: &mut [N; W],
         observer: &mut impl LaneObserver,
     ) -> LaneOutcome {
-        match self {
-            super::FixedStep::Paper(s) => {
-                let fresh = noises.clone();
-                let mut outcome = s.run_lanes(model, q0, q_dot0, n_steps, noises, observer);
-                let kept = observer.lanes_kept().min(W);
-                for (l, lane) in outcome.lanes.iter_mut().enumerate().take(kept) {
-                    if lane.is_err() {
-                        let mut noise = fresh[l].clone();
-                        let mut nothing = |_: &StepView<'_>| std::ops::ControlFlow::Continue(());
-                        *lane = s
-                            .run(model, q0, q_dot0, n_steps, &mut noise, &mut nothing)
-                            .map(|_| ());
-                    }
-                }
-                outcome
-            }
+        let fresh = noises.clone();
+        let mut outcome = match self {
+            super::FixedStep::Paper(s) => s.run_lanes(model, q0, q_dot0, n_steps, noises, observer),
             super::FixedStep::Central(s) => {
-                let fresh = noises.clone();
-                let mut outcome = s.run_lanes(model, q0, q_dot0, n_steps, noises, observer);
-                let kept = observer.lanes_kept().min(W);
-                for (l, lane) in outcome.lanes.iter_mut().enumerate().take(kept) {
-                    if lane.is_err() {
-                        let mut noise = fresh[l].clone();
-                        let mut nothing = |_: &StepView<'_>| std::ops::ControlFlow::Continue(());
-                        *lane = s
-                            .run(model, q0, q_dot0, n_steps, &mut noise, &mut nothing)
-                            .map(|_| ());
-                    }
-                }
-                outcome
+                s.run_lanes(model, q0, q_dot0, n_steps, noises, observer)
+            }
+        };
+        let kept = observer.lanes_kept().min(W);
+        for (l, lane) in outcome.lanes.iter_mut().enumerate().take(kept) {
+            if lane.is_err() {
+                let mut noise = fresh[l].clone();
+                let mut nothing = |_: &StepView<'_>| std::ops::ControlFlow::Continue(());
+                *lane = self
+                    .run(model, q0, q_dot0, n_steps, &mut noise, &mut nothing)
+                    .map(|_| ());
             }
         }
+        outcome
     }
 }
 
@@ -631,23 +652,16 @@ impl super::CentralScheme {
                 break;
             }
             if observer.wants(step) {
-                for l in (0..W).filter(|&l| running[l]) {
-                    for d in 0..n {
-                        q_nat[d] = q[map[d] + b][l];
-                        v_nat[d] = vel[map[d] + b][l];
-                    }
-                    let view = StepView {
-                        step,
-                        time,
-                        operating_point: op,
-                        q: &q_nat,
-                        q_dot: &v_nat,
-                        current: current[l],
-                        forces: report[l],
-                        noise_torque: noise_torque[l],
-                    };
-                    observer.observe(l, &view);
-                }
+                let state = LaneState {
+                    map: &map,
+                    q: &q[b..b + n],
+                    q_dot: &vel[b..b + n],
+                    current: &current,
+                    report: &report,
+                    noise_torque: &noise_torque,
+                    running: &running,
+                };
+                state.show(observer, step, time, op, &mut q_nat, &mut v_nat);
             }
             // Advance.
             for l in 0..W {
