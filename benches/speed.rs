@@ -32,7 +32,10 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn example(name: &str) -> String {
-    format!("{}/examples/qiu-yang-2013/{name}", env!("CARGO_MANIFEST_DIR"))
+    format!(
+        "{}/examples/qiu-yang-2013/{name}",
+        env!("CARGO_MANIFEST_DIR")
+    )
 }
 
 fn model_refined(factor: usize) -> Model {
@@ -69,9 +72,14 @@ fn per_step(model: &Model, kind: IntegratorKind, steps: u64) -> (f64, f64) {
         let mut noise = WhiteNoise::new(200.0, dt, 0, 0);
         let start = Instant::now();
         scheme
-            .run(model, &st.q0, &v0, steps, &mut noise, &mut |_: &StepView<'_>| {
-                ControlFlow::Continue(())
-            })
+            .run(
+                model,
+                &st.q0,
+                &v0,
+                steps,
+                &mut noise,
+                &mut |_: &StepView<'_>| ControlFlow::Continue(()),
+            )
             .expect("run");
         single.push(start.elapsed().as_secs_f64() * 1e6 / steps as f64);
         let mut noises: [WhiteNoise; LANES] =
@@ -129,8 +137,12 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(5);
 
-    println!("1. µs per step against DOFs (one thread, median of 5; batch = {LANES} runs side by side):");
-    println!("| DOFs | paper: one run | paper: per sample in a batch | central: one run | central: per sample in a batch |");
+    println!(
+        "1. µs per step against DOFs (one thread, median of 5; batch = {LANES} runs side by side):"
+    );
+    println!(
+        "| DOFs | paper: one run | paper: per sample in a batch | central: one run | central: per sample in a batch |"
+    );
     println!("|---|---|---|---|---|");
     for factor in [1, 2, 4, 8] {
         let model = model_refined(factor);
@@ -146,7 +158,9 @@ fn main() {
     }
 
     println!();
-    println!("2. Monte Carlo engine, mc-s0-200.toml, paper scheme, 1 s per sample: µs of wall time per sample-step:");
+    println!(
+        "2. Monte Carlo engine, mc-s0-200.toml, paper scheme, 1 s per sample: µs of wall time per sample-step:"
+    );
     println!("| samples | 1 thread | 2 threads |");
     println!("|---|---|---|");
     let model = model_refined(1);
@@ -190,7 +204,16 @@ fn main() {
         ),
         (
             "Monte Carlo 100 × 80 s, central auto, 2 threads",
-            vec!["mc", &mc, "--integrator", "central", "--dt", "auto", "--threads", "2"],
+            vec![
+                "mc",
+                &mc,
+                "--integrator",
+                "central",
+                "--dt",
+                "auto",
+                "--threads",
+                "2",
+            ],
             1.5,
             runs.min(3),
         ),

@@ -389,13 +389,19 @@ impl Model {
         let map = q.map;
         let (bu, bt) = (map[d.bit_u], map[d.bit_theta]);
         for l in 0..W {
-            let bit = self.bit_rock_at(op, q.at(d.bit_u, l), q.at(d.bit_theta, l), q_dot.at(d.bit_u, l), q_dot.at(d.bit_theta, l));
+            let bit = self.bit_rock_at(
+                op,
+                q.at(d.bit_u, l),
+                q.at(d.bit_theta, l),
+                q_dot.at(d.bit_u, l),
+                q_dot.at(d.bit_theta, l),
+            );
             f[bu][l] += bit.force_u;
             f[bt][l] += bit.torque;
             let top_speed = d.top_theta.map_or(0.0, |t| q_dot.at(t, l));
-            let motor_torque = self
-                .top_drive
-                .drive_torque(current[l], op.command_voltage, top_speed);
+            let motor_torque =
+                self.top_drive
+                    .drive_torque(current[l], op.command_voltage, top_speed);
             if let Some(top) = d.top_theta {
                 f[map[top]][l] += motor_torque;
             }

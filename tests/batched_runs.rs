@@ -18,14 +18,17 @@ use drillsim::model::{ForceReport, Model};
 use drillsim::monte_carlo::noise::WhiteNoise;
 use drillsim::simulation::initial_velocity;
 use drillsim::solvers::lanes::{LANES, LaneObserver};
-use drillsim::solvers::{
-    Divergence, Dynamics, FixedStep, NoiseSource, StepView, solve_static,
-};
+use drillsim::solvers::{Divergence, Dynamics, FixedStep, NoiseSource, StepView, solve_static};
 use std::ops::ControlFlow;
 
 /// Everything a step shows, as bits.
 fn fingerprint(v: &StepView<'_>) -> Vec<u64> {
-    let mut out = vec![v.step, v.time.to_bits(), v.current.to_bits(), v.noise_torque.to_bits()];
+    let mut out = vec![
+        v.step,
+        v.time.to_bits(),
+        v.current.to_bits(),
+        v.noise_torque.to_bits(),
+    ];
     out.extend([v.forces.wob, v.forces.tob, v.forces.motor_torque].map(f64::to_bits));
     out.extend(v.q.iter().map(|x| x.to_bits()));
     out.extend(v.q_dot.iter().map(|x| x.to_bits()));
@@ -83,13 +86,18 @@ fn compare<S: Dynamics>(
     for (l, batched) in rec.steps.iter().enumerate() {
         let mut single = Vec::new();
         let mut one = noise(l);
-        let result = scheme.run(system, q0, v0, n_steps, &mut one, &mut |v: &StepView<'_>| {
+        let result = scheme.run(system, q0, v0, n_steps, &mut one, &mut |v: &StepView<
+            '_,
+        >| {
             single.push(fingerprint(v));
             ControlFlow::Continue(())
         });
         assert_eq!(batched.len(), single.len(), "lane {l}: steps observed");
         for (k, (b, s)) in batched.iter().zip(&single).enumerate() {
-            assert!(b == s, "lane {l}: step {k} differs between the batched and the single run");
+            assert!(
+                b == s,
+                "lane {l}: step {k} differs between the batched and the single run"
+            );
         }
         match (&outcome.lanes[l], result) {
             (Ok(()), Ok(end)) => assert_eq!(end.steps, n_steps),
@@ -100,7 +108,10 @@ fn compare<S: Dynamics>(
     outcome.lanes
 }
 
-fn drill_string(case_name: &str, edit: impl FnOnce(&mut drillsim::case::Case)) -> (Model, Vec<f64>, Vec<f64>) {
+fn drill_string(
+    case_name: &str,
+    edit: impl FnOnce(&mut drillsim::case::Case),
+) -> (Model, Vec<f64>, Vec<f64>) {
     let mut case = example_case(case_name);
     edit(&mut case);
     let model = Model::new(&case).expect("model");
@@ -122,7 +133,15 @@ fn paper_scheme_lanes_are_bit_identical_to_single_runs() {
     let (model, q0, v0) = drill_string("mc-s0-200.toml", |_| {});
     let dt = 2e-4;
     // 3000 steps from the static state: the bit is rocking, the stabilizers rub the wall.
-    let lanes = compare(&model, IntegratorKind::Paper, dt, &q0, &v0, 3000, white(200.0, dt, None));
+    let lanes = compare(
+        &model,
+        IntegratorKind::Paper,
+        dt,
+        &q0,
+        &v0,
+        3000,
+        white(200.0, dt, None),
+    );
     assert!(lanes.iter().all(Result::is_ok));
 }
 
@@ -130,7 +149,15 @@ fn paper_scheme_lanes_are_bit_identical_to_single_runs() {
 fn a_diverging_lane_stops_alone_and_reports_what_the_single_run_reports() {
     let (model, q0, v0) = drill_string("mc-s0-200.toml", |_| {});
     let dt = 2e-4;
-    let lanes = compare(&model, IntegratorKind::Paper, dt, &q0, &v0, 400, white(200.0, dt, Some((3, 120))));
+    let lanes = compare(
+        &model,
+        IntegratorKind::Paper,
+        dt,
+        &q0,
+        &v0,
+        400,
+        white(200.0, dt, Some((3, 120))),
+    );
     for (l, r) in lanes.iter().enumerate() {
         assert_eq!(r.is_err(), l == 3, "lane {l}: {r:?}");
     }
@@ -142,7 +169,15 @@ fn options_geometric_stiffness_and_pi_control_stay_bit_identical() {
         let (model, q0, v0) = drill_string("mc-s0-200.toml", |c| {
             c.model.geometric_stiffness = geometric;
         });
-        compare(&model, IntegratorKind::Paper, 2e-4, &q0, &v0, 800, white(2000.0, 2e-4, None));
+        compare(
+            &model,
+            IntegratorKind::Paper,
+            2e-4,
+            &q0,
+            &v0,
+            800,
+            white(2000.0, 2e-4, None),
+        );
     }
     let mut case = drillsim::case::parse_case(
         "well",
@@ -158,8 +193,19 @@ fn options_geometric_stiffness_and_pi_control_stay_bit_identical() {
     let model = Model::new(&case).expect("model");
     let st = solve_static(&model, &model.schedule.initial()).expect("static");
     let v0 = initial_velocity(&model);
-    let dt = drillsim::solvers::paper_limits(&model).expect("limits").dt_max() * 0.5;
-    compare(&model, IntegratorKind::Paper, dt, &st.q0, &v0, 800, white(500.0, dt, None));
+    let dt = drillsim::solvers::paper_limits(&model)
+        .expect("limits")
+        .dt_max()
+        * 0.5;
+    compare(
+        &model,
+        IntegratorKind::Paper,
+        dt,
+        &st.q0,
+        &v0,
+        800,
+        white(500.0, dt, None),
+    );
 }
 
 /// A damped two-mass chain with a motor on mass 1 and a cubic spring: it has no lane-wise force
@@ -232,7 +278,15 @@ impl Dynamics for Chain {
 fn the_default_per_lane_forces_of_any_system_are_bit_identical() {
     let chain = Chain::new();
     for kind in [IntegratorKind::Paper, IntegratorKind::Central] {
-        compare(&chain, kind, 1e-3, &[0.1, -0.2], &[0.0, 1.0], 5000, white(0.5, 1e-3, None));
+        compare(
+            &chain,
+            kind,
+            1e-3,
+            &[0.1, -0.2],
+            &[0.0, 1.0],
+            5000,
+            white(0.5, 1e-3, None),
+        );
     }
 }
 
@@ -240,7 +294,15 @@ fn the_default_per_lane_forces_of_any_system_are_bit_identical() {
 fn central_scheme_lanes_are_bit_identical_to_single_runs() {
     let (model, q0, v0) = drill_string("mc-s0-200.toml", |_| {});
     let dt = 7.69e-4;
-    let lanes = compare(&model, IntegratorKind::Central, dt, &q0, &v0, 1500, white(200.0, dt, Some((5, 300))));
+    let lanes = compare(
+        &model,
+        IntegratorKind::Central,
+        dt,
+        &q0,
+        &v0,
+        1500,
+        white(200.0, dt, Some((5, 300))),
+    );
     for (l, r) in lanes.iter().enumerate() {
         assert_eq!(r.is_err(), l == 5, "lane {l}: {r:?}");
     }

@@ -281,7 +281,10 @@ fn report_explains_the_linear_covariance_and_the_control_variate() {
     let r = drillsim(&["report", cov.to_str().unwrap()]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let html = read(&cov);
-    assert!(html.contains("<h2>Linear covariance</h2>"), "covariance heading");
+    assert!(
+        html.contains("<h2>Linear covariance</h2>"),
+        "covariance heading"
+    );
     assert!(html.contains("id=\"random-response\""));
     assert!(html.contains("come from no samples"));
     assert!(html.contains("transient σ(t)"));

@@ -7,8 +7,8 @@
 //! Cholesky solves are short dense loops without index indirection. The renumbering is internal: the
 //! public vectors stay in the node-major order.
 
-use pulp::Simd;
 use super::CsrMatrix;
+use pulp::Simd;
 
 /// A symmetric renumbering: `new_to_old[k]` is the original index of position `k`.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -646,8 +646,7 @@ impl BandedCholesky {
             w = std::array::from_fn(|p| if p + 1 < B { w[p + 1] } else { s });
         }
         // Backward: row i + B − p at w[p].
-        let mut w: [[S::f64s; W]; B] =
-            std::array::from_fn(|p| load_lanes(simd, &tail[B - 1 - p]));
+        let mut w: [[S::f64s; W]; B] = std::array::from_fn(|p| load_lanes(simd, &tail[B - 1 - p]));
         for ((xi, row), &d) in body.iter_mut().zip(bwd).zip(inv).rev() {
             let s = substitute_row(simd, xi, row, d, &w);
             w = std::array::from_fn(|p| if p + 1 < B { w[p + 1] } else { s });
@@ -857,7 +856,12 @@ mod tests {
             band.mul_add_lanes(pulp::Scalar::new(), -1.0, &xl, &mut yl_scalar);
             let mut sl_scalar = xl.clone();
             chol.solve_lanes(pulp::Scalar::new(), &mut sl_scalar);
-            struct Both<'a, const W: usize>(&'a BandedMatrix, &'a BandedCholesky, &'a [[f64; W]], Vec<[f64; W]>);
+            struct Both<'a, const W: usize>(
+                &'a BandedMatrix,
+                &'a BandedCholesky,
+                &'a [[f64; W]],
+                Vec<[f64; W]>,
+            );
             impl<const W: usize> pulp::WithSimd for Both<'_, W> {
                 type Output = (Vec<[f64; W]>, Vec<[f64; W]>);
                 #[inline(always)]
@@ -880,11 +884,19 @@ mod tests {
                 let mut y: Vec<f64> = (0..n).map(|i| y0[i][l]).collect();
                 band.mul_add_padded(-1.0, x.padded(), &mut y);
                 for i in 0..n {
-                    assert_eq!(y[i].to_bits(), yl[i][l].to_bits(), "b {bw} product row {i} lane {l}");
+                    assert_eq!(
+                        y[i].to_bits(),
+                        yl[i][l].to_bits(),
+                        "b {bw} product row {i} lane {l}"
+                    );
                 }
                 chol.solve_padded(&mut x);
                 for i in 0..n {
-                    assert_eq!(x.inner()[i].to_bits(), sl[i + bw][l].to_bits(), "b {bw} solve row {i} lane {l}");
+                    assert_eq!(
+                        x.inner()[i].to_bits(),
+                        sl[i + bw][l].to_bits(),
+                        "b {bw} solve row {i} lane {l}"
+                    );
                 }
                 // And it is a solve: A (A⁻¹ x) = x.
                 let mut back = vec![0.0; n];

@@ -1109,10 +1109,9 @@ fn is_linear_covariance(mc: &McOutput) -> bool {
 /// folder are: the linear covariance alone (docs/model.md §19), or the Monte Carlo against it.
 fn random_response_section(out: &mut String, mc: &McOutput) {
     if is_linear_covariance(mc) {
-        let extra: Option<serde_json::Value> =
-            std::fs::read_to_string(mc.dir.join("summary.json"))
-                .ok()
-                .and_then(|t| serde_json::from_str(&t).ok());
+        let extra: Option<serde_json::Value> = std::fs::read_to_string(mc.dir.join("summary.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
         let stationary = extra
             .as_ref()
             .and_then(|v| v["stationary"].as_bool())
@@ -1144,8 +1143,7 @@ fn random_response_section(out: &mut String, mc: &McOutput) {
     let (Some(_), Some(cv)) = (&mc.linear, &mc.summary.control_variate) else {
         return;
     };
-    let Ok(cv) = serde_json::from_value::<crate::covariance::control::CvSummary>(cv.clone())
-    else {
+    let Ok(cv) = serde_json::from_value::<crate::covariance::control::CvSummary>(cv.clone()) else {
         return;
     };
     let Some(w) = cv.windows.last() else {
@@ -1163,9 +1161,12 @@ fn random_response_section(out: &mut String, mc: &McOutput) {
         .filter(|c| (c.std_plain - c.std_linear).abs() > 2.0 * c.se_std_plain)
         .map(|c| format!("{} ({:+.1} %)", c.channel, 100.0 * c.plain_vs_linear))
         .collect();
-    let (lo, hi) = w.channels.iter().fold((f64::INFINITY, 0.0f64), |(a, b), c| {
-        (a.min(c.variance_reduction), b.max(c.variance_reduction))
-    });
+    let (lo, hi) = w
+        .channels
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), c| {
+            (a.min(c.variance_reduction), b.max(c.variance_reduction))
+        });
     let _ = writeln!(
         out,
         "<h2>Monte Carlo against the linear covariance</h2>\n<p id=\"random-response\">Each σ \

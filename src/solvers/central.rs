@@ -170,7 +170,8 @@ impl CentralScheme {
         q_dot0: &[f64],
         n_steps: u64,
         noise: &mut impl NoiseSource,
-        observer: &mut impl Observer) -> Result<RunEnd, Divergence> {
+        observer: &mut impl Observer,
+    ) -> Result<RunEnd, Divergence> {
         let n = q0.len();
         let b = self.b_current.bandwidth();
         let (h, h2) = (self.dt, self.dt * self.dt);
@@ -386,9 +387,13 @@ impl CentralScheme {
         // The drill string's sizes (the bit's u and θu, then the motor) known at compile time, so
         // the small loops unroll; the same operations either way.
         if self.unknowns.len() == 3 && self.n_system == 2 {
-            self.newton_sized::<3, 2>(motor, step, voltage, current0, drive, v0, fu, work, implicit)
+            self.newton_sized::<3, 2>(
+                motor, step, voltage, current0, drive, v0, fu, work, implicit,
+            )
         } else {
-            self.newton_sized::<0, 0>(motor, step, voltage, current0, drive, v0, fu, work, implicit)
+            self.newton_sized::<0, 0>(
+                motor, step, voltage, current0, drive, v0, fu, work, implicit,
+            )
         }
     }
 
@@ -526,7 +531,6 @@ impl CentralScheme {
         converged.then_some((report, current, drive_torque))
     }
 }
-
 
 /// Solves the small dense system `a x = b` (row-major `k × k`) in place by Gaussian elimination
 /// with partial pivoting; `b` becomes `x`. Returns false if `a` is singular.

@@ -246,11 +246,14 @@ impl PaperScheme {
             );
             // q̈ = M⁻¹ (F − C q̇ − K q).
             acc[b..b + n].copy_from_slice(&f);
-            self.damping.mul_add_lanes(simd, -1.0, &q_dot, &mut acc[b..b + n]);
-            self.stiffness.mul_add_lanes(simd, -1.0, &q, &mut acc[b..b + n]);
+            self.damping
+                .mul_add_lanes(simd, -1.0, &q_dot, &mut acc[b..b + n]);
+            self.stiffness
+                .mul_add_lanes(simd, -1.0, &q, &mut acc[b..b + n]);
             self.m_factor.solve_lanes(simd, &mut acc);
             if step == 0 {
-                for (((p, &x), &v), &a) in q_prev.as_flattened_mut()
+                for (((p, &x), &v), &a) in q_prev
+                    .as_flattened_mut()
                     .iter_mut()
                     .zip(q.as_flattened())
                     .zip(q_dot.as_flattened())
@@ -593,7 +596,9 @@ impl super::CentralScheme {
                     &v0,
                     &mut fu[l],
                     &mut newton_work,
-                    |vu, g, dg| system.implicit_forces_lane(op, lanes_q, l, vu, g, dg, &mut scratch),
+                    |vu, g, dg| {
+                        system.implicit_forces_lane(op, lanes_q, l, vu, g, dg, &mut scratch)
+                    },
                 );
                 match solved {
                     Some((r, c, t)) => {
