@@ -128,40 +128,47 @@ impl CentralScheme {
         noise: &mut N,
         observer: &mut O,
     ) -> Result<RunEnd, Divergence> {
-        struct Op<'a, S, N, O> {
-            scheme: &'a CentralScheme,
-            system: &'a S,
-            q0: &'a [f64],
-            q_dot0: &'a [f64],
-            n_steps: u64,
-            noise: &'a mut N,
-            observer: &'a mut O,
-        }
-        impl<S: Dynamics, N: NoiseSource, O: Observer> pulp::WithSimd for Op<'_, S, N, O> {
-            type Output = Result<RunEnd, Divergence>;
-            #[inline(always)]
-            fn with_simd<Simd: pulp::Simd>(self, _simd: Simd) -> Self::Output {
-                self.scheme.run_body(
-                    self.system,
-                    self.q0,
-                    self.q_dot0,
-                    self.n_steps,
-                    self.noise,
-                    self.observer,
-                )
-            }
-        }
-        pulp::Arch::new().dispatch(Op {
-            scheme: self,
-            system,
-            q0,
-            q_dot0,
-            n_steps,
-            noise,
-            observer,
-        })
+        super::dispatch::run(self, system, q0, q_dot0, n_steps, noise, observer)
     }
+}
 
+impl CentralScheme {
+    /// The start (the same for every run of an ensemble: no noise at `t = 0`): `q̈₀` from the full
+    /// forces at `t = 0`, then `q₋₁`, `q₋₂` by Taylor expansion, into `q`, `q_prev`, `q_prev2`
+    /// (internal order).
+    pub(super) fn start<S: Dynamics>(
+        &self,
+        system: &S,
+        q0: &[f64],
+        q_dot0: &[f64],
+        q: &mut PaddedVector,
+        q_prev: &mut PaddedVector,
+        q_prev2: &mut PaddedVector,
+    ) {
+        let (n, b) = (q0.len(), self.b_current.bandwidth());
+        let (h, h2) = (self.dt, self.dt * self.dt);
+        let current0 = system.motor().map_or(0.0, |(td, _)| td.initial_state());
+        let op0 = system.set_point_at_step(0, h);
+        let mut f_nat = vec![0.0; n];
+        system.forces(op0, q0, q_dot0, current0, 0.0, &mut f_nat);
+        let (mut v, mut acc) = (PaddedVector::zeros(n, b), PaddedVector::zeros(n, b));
+        self.ord.gather(q0, q.inner_mut());
+        self.ord.gather(q_dot0, v.inner_mut());
+        self.ord.gather(&f_nat, acc.inner_mut());
+        self.damping
+            .mul_add_padded(-1.0, v.padded(), acc.inner_mut());
+        self.stiffness
+            .mul_add_padded(-1.0, q.padded(), acc.inner_mut());
+        self.m_factor.solve_padded(&mut acc);
+        let (qi, vi, ai) = (q.inner(), v.inner(), acc.inner());
+        for r in 0..n {
+            q_prev.inner_mut()[r] = qi[r] - h * vi[r] + 0.5 * h2 * ai[r];
+            q_prev2.inner_mut()[r] = qi[r] - 2.0 * h * vi[r] + 2.0 * h2 * ai[r];
+        }
+    }
+}
+
+impl super::dispatch::StepLoop for CentralScheme {
     #[inline(always)]
     fn run_body<S: Dynamics>(
         &self,
@@ -195,26 +202,9 @@ impl CentralScheme {
         let mut fu = vec![0.0; kk];
         let mut v0 = vec![0.0; kk];
 
-        // Start: q̈₀ from the full forces at t = 0, then q₋₁, q₋₂ by Taylor expansion.
-        ord.gather(q0, q.inner_mut());
-        ord.gather(q_dot0, work.inner_mut());
         let current0 = motor.map_or(0.0, |(td, _)| td.initial_state());
         let op0 = system.set_point_at_step(0, h);
-        system.forces(op0, q0, q_dot0, current0, 0.0, &mut f_nat);
-        {
-            let mut acc = PaddedVector::zeros(n, b);
-            ord.gather(&f_nat, acc.inner_mut());
-            self.damping
-                .mul_add_padded(-1.0, work.padded(), acc.inner_mut());
-            self.stiffness
-                .mul_add_padded(-1.0, q.padded(), acc.inner_mut());
-            self.m_factor.solve_padded(&mut acc);
-            let (qi, vi, ai) = (q.inner(), work.inner(), acc.inner());
-            for r in 0..n {
-                q_prev.inner_mut()[r] = qi[r] - h * vi[r] + 0.5 * h2 * ai[r];
-                q_prev2.inner_mut()[r] = qi[r] - 2.0 * h * vi[r] + 2.0 * h2 * ai[r];
-            }
-        }
+        self.start(system, q0, q_dot0, &mut q, &mut q_prev, &mut q_prev2);
 
         // PI speed control (docs/model.md §18): `frozen_prev` says whether the limit held at the
         // step before (the integral is then frozen over this step).

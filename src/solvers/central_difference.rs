@@ -58,20 +58,9 @@ pub trait Dynamics {
         report: &mut [ForceReport; W],
         scratch: &mut [f64],
     ) {
-        let n = q.map.len();
-        let (qn, rest) = scratch.split_at_mut(n);
-        let (vn, rest) = rest.split_at_mut(n);
-        let fnat = &mut rest[..n];
-        for l in 0..W {
-            for d in 0..n {
-                qn[d] = q.at(d, l);
-                vn[d] = q_dot.at(d, l);
-            }
+        each_lane(q, q_dot, f, scratch, |l, qn, vn, fnat| {
             report[l] = self.forces(index, qn, vn, current[l], noise_torque[l], fnat);
-            for (d, &r) in q.map.iter().enumerate() {
-                f[r][l] = fnat[d];
-            }
-        }
+        });
     }
 
     /// [`Self::explicit_forces`] for `W` states side by side ([`Lanes`]), lane by lane
@@ -86,20 +75,9 @@ pub trait Dynamics {
         f: &mut [[f64; W]],
         scratch: &mut [f64],
     ) {
-        let n = q.map.len();
-        let (qn, rest) = scratch.split_at_mut(n);
-        let (vn, rest) = rest.split_at_mut(n);
-        let fnat = &mut rest[..n];
-        for l in 0..W {
-            for d in 0..n {
-                qn[d] = q.at(d, l);
-                vn[d] = q_dot.at(d, l);
-            }
+        each_lane(q, q_dot, f, scratch, |l, qn, vn, fnat| {
             self.explicit_forces(index, qn, vn, noise_torque[l], fnat);
-            for (d, &r) in q.map.iter().enumerate() {
-                f[r][l] = fnat[d];
-            }
-        }
+        });
     }
 
     /// [`Self::implicit_forces`] for lane `lane` of `W` states side by side ([`Lanes`]); the
@@ -158,6 +136,33 @@ pub trait Dynamics {
         f.fill(0.0);
         dfdv.fill(0.0);
         ForceReport::default()
+    }
+}
+
+/// The per-lane defaults of [`Dynamics`]: each lane's displacements and rates gathered into
+/// node-major order in `scratch` (at least `3n` long), `force(lane, q, q̇, f)` called, and `f`
+/// scattered back into the lanes' numbering.
+#[inline]
+fn each_lane<const W: usize>(
+    q: Lanes<'_, W>,
+    q_dot: Lanes<'_, W>,
+    f: &mut [[f64; W]],
+    scratch: &mut [f64],
+    mut force: impl FnMut(usize, &[f64], &[f64], &mut [f64]),
+) {
+    let n = q.map.len();
+    let (qn, rest) = scratch.split_at_mut(n);
+    let (vn, rest) = rest.split_at_mut(n);
+    let fnat = &mut rest[..n];
+    for l in 0..W {
+        for d in 0..n {
+            qn[d] = q.at(d, l);
+            vn[d] = q_dot.at(d, l);
+        }
+        force(l, qn, vn, fnat);
+        for (d, &r) in q.map.iter().enumerate() {
+            f[r][l] = fnat[d];
+        }
     }
 }
 
@@ -444,40 +449,11 @@ impl PaperScheme {
         noise: &mut N,
         observer: &mut O,
     ) -> Result<RunEnd, Divergence> {
-        struct Op<'a, S, N, O> {
-            scheme: &'a PaperScheme,
-            model: &'a S,
-            q0: &'a [f64],
-            q_dot0: &'a [f64],
-            n_steps: u64,
-            noise: &'a mut N,
-            observer: &'a mut O,
-        }
-        impl<S: Dynamics, N: NoiseSource, O: Observer> pulp::WithSimd for Op<'_, S, N, O> {
-            type Output = Result<RunEnd, Divergence>;
-            #[inline(always)]
-            fn with_simd<Simd: pulp::Simd>(self, _simd: Simd) -> Self::Output {
-                self.scheme.run_body(
-                    self.model,
-                    self.q0,
-                    self.q_dot0,
-                    self.n_steps,
-                    self.noise,
-                    self.observer,
-                )
-            }
-        }
-        pulp::Arch::new().dispatch(Op {
-            scheme: self,
-            model,
-            q0,
-            q_dot0,
-            n_steps,
-            noise,
-            observer,
-        })
+        super::dispatch::run(self, model, q0, q_dot0, n_steps, noise, observer)
     }
+}
 
+impl super::dispatch::StepLoop for PaperScheme {
     #[inline(always)]
     fn run_body<S: Dynamics>(
         &self,
@@ -599,7 +575,9 @@ impl PaperScheme {
             stopped_early: false,
         })
     }
+}
 
+impl PaperScheme {
     /// `q̈ = M⁻¹ (F − C q̇ − K q)` into `acc` (internal order).
     #[inline(always)]
     fn acceleration(

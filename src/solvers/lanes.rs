@@ -162,19 +162,12 @@ impl PaperScheme {
         noises: &mut [N; W],
         observer: &mut impl LaneObserver,
     ) -> LaneOutcome {
-        pulp::Arch::new().dispatch(PaperLanes {
-            scheme: self,
-            model,
-            q0,
-            q_dot0,
-            n_steps,
-            noises,
-            observer,
-        })
+        super::dispatch::run_lanes(self, model, q0, q_dot0, n_steps, noises, observer)
     }
+}
 
+impl super::dispatch::LaneLoop for PaperScheme {
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn run_lanes_body<Sm: pulp::Simd, S: Dynamics, N: NoiseSource, const W: usize>(
         &self,
         simd: Sm,
@@ -353,37 +346,6 @@ impl PaperScheme {
     }
 }
 
-/// The arguments of [`PaperScheme::run_lanes`], for [`pulp::Arch::dispatch`]: the step loop is
-/// inlined into a function compiled for the detected instruction set.
-struct PaperLanes<'a, S, N, O, const W: usize> {
-    scheme: &'a PaperScheme,
-    model: &'a S,
-    q0: &'a [f64],
-    q_dot0: &'a [f64],
-    n_steps: u64,
-    noises: &'a mut [N; W],
-    observer: &'a mut O,
-}
-
-impl<S: Dynamics, N: NoiseSource, O: LaneObserver, const W: usize> pulp::WithSimd
-    for PaperLanes<'_, S, N, O, W>
-{
-    type Output = LaneOutcome;
-
-    #[inline(always)]
-    fn with_simd<Simd: pulp::Simd>(self, simd: Simd) -> LaneOutcome {
-        self.scheme.run_lanes_body(
-            simd,
-            self.model,
-            self.q0,
-            self.q_dot0,
-            self.n_steps,
-            self.noises,
-            self.observer,
-        )
-    }
-}
-
 impl super::FixedStep {
     /// `W` runs side by side ([`PaperScheme::run_lanes`], [`super::CentralScheme::run_lanes`]),
     /// each bit-identical to [`super::FixedStep::run`] with its noise source.
@@ -439,19 +401,12 @@ impl super::CentralScheme {
         noises: &mut [N; W],
         observer: &mut impl LaneObserver,
     ) -> LaneOutcome {
-        pulp::Arch::new().dispatch(CentralLanes {
-            scheme: self,
-            model,
-            q0,
-            q_dot0,
-            n_steps,
-            noises,
-            observer,
-        })
+        super::dispatch::run_lanes(self, model, q0, q_dot0, n_steps, noises, observer)
     }
+}
 
+impl super::dispatch::LaneLoop for super::CentralScheme {
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn run_lanes_body<Sm: pulp::Simd, S: Dynamics, N: NoiseSource, const W: usize>(
         &self,
         simd: Sm,
@@ -483,26 +438,13 @@ impl super::CentralScheme {
         let mut q_next = padded::<W>(n, b);
         let mut vel = padded::<W>(n, b);
         {
-            let mut f_nat = vec![0.0; n];
-            system.forces(op0, q0, q_dot0, current0, 0.0, &mut f_nat);
-            let (mut qs, mut vs, mut acc) = (
-                PaddedVector::zeros(n, b),
-                PaddedVector::zeros(n, b),
-                PaddedVector::zeros(n, b),
-            );
-            ord.gather(q0, qs.inner_mut());
-            ord.gather(q_dot0, vs.inner_mut());
-            ord.gather(&f_nat, acc.inner_mut());
-            self.damping
-                .mul_add_padded(-1.0, vs.padded(), acc.inner_mut());
-            self.stiffness
-                .mul_add_padded(-1.0, qs.padded(), acc.inner_mut());
-            self.m_factor.solve_padded(&mut acc);
-            let (qi, vi, ai) = (qs.inner(), vs.inner(), acc.inner());
+            let mut start = [(); 3].map(|_| PaddedVector::zeros(n, b));
+            let [qs, qp, qpp] = &mut start;
+            self.start(system, q0, q_dot0, qs, qp, qpp);
             for r in 0..n {
-                q[r + b] = [qi[r]; W];
-                q_prev[r + b] = [qi[r] - h * vi[r] + 0.5 * h2 * ai[r]; W];
-                q_prev2[r + b] = [qi[r] - 2.0 * h * vi[r] + 2.0 * h2 * ai[r]; W];
+                q[r + b] = [qs.inner()[r]; W];
+                q_prev[r + b] = [qp.inner()[r]; W];
+                q_prev2[r + b] = [qpp.inner()[r]; W];
             }
         }
         let mut f = vec![[0.0; W]; n];
@@ -686,35 +628,5 @@ impl super::CentralScheme {
             lanes: outcome,
             stopped: false,
         }
-    }
-}
-
-/// The arguments of [`super::CentralScheme::run_lanes`], for [`pulp::Arch::dispatch`].
-struct CentralLanes<'a, S, N, O, const W: usize> {
-    scheme: &'a super::CentralScheme,
-    model: &'a S,
-    q0: &'a [f64],
-    q_dot0: &'a [f64],
-    n_steps: u64,
-    noises: &'a mut [N; W],
-    observer: &'a mut O,
-}
-
-impl<S: Dynamics, N: NoiseSource, O: LaneObserver, const W: usize> pulp::WithSimd
-    for CentralLanes<'_, S, N, O, W>
-{
-    type Output = LaneOutcome;
-
-    #[inline(always)]
-    fn with_simd<Simd: pulp::Simd>(self, simd: Simd) -> LaneOutcome {
-        self.scheme.run_lanes_body(
-            simd,
-            self.model,
-            self.q0,
-            self.q_dot0,
-            self.n_steps,
-            self.noises,
-            self.observer,
-        )
     }
 }

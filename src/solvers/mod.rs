@@ -3,6 +3,7 @@
 
 pub mod central;
 pub mod central_difference;
+mod dispatch;
 pub mod dormand_prince;
 pub mod fixed_step;
 pub mod lanes;
