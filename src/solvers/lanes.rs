@@ -254,32 +254,21 @@ impl super::dispatch::LaneLoop for PaperScheme {
                 {
                     *p = x - dt * v + 0.5 * dt2 * a;
                 }
-                check_lanes(
-                    model,
-                    ord,
-                    0,
-                    0.0,
-                    &q_prev[b..b + n],
-                    &current,
-                    &report,
-                    &mut running,
-                    &mut outcome,
-                    &mut lane_q,
-                );
-            } else {
-                check_lanes(
-                    model,
-                    ord,
-                    step,
-                    time,
-                    &q[b..b + n],
-                    &current,
-                    &report,
-                    &mut running,
-                    &mut outcome,
-                    &mut lane_q,
-                );
             }
+            // Step 0 checks the start value q₋₁, as the single run does.
+            let checked = if step == 0 { &q_prev } else { &q };
+            check_lanes(
+                model,
+                ord,
+                step,
+                time,
+                &checked[b..b + n],
+                &current,
+                &report,
+                &mut running,
+                &mut outcome,
+                &mut lane_q,
+            );
             if !running.iter().any(|&r| r) {
                 break;
             }
