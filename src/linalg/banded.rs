@@ -132,7 +132,67 @@ pub struct BandedMatrix {
     diags: Vec<f64>,
     /// The same entries row by row: `A[i, i + k − b]` at `by_row[i * (2b + 1) + k]`.
     by_row: Vec<f64>,
+    /// Runs of rows whose nonzero entries lie within a narrower band (see [`BandSegment`]).
+    segments: Vec<BandSegment>,
 }
+
+/// Rows `start..end` of a band matrix whose nonzero entries all lie within `b` of the diagonal
+/// (`b` at most the matrix's half-bandwidth): in the paper's model the axial and torsional blocks
+/// are tridiagonal inside a band of 3 set by the bending blocks, so their products and
+/// substitutions skip the entries that are zero by structure. Skipping an exact zero changes no
+/// finite result: `s + 0·x = s` for `s ≠ 0`, and a sum that starts from `+0` stays `+0`.
+#[derive(Debug, Clone, PartialEq)]
+struct BandSegment {
+    start: usize,
+    end: usize,
+    b: usize,
+    /// The rows' `2b + 1` (products) or `b` (substitutions) coefficients, row by row.
+    coeffs: Vec<f64>,
+}
+
+/// Groups rows `0..n` into runs of equal reach, `reach(i)` the number of coefficients row `i`
+/// needs counted from the diagonal outwards. A run shorter than [`MIN_SEGMENT`] rows joins the
+/// neighbour of wider reach (the previous one on a tie), which takes the wider of the two, so a
+/// long run of narrow reach is not widened by a single row at a block's edge.
+fn segments_of(n: usize, reach: impl Fn(usize) -> usize) -> Vec<(usize, usize, usize)> {
+    let mut runs: Vec<(usize, usize, usize)> = Vec::new();
+    let push =
+        |runs: &mut Vec<(usize, usize, usize)>, run: (usize, usize, usize)| match runs.last_mut() {
+            Some(last) if last.2 == run.2 => last.1 = run.1,
+            _ => runs.push(run),
+        };
+    for i in 0..n {
+        push(&mut runs, (i, i + 1, reach(i)));
+    }
+    while runs.len() > 1 {
+        let Some(k) = runs.iter().position(|r| r.1 - r.0 < MIN_SEGMENT) else {
+            break;
+        };
+        let into = match (k.checked_sub(1), runs.get(k + 1)) {
+            (Some(l), Some(right)) if right.2 > runs[l].2 => k + 1,
+            (Some(l), _) => l,
+            (None, _) => k + 1,
+        };
+        let short = runs.remove(k);
+        let t = if into > k { into - 1 } else { into };
+        let target = &mut runs[t];
+        *target = (
+            target.0.min(short.0),
+            target.1.max(short.1),
+            target.2.max(short.2),
+        );
+        // Neighbours of equal reach become one run.
+        let merged = std::mem::take(&mut runs);
+        for run in merged {
+            push(&mut runs, run);
+        }
+    }
+    runs
+}
+
+/// Shortest run of rows given its own band (a shorter one costs more in loop overhead than it
+/// saves).
+const MIN_SEGMENT: usize = 4;
 
 impl BandedMatrix {
     /// `m` renumbered by `ord`, stored with half-bandwidth `b` (at least the matrix's own).
@@ -152,11 +212,30 @@ impl BandedMatrix {
                 by_row[i * nd + k] = diags[k * n + i];
             }
         }
+        let segments: Vec<BandSegment> = segments_of(n, |i| {
+            let row = &by_row[i * nd..(i + 1) * nd];
+            (0..nd)
+                .filter(|&k| row[k] != 0.0)
+                .map(|k| k.abs_diff(b))
+                .max()
+                .unwrap_or(0)
+        })
+        .into_iter()
+        .map(|(start, end, sb)| BandSegment {
+            start,
+            end,
+            b: sb,
+            coeffs: (start..end)
+                .flat_map(|i| by_row[i * nd + b - sb..i * nd + b + sb + 1].iter().copied())
+                .collect(),
+        })
+        .collect();
         Self {
             n,
             b,
             diags,
             by_row,
+            segments,
         }
     }
 
@@ -176,6 +255,8 @@ impl BandedMatrix {
         let n = self.n;
         debug_assert_eq!(x_padded.len(), n + 2 * self.b);
         debug_assert_eq!(y.len(), n);
+        // Whole diagonals, the zeros included: over one vector the long loops vectorize, and the
+        // segments of `mul_add_lanes` would only add loop overhead (the sums are the same).
         for (k, d) in self.diags.chunks_exact(n).enumerate() {
             // Row i uses x[i + k − b], i.e. padded index i + k.
             let xs = &x_padded[k..k + n];
@@ -203,12 +284,22 @@ impl BandedMatrix {
     ) {
         debug_assert_eq!(x_padded.len(), self.n + 2 * self.b);
         debug_assert_eq!(y.len(), self.n);
-        match self.b {
-            0 => self.mul_add_lanes_of::<S, W, 1>(simd, a, x_padded, y),
-            1 => self.mul_add_lanes_of::<S, W, 3>(simd, a, x_padded, y),
-            2 => self.mul_add_lanes_of::<S, W, 5>(simd, a, x_padded, y),
-            3 => self.mul_add_lanes_of::<S, W, 7>(simd, a, x_padded, y),
-            4 => self.mul_add_lanes_of::<S, W, 9>(simd, a, x_padded, y),
+        let b = self.b;
+        match b {
+            0..=4 => {
+                for seg in &self.segments {
+                    // Row i's window starts at padded index i + b − seg.b.
+                    let xs = &x_padded[seg.start + b - seg.b..seg.end + b + seg.b];
+                    let ys = &mut y[seg.start..seg.end];
+                    match seg.b {
+                        0 => mul_add_lanes_of::<S, W, 1>(simd, a, &seg.coeffs, xs, ys),
+                        1 => mul_add_lanes_of::<S, W, 3>(simd, a, &seg.coeffs, xs, ys),
+                        2 => mul_add_lanes_of::<S, W, 5>(simd, a, &seg.coeffs, xs, ys),
+                        3 => mul_add_lanes_of::<S, W, 7>(simd, a, &seg.coeffs, xs, ys),
+                        _ => mul_add_lanes_of::<S, W, 9>(simd, a, &seg.coeffs, xs, ys),
+                    }
+                }
+            }
             _ => {
                 let nd = 2 * self.b + 1;
                 for ((yi, row), xs) in y
@@ -228,34 +319,36 @@ impl BandedMatrix {
             }
         }
     }
+}
 
-    #[inline(always)]
-    fn mul_add_lanes_of<S: Simd, const W: usize, const ND: usize>(
-        &self,
-        simd: S,
-        a: f64,
-        x_padded: &[[f64; W]],
-        y: &mut [[f64; W]],
-    ) {
-        let nv = W / S::F64_LANES;
-        assert_eq!(nv * S::F64_LANES, W, "the lanes fill whole vectors");
-        for ((yi, row), xs) in y
-            .iter_mut()
-            .zip(self.by_row.as_chunks::<ND>().0)
-            .zip(x_padded.windows(ND))
-        {
-            let mut acc = [simd.splat_f64s(0.0); W];
-            let (yv, _) = S::as_mut_simd_f64s(&mut yi[..]);
-            acc[..nv].copy_from_slice(&yv[..nv]);
-            for k in 0..ND {
-                let c = simd.splat_f64s(a * row[k]);
-                let (xv, _) = S::as_simd_f64s(&xs[k][..]);
-                for j in 0..nv {
-                    acc[j] = simd.add_f64s(acc[j], simd.mul_f64s(c, xv[j]));
-                }
+/// `y += a · A x` over the lanes for rows whose `ND` coefficients (`coeffs`, row by row) apply to
+/// the windows `x[i..i + ND]`.
+#[inline(always)]
+fn mul_add_lanes_of<S: Simd, const W: usize, const ND: usize>(
+    simd: S,
+    a: f64,
+    coeffs: &[f64],
+    x: &[[f64; W]],
+    y: &mut [[f64; W]],
+) {
+    let nv = W / S::F64_LANES;
+    assert_eq!(nv * S::F64_LANES, W, "the lanes fill whole vectors");
+    for ((yi, row), xs) in y
+        .iter_mut()
+        .zip(coeffs.as_chunks::<ND>().0)
+        .zip(x.windows(ND))
+    {
+        let mut acc = [simd.splat_f64s(0.0); W];
+        let (yv, _) = S::as_mut_simd_f64s(&mut yi[..]);
+        acc[..nv].copy_from_slice(&yv[..nv]);
+        for k in 0..ND {
+            let c = simd.splat_f64s(a * row[k]);
+            let (xv, _) = S::as_simd_f64s(&xs[k][..]);
+            for j in 0..nv {
+                acc[j] = simd.add_f64s(acc[j], simd.mul_f64s(c, xv[j]));
             }
-            yv[..nv].copy_from_slice(&acc[..nv]);
         }
+        yv[..nv].copy_from_slice(&acc[..nv]);
     }
 }
 
@@ -363,6 +456,10 @@ pub struct BandedCholesky {
     inv_diag: Vec<f64>,
     /// Substitution lanes for half-bandwidth 3 (see [`Lanes`]).
     lanes: Option<Lanes>,
+    /// Runs of rows of the forward and the backward sweep that reach fewer than `b` unknowns
+    /// (coefficients of `fwd`, `bwd` compacted to the segment's `b` per row).
+    fwd_segments: Vec<BandSegment>,
+    bwd_segments: Vec<BandSegment>,
 }
 
 /// Independent diagonal blocks of a factor (the decoupled fields of the model after RCM) grouped
@@ -503,6 +600,22 @@ impl BandedCholesky {
             }
         }
         let lanes = (b == 3).then(|| Lanes::new(n, b, &fwd));
+        let sweep_segments = |c: &[f64]| -> Vec<BandSegment> {
+            segments_of(n, |i| {
+                (0..b).find(|&p| c[i * b + p] != 0.0).map_or(0, |p| b - p)
+            })
+            .into_iter()
+            .map(|(start, end, sb)| BandSegment {
+                start,
+                end,
+                b: sb,
+                coeffs: (start..end)
+                    .flat_map(|i| c[i * b + b - sb..(i + 1) * b].iter().copied())
+                    .collect(),
+            })
+            .collect()
+        };
+        let (fwd_segments, bwd_segments) = (sweep_segments(&fwd), sweep_segments(&bwd));
         // A dummy row `n` with zero coefficients, the padding target of the lanes.
         let (mut fwd, mut bwd, mut inv_diag) = (fwd, bwd, inv_diag);
         fwd.extend(std::iter::repeat_n(0.0, b));
@@ -515,6 +628,8 @@ impl BandedCholesky {
             bwd,
             inv_diag,
             lanes,
+            fwd_segments,
+            bwd_segments,
         })
     }
 
@@ -585,10 +700,27 @@ impl BandedCholesky {
                     }
                 }
             }
-            1 => self.solve_lanes_of::<S, W, 1>(simd, x),
-            2 => self.solve_lanes_of::<S, W, 2>(simd, x),
-            3 => self.solve_lanes_of::<S, W, 3>(simd, x),
-            4 => self.solve_lanes_of::<S, W, 4>(simd, x),
+            1..=4 => {
+                let inv = &self.inv_diag[..n];
+                for seg in &self.fwd_segments {
+                    match seg.b {
+                        0 => scale_rows(simd, x, b, seg, inv),
+                        1 => sweep_forward::<S, W, 1>(simd, x, b, seg, inv),
+                        2 => sweep_forward::<S, W, 2>(simd, x, b, seg, inv),
+                        3 => sweep_forward::<S, W, 3>(simd, x, b, seg, inv),
+                        _ => sweep_forward::<S, W, 4>(simd, x, b, seg, inv),
+                    }
+                }
+                for seg in self.bwd_segments.iter().rev() {
+                    match seg.b {
+                        0 => scale_rows(simd, x, b, seg, inv),
+                        1 => sweep_backward::<S, W, 1>(simd, x, b, seg, inv),
+                        2 => sweep_backward::<S, W, 2>(simd, x, b, seg, inv),
+                        3 => sweep_backward::<S, W, 3>(simd, x, b, seg, inv),
+                        _ => sweep_backward::<S, W, 4>(simd, x, b, seg, inv),
+                    }
+                }
+            }
             _ => {
                 for i in 0..n {
                     let row = &self.fwd[i * b..(i + 1) * b];
@@ -624,35 +756,6 @@ impl BandedCholesky {
         }
     }
 
-    /// [`Self::solve_lanes`] for half-bandwidth `B` in the registers of `simd`: the `B` most
-    /// recent unknowns of each sweep are carried in registers (farthest first, the order of the
-    /// single-vector sums).
-    #[inline(always)]
-    fn solve_lanes_of<S: Simd, const W: usize, const B: usize>(&self, simd: S, x: &mut [[f64; W]]) {
-        let n = self.n;
-        let nv = W / S::F64_LANES;
-        assert_eq!(nv * S::F64_LANES, W, "the lanes fill whole vectors");
-        let (fwd, bwd, inv) = (
-            self.fwd[..B * n].as_chunks::<B>().0,
-            self.bwd[..B * n].as_chunks::<B>().0,
-            &self.inv_diag[..n],
-        );
-        let (head, rest) = x.split_at_mut(B);
-        let (body, tail) = rest.split_at_mut(n);
-        // Forward: row i − B + p at w[p].
-        let mut w: [[S::f64s; W]; B] = std::array::from_fn(|p| load_lanes(simd, &head[p]));
-        for ((xi, row), &d) in body.iter_mut().zip(fwd).zip(inv) {
-            let s = substitute_row(simd, xi, row, d, &w);
-            w = std::array::from_fn(|p| if p + 1 < B { w[p + 1] } else { s });
-        }
-        // Backward: row i + B − p at w[p].
-        let mut w: [[S::f64s; W]; B] = std::array::from_fn(|p| load_lanes(simd, &tail[B - 1 - p]));
-        for ((xi, row), &d) in body.iter_mut().zip(bwd).zip(inv).rev() {
-            let s = substitute_row(simd, xi, row, d, &w);
-            w = std::array::from_fn(|p| if p + 1 < B { w[p + 1] } else { s });
-        }
-    }
-
     #[inline(always)]
     fn solve_dynamic(&self, x: &mut [f64]) {
         let (n, b) = (self.n, self.b);
@@ -672,6 +775,79 @@ impl BandedCholesky {
             }
             x[i + b] = s;
         }
+    }
+}
+
+/// The rows of a segment that reach no other unknown: `x_i ← x_i / L_ii`.
+#[inline(always)]
+fn scale_rows<S: Simd, const W: usize>(
+    simd: S,
+    x: &mut [[f64; W]],
+    pad: usize,
+    seg: &BandSegment,
+    inv: &[f64],
+) {
+    let nv = W / S::F64_LANES;
+    for (xi, &d) in x[pad + seg.start..pad + seg.end]
+        .iter_mut()
+        .zip(&inv[seg.start..seg.end])
+    {
+        let dv = simd.splat_f64s(d);
+        let (v, _) = S::as_mut_simd_f64s(&mut xi[..]);
+        for j in 0..nv {
+            v[j] = simd.mul_f64s(v[j], dv);
+        }
+    }
+}
+
+/// The forward sweep over a segment whose rows reach the `B` unknowns before them, carried in
+/// registers (row `i − B + p` at `w[p]`, farthest first: the order of the single-vector sums);
+/// row `r` of the system is `x[pad + r]`.
+#[inline(always)]
+fn sweep_forward<S: Simd, const W: usize, const B: usize>(
+    simd: S,
+    x: &mut [[f64; W]],
+    pad: usize,
+    seg: &BandSegment,
+    inv: &[f64],
+) {
+    let nv = W / S::F64_LANES;
+    assert_eq!(nv * S::F64_LANES, W, "the lanes fill whole vectors");
+    let (before, body) = x.split_at_mut(pad + seg.start);
+    let k = before.len() - B;
+    let mut w: [[S::f64s; W]; B] = std::array::from_fn(|p| load_lanes(simd, &before[k + p]));
+    for ((xi, row), &d) in body[..seg.end - seg.start]
+        .iter_mut()
+        .zip(seg.coeffs.as_chunks::<B>().0)
+        .zip(&inv[seg.start..seg.end])
+    {
+        let s = substitute_row(simd, xi, row, d, &w);
+        w = std::array::from_fn(|p| if p + 1 < B { w[p + 1] } else { s });
+    }
+}
+
+/// The backward sweep over a segment whose rows reach the `B` unknowns after them (row
+/// `i + B − p` at `w[p]`, farthest first).
+#[inline(always)]
+fn sweep_backward<S: Simd, const W: usize, const B: usize>(
+    simd: S,
+    x: &mut [[f64; W]],
+    pad: usize,
+    seg: &BandSegment,
+    inv: &[f64],
+) {
+    let nv = W / S::F64_LANES;
+    assert_eq!(nv * S::F64_LANES, W, "the lanes fill whole vectors");
+    let (body, after) = x[pad + seg.start..].split_at_mut(seg.end - seg.start);
+    let mut w: [[S::f64s; W]; B] = std::array::from_fn(|p| load_lanes(simd, &after[B - 1 - p]));
+    for ((xi, row), &d) in body
+        .iter_mut()
+        .zip(seg.coeffs.as_chunks::<B>().0)
+        .zip(&inv[seg.start..seg.end])
+        .rev()
+    {
+        let s = substitute_row(simd, xi, row, d, &w);
+        w = std::array::from_fn(|p| if p + 1 < B { w[p + 1] } else { s });
     }
 }
 
@@ -823,15 +999,25 @@ mod tests {
         // Half-bandwidths 0 (diagonal), 3 (the lane sweep of decoupled blocks) and 5 (general),
         // each with W = 8 different right-hand sides side by side: every vector's product and
         // solve must equal, bit for bit, the single-vector routine's.
+        // The last case has tridiagonal rows 0..8 and 20..23 around a block of half-bandwidth 3
+        // (the axial and torsional blocks of the paper's model beside a bending block), so the
+        // products and sweeps run in segments of their own, narrower band.
         const W: usize = 8;
-        for bw in [0usize, 3, 5] {
+        for (bw, narrow) in [(0usize, false), (3, false), (5, false), (3, true)] {
             let n = 23;
             let mut t = TripletBuilder::new(n);
             for i in 0..n {
                 t.add(i, i, 10.0 + (i as f64 * 1.3).sin());
+                let wide = |r: usize| (8..20).contains(&r);
                 for k in 1..=bw {
-                    // Break the band at row 11 so half-bandwidth 3 has two decoupled blocks.
-                    if i + k < n && !(i < 11 && i + k >= 11) {
+                    let within = !narrow || k == 1 || (wide(i) && wide(i + k));
+                    let blocks = if narrow {
+                        !(i < 8 && i + k >= 8) && !(i < 20 && i + k >= 20)
+                    } else {
+                        // Break the band at row 11 so half-bandwidth 3 has two decoupled blocks.
+                        !(i < 11 && i + k >= 11)
+                    };
+                    if i + k < n && within && blocks {
                         let v = 0.7 / k as f64 + 0.01 * i as f64;
                         t.add(i, i + k, v);
                         t.add(i + k, i, v);
@@ -842,6 +1028,17 @@ mod tests {
             let ord = Ordering::identity(n);
             let band = BandedMatrix::new(&a, &ord, bw);
             let chol = BandedCholesky::new(&a, &ord, bw).unwrap();
+            if narrow {
+                let reach = |v: &[BandSegment]| v.iter().map(|g| (g.start, g.end, g.b)).collect();
+                let (m, f, r): (Vec<_>, Vec<_>, Vec<_>) = (
+                    reach(&band.segments),
+                    reach(&chol.fwd_segments),
+                    reach(&chol.bwd_segments),
+                );
+                assert_eq!(m, [(0, 8, 1), (8, 23, 3)], "products");
+                assert_eq!(f, [(0, 10, 1), (10, 23, 3)], "forward sweep");
+                assert_eq!(r, [(0, 7, 1), (7, 23, 3)], "backward sweep");
+            }
             let mut xl = vec![[0.0; W]; n + 2 * bw];
             let mut yl = vec![[0.0; W]; n];
             for i in 0..n {
