@@ -413,6 +413,21 @@ impl Model {
         }
     }
 
+    /// The DOFs whose rates [`Self::forces_except_bit_and_motor`] reads: the twist of every
+    /// stabilizer with an unbalance (its wall friction) and of every lateral node (wall friction,
+    /// docs/model.md §8–§9), sorted.
+    pub fn explicit_rate_dofs(&self) -> Vec<usize> {
+        let mut d: Vec<usize> = self
+            .unbalances
+            .iter()
+            .map(|s| s.dofs.theta)
+            .chain(self.lateral_nodes.iter().map(|n| n.theta))
+            .collect();
+        d.sort_unstable();
+        d.dedup();
+        d
+    }
+
     /// [`Self::forces_except_bit_and_motor`] for `W` states side by side ([`Lanes`]),
     /// bit-identical lane by lane.
     #[inline(always)]

@@ -35,14 +35,15 @@ fn fingerprint(v: &StepView<'_>) -> Vec<u64> {
     out
 }
 
-/// Records every step of every lane.
+/// Records every `every`-th step of every lane.
 struct Recorder {
     steps: Vec<Vec<Vec<u64>>>,
+    every: u64,
 }
 
 impl LaneObserver for Recorder {
-    fn wants(&mut self, _step: u64) -> bool {
-        true
+    fn wants(&mut self, step: u64) -> bool {
+        step.is_multiple_of(self.every)
     }
     fn observe(&mut self, lane: usize, view: &StepView<'_>) {
         self.steps[lane].push(fingerprint(view));
@@ -66,7 +67,8 @@ impl NoiseSource for Poisoned {
     }
 }
 
-/// Runs `LANES` noise streams once batched and once one by one, and asserts equal bits.
+/// Runs `LANES` noise streams batched and one by one, and asserts equal bits: once observing
+/// every step and once every 7th (what a step computes only for an observer must not feed back).
 fn compare<S: Dynamics>(
     system: &S,
     kind: IntegratorKind,
@@ -76,10 +78,28 @@ fn compare<S: Dynamics>(
     n_steps: u64,
     mut noise: impl FnMut(usize) -> Poisoned,
 ) -> Vec<Result<(), Divergence>> {
+    let every_step = compare_every(system, kind, dt, q0, v0, n_steps, &mut noise, 1);
+    let some_steps = compare_every(system, kind, dt, q0, v0, n_steps, &mut noise, 7);
+    assert_eq!(every_step, some_steps);
+    every_step
+}
+
+#[allow(clippy::too_many_arguments)]
+fn compare_every<S: Dynamics>(
+    system: &S,
+    kind: IntegratorKind,
+    dt: f64,
+    q0: &[f64],
+    v0: &[f64],
+    n_steps: u64,
+    noise: &mut impl FnMut(usize) -> Poisoned,
+    every: u64,
+) -> Vec<Result<(), Divergence>> {
     let mut scheme = FixedStep::new(kind, system, dt).expect("scheme");
-    let mut noises: [Poisoned; LANES] = std::array::from_fn(&mut noise);
+    let mut noises: [Poisoned; LANES] = std::array::from_fn(&mut *noise);
     let mut rec = Recorder {
         steps: vec![Vec::new(); LANES],
+        every,
     };
     let outcome = scheme.run_lanes(system, q0, v0, n_steps, &mut noises, &mut rec);
     assert!(!outcome.stopped);
@@ -89,7 +109,9 @@ fn compare<S: Dynamics>(
         let result = scheme.run(system, q0, v0, n_steps, &mut one, &mut |v: &StepView<
             '_,
         >| {
-            single.push(fingerprint(v));
+            if v.step.is_multiple_of(every) {
+                single.push(fingerprint(v));
+            }
             ControlFlow::Continue(())
         });
         assert_eq!(batched.len(), single.len(), "lane {l}: steps observed");
@@ -305,5 +327,42 @@ fn central_scheme_lanes_are_bit_identical_to_single_runs() {
     );
     for (l, r) in lanes.iter().enumerate() {
         assert_eq!(r.is_err(), l == 5, "lane {l}: {r:?}");
+    }
+}
+
+#[test]
+fn the_explicit_forces_read_only_the_rates_they_declare() {
+    // `central` extrapolates only the rates of `explicit_rate_dofs`; any other rate must leave
+    // every explicit force unchanged, bit for bit, in every state (here: states that put the
+    // lateral nodes at the wall too).
+    for name in ["mc-s0-200.toml", "hook-load-0.8.toml", "stick-slip-15.toml"] {
+        let (model, q0, v0) = drill_string(name, |_| {});
+        let read = Dynamics::explicit_rate_dofs(&model).expect("the model declares its rates");
+        let n = q0.len();
+        assert!(read.len() < n, "{name}: {} of {n} rates", read.len());
+        for trial in 0..20u64 {
+            let wiggle =
+                |i: usize, k: u64| ((i as f64 + 1.0) * 0.618 * (k + trial + 1) as f64).sin();
+            let q: Vec<f64> = (0..n).map(|i| q0[i] + 0.05 * wiggle(i, 1)).collect();
+            let v: Vec<f64> = (0..n).map(|i| v0[i] + 3.0 * wiggle(i, 2)).collect();
+            let mut other = v.clone();
+            for (i, x) in other.iter_mut().enumerate() {
+                if !read.contains(&i) {
+                    *x = 1e3 * wiggle(i, 3);
+                }
+            }
+            let (mut f, mut g) = (vec![0.0; n], vec![0.0; n]);
+            model.explicit_forces(0, &q, &v, 1.5, &mut f);
+            model.explicit_forces(0, &q, &other, 1.5, &mut g);
+            let bits = |x: &[f64]| x.iter().map(|y| y.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&f), bits(&g), "{name}: trial {trial}");
+            // And the declared rates do matter (the test can fail).
+            let mut declared = v.clone();
+            for &i in &read {
+                declared[i] += 2.0;
+            }
+            model.explicit_forces(0, &q, &declared, 1.5, &mut g);
+            assert_ne!(bits(&f), bits(&g), "{name}: trial {trial}");
+        }
     }
 }

@@ -49,6 +49,12 @@ pub struct CentralScheme {
     pub(super) g: Vec<f64>,
     /// `G` restricted to the unknowns' rows, `k × k` row-major.
     pub(super) g_uu: Vec<f64>,
+    /// The rows `lo..hi` of each column of `G` outside which it is zero (`A` is block diagonal,
+    /// so `A⁻¹ e_d` lives in the field block of DOF `d`).
+    pub(super) g_ranges: Vec<(usize, usize)>,
+    /// Internal positions of the rates the explicit forces read
+    /// ([`Dynamics::explicit_rate_dofs`]), sorted; `None`: all.
+    pub(super) rate_rows: Option<Vec<usize>>,
 }
 
 impl std::fmt::Debug for CentralScheme {
@@ -95,6 +101,20 @@ impl CentralScheme {
                 g_uu[r * kk + j] = g[j * n + p];
             }
         }
+        let g_ranges = g
+            .chunks_exact(n.max(1))
+            .take(kk)
+            .map(|col| {
+                let lo = col.iter().position(|&x| x != 0.0).unwrap_or(0);
+                let hi = col.iter().rposition(|&x| x != 0.0).map_or(lo, |h| h + 1);
+                (lo, hi)
+            })
+            .collect();
+        let rate_rows = system.explicit_rate_dofs().map(|dofs| {
+            let mut rows: Vec<usize> = dofs.iter().map(|&d| inv[d]).collect();
+            rows.sort_unstable();
+            rows
+        });
         Ok(Self {
             dt,
             a_factor,
@@ -109,6 +129,8 @@ impl CentralScheme {
             n_system,
             g,
             g_uu,
+            g_ranges,
+            rate_rows,
         })
     }
 
@@ -222,8 +244,11 @@ impl super::dispatch::StepLoop for CentralScheme {
             {
                 let (qi, qp, qpp) = (q.inner(), q_prev.inner(), q_prev2.inner());
                 let vp = work.inner_mut();
-                for r in 0..n {
-                    vp[r] = (3.0 * qi[r] - 4.0 * qp[r] + qpp[r]) / (2.0 * h);
+                let bdf2 = |r: usize| (3.0 * qi[r] - 4.0 * qp[r] + qpp[r]) / (2.0 * h);
+                match &self.rate_rows {
+                    // The other rows keep the last central rates, which nothing reads.
+                    Some(rows) => rows.iter().for_each(|&r| vp[r] = bdf2(r)),
+                    None => (0..n).for_each(|r| vp[r] = bdf2(r)),
                 }
             }
             ord.scatter(work.inner(), &mut v_nat);
@@ -267,8 +292,9 @@ impl super::dispatch::StepLoop for CentralScheme {
             {
                 let qn = q_next.inner_mut();
                 for (j, fj) in fu.iter().enumerate() {
-                    let col = &self.g[j * n..(j + 1) * n];
-                    for (x, g) in qn.iter_mut().zip(col) {
+                    let (lo, hi) = self.g_ranges[j];
+                    let col = &self.g[j * n + lo..j * n + hi];
+                    for (x, g) in qn[lo..hi].iter_mut().zip(col) {
                         *x += h2 * fj * g;
                     }
                 }

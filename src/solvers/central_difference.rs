@@ -108,6 +108,13 @@ pub trait Dynamics {
         Vec::new()
     }
 
+    /// The DOFs whose rates [`Self::explicit_forces`] reads, when it reads fewer than all: the
+    /// `central` scheme then extrapolates only those rates (each a division per step and lane).
+    /// Default: `None`, every DOF.
+    fn explicit_rate_dofs(&self) -> Option<Vec<usize>> {
+        None
+    }
+
     /// Every force except the implicit ones of [`Self::implicit_forces`] and the motor torque.
     /// The default, [`Self::forces`] at zero current, is right for systems without implicit DOFs
     /// whose motor torque is proportional to the current.
@@ -233,6 +240,9 @@ impl Dynamics for Model {
     }
     fn implicit_dofs(&self) -> Vec<usize> {
         vec![self.dofs.bit_u, self.dofs.bit_theta]
+    }
+    fn explicit_rate_dofs(&self) -> Option<Vec<usize>> {
+        Some(self.explicit_rate_dofs())
     }
     #[inline(always)]
     fn explicit_forces_lanes<const W: usize>(

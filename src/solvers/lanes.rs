@@ -465,14 +465,15 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
             let time = step as f64 * h;
             let op = system.set_point_at_step(step, h);
             // Explicit forces at (q_i, BDF2 velocity).
-            for (((v, &x), &xp), &xpp) in vel[b..b + n]
-                .as_flattened_mut()
-                .iter_mut()
-                .zip(q[b..b + n].as_flattened())
-                .zip(q_prev[b..b + n].as_flattened())
-                .zip(q_prev2[b..b + n].as_flattened())
-            {
-                *v = (3.0 * x - 4.0 * xp + xpp) / two_h;
+            let bdf2 = |r: usize, vel: &mut [[f64; W]]| {
+                for l in 0..W {
+                    vel[r][l] = (3.0 * q[r][l] - 4.0 * q_prev[r][l] + q_prev2[r][l]) / two_h;
+                }
+            };
+            match &self.rate_rows {
+                // The other rows keep the last central rates, which nothing reads.
+                Some(rows) => rows.iter().for_each(|&r| bdf2(r + b, &mut vel)),
+                None => (b..b + n).for_each(|r| bdf2(r, &mut vel)),
             }
             for (t, noise) in noise_torque.iter_mut().zip(noises.iter_mut()) {
                 *t = noise.next_torque();
@@ -554,16 +555,8 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
                 for l in 0..W {
                     c[l] = h2 * fu[l][j];
                 }
-                add_scaled_column(simd, &c, col, &mut q_next[b..b + n]);
-            }
-            // Central velocity q̇_i.
-            for ((v, &xn), &xp) in vel[b..b + n]
-                .as_flattened_mut()
-                .iter_mut()
-                .zip(q_next[b..b + n].as_flattened())
-                .zip(q_prev[b..b + n].as_flattened())
-            {
-                *v = (xn - xp) / two_h;
+                let (lo, hi) = self.g_ranges[j];
+                add_scaled_column(simd, &c, &col[lo..hi], &mut q_next[b + lo..b + hi]);
             }
             for l in 0..W {
                 report[l].motor_torque = match &motor {
@@ -588,6 +581,16 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
                 break;
             }
             if observer.wants(step) {
+                // Central velocity q̇_i, for the observer alone (the next step's explicit forces
+                // read the extrapolated rates).
+                for ((v, &xn), &xp) in vel[b..b + n]
+                    .as_flattened_mut()
+                    .iter_mut()
+                    .zip(q_next[b..b + n].as_flattened())
+                    .zip(q_prev[b..b + n].as_flattened())
+                {
+                    *v = (xn - xp) / two_h;
+                }
                 let state = LaneState {
                     map: &map,
                     q: &q[b..b + n],
@@ -603,7 +606,9 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
             for l in 0..W {
                 let d = &mut drive[l];
                 d.current_prev = current[l];
-                d.top_speed_prev = top_row.map_or(0.0, |r| vel[r + b][l]);
+                // The central rate q̇_i of the top (the observer's, when it is shown).
+                d.top_speed_prev =
+                    top_row.map_or(0.0, |r| (q_next[r + b][l] - q_prev[r + b][l]) / two_h);
                 if let Some(pi) = motor.as_ref().and_then(|(td, _)| td.speed_control.as_ref()) {
                     d.frozen_prev = pi.frozen(current[l], voltage - d.top_speed_prev);
                 }
