@@ -269,6 +269,20 @@ struct Job<'a, S, P> {
     spec: &'a EnsembleSpec,
 }
 
+/// How many samples a worker claims when `remaining` are left for `threads` workers: a full
+/// batch of [`LANES`] while there are enough for every worker, then the rest shared out in
+/// batches of half width (which cost about half as much), so the last batches keep every
+/// thread busy instead of leaving one padded batch to one thread.
+fn batch_width(remaining: u64, threads: usize) -> u64 {
+    let (full, half) = (LANES as u64, (LANES / 2) as u64);
+    let threads = threads.max(1) as u64;
+    if remaining >= full * threads {
+        full
+    } else {
+        (remaining.div_ceil(threads).div_ceil(half) * half).min(full)
+    }
+}
+
 impl<S: Dynamics, P: Probe> Job<'_, S, P> {
     /// Runs samples `first .. first + paths.len()` (at most [`LANES`]) side by side on `scheme`,
     /// each into its path (`rows × channels`, overwritten): every sample bit-identical to a run
@@ -280,12 +294,29 @@ impl<S: Dynamics, P: Probe> Job<'_, S, P> {
         paths: &mut [Vec<f64>],
         abort: Option<&AtomicBool>,
     ) -> Vec<Result<(), Divergence>> {
-        let spec = self.spec;
         let count = paths.len();
         debug_assert!((1..=LANES).contains(&count));
+        if count <= LANES / 2 {
+            self.run_batch_of::<{ LANES / 2 }>(scheme, first, paths, abort)
+        } else {
+            self.run_batch_of::<LANES>(scheme, first, paths, abort)
+        }
+    }
+
+    /// [`Self::run_batch`] `W` lanes wide.
+    fn run_batch_of<const W: usize>(
+        &self,
+        scheme: &mut FixedStep,
+        first: u64,
+        paths: &mut [Vec<f64>],
+        abort: Option<&AtomicBool>,
+    ) -> Vec<Result<(), Divergence>> {
+        let spec = self.spec;
+        let count = paths.len();
+        debug_assert!((1..=W).contains(&count));
         // Lanes past the batch's samples repeat its first sample's noise; their results are
         // dropped.
-        let mut noises: [WhiteNoise; LANES] = std::array::from_fn(|l| {
+        let mut noises: [WhiteNoise; W] = std::array::from_fn(|l| {
             let sample = if l < count { first + l as u64 } else { first };
             WhiteNoise::new(spec.s0, spec.dt, spec.seed, sample)
         });
@@ -545,7 +576,7 @@ where
                             break;
                         }
                         let first = s.next;
-                        s.next = (first + LANES as u64).min(s.end);
+                        s.next = (first + batch_width(s.end - first, spec.threads)).min(s.end);
                         first..s.next
                     };
                     let mut paths: Vec<Vec<f64>> = {
@@ -680,4 +711,28 @@ where
         wall_time_s: start.elapsed().as_secs_f64(),
         status,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_last_batches_are_shared_out_at_half_width() {
+        // 100 samples on two threads: twelve full batches, then one of four.
+        let mut left = 100u64;
+        let mut widths = Vec::new();
+        while left > 0 {
+            let w = batch_width(left, 2).min(left);
+            widths.push(w);
+            left -= w;
+        }
+        assert_eq!(widths, [[8u64; 12].as_slice(), &[4]].concat());
+        // Eight samples on two threads: two batches of four, not one of eight on one thread.
+        assert_eq!(batch_width(8, 2), 4);
+        assert_eq!(batch_width(8, 1), 8);
+        assert_eq!(batch_width(3, 4), 4);
+        assert_eq!(batch_width(16, 2), 8);
+        assert_eq!(batch_width(12, 2), 8);
+    }
 }
