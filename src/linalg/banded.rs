@@ -321,6 +321,103 @@ impl BandedMatrix {
     }
 }
 
+impl BandedMatrix {
+    /// `y += a · A x₁` then `y += a · B x₂` ([`Self::mul_add_lanes`] twice, `B = other`) in one
+    /// pass over the rows, bit-identical to the two calls: each row adds the same terms in the
+    /// same order. With `a = ±1` the scale is exact, so `(a A_ik) x_k` is added or subtracted
+    /// as `A_ik x_k` without the multiplication. Falls back to the two calls when the band
+    /// structures differ or `a` is another number.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn mul_add_pair_lanes<S: Simd, const W: usize>(
+        &self,
+        simd: S,
+        a: f64,
+        x1: &[[f64; W]],
+        other: &BandedMatrix,
+        x2: &[[f64; W]],
+        y: &mut [[f64; W]],
+    ) {
+        let b = self.b;
+        let same = b == other.b
+            && b <= 4
+            && self.segments.len() == other.segments.len()
+            && self
+                .segments
+                .iter()
+                .zip(&other.segments)
+                .all(|(p, q)| (p.start, p.end, p.b) == (q.start, q.end, q.b));
+        if !same || !(a == 1.0 || a == -1.0) {
+            self.mul_add_lanes(simd, a, x1, y);
+            other.mul_add_lanes(simd, a, x2, y);
+            return;
+        }
+        for (s1, s2) in self.segments.iter().zip(&other.segments) {
+            let window = s1.start + b - s1.b..s1.end + b + s1.b;
+            let (w1, w2) = (&x1[window.clone()], &x2[window]);
+            let ys = &mut y[s1.start..s1.end];
+            let (c1, c2) = (&s1.coeffs[..], &s2.coeffs[..]);
+            macro_rules! pair {
+                ($nd:literal) => {
+                    if a < 0.0 {
+                        mul_add_pair_lanes_of::<S, W, $nd, true>(simd, c1, w1, c2, w2, ys)
+                    } else {
+                        mul_add_pair_lanes_of::<S, W, $nd, false>(simd, c1, w1, c2, w2, ys)
+                    }
+                };
+            }
+            match s1.b {
+                0 => pair!(1),
+                1 => pair!(3),
+                2 => pair!(5),
+                3 => pair!(7),
+                _ => pair!(9),
+            }
+        }
+    }
+}
+
+/// Two products into `y` over the lanes, row by row: the `ND` terms `c1_k x1[i + k]` then the
+/// `ND` terms `c2_k x2[i + k]`, each added (or, with `NEG`, subtracted) in order.
+#[inline(always)]
+fn mul_add_pair_lanes_of<S: Simd, const W: usize, const ND: usize, const NEG: bool>(
+    simd: S,
+    c1: &[f64],
+    x1: &[[f64; W]],
+    c2: &[f64],
+    x2: &[[f64; W]],
+    y: &mut [[f64; W]],
+) {
+    let nv = W / S::F64_LANES;
+    assert_eq!(nv * S::F64_LANES, W, "the lanes fill whole vectors");
+    for ((((yi, r1), r2), w1), w2) in y
+        .iter_mut()
+        .zip(c1.as_chunks::<ND>().0)
+        .zip(c2.as_chunks::<ND>().0)
+        .zip(x1.windows(ND))
+        .zip(x2.windows(ND))
+    {
+        let mut acc = [simd.splat_f64s(0.0); W];
+        let (yv, _) = S::as_mut_simd_f64s(&mut yi[..]);
+        acc[..nv].copy_from_slice(&yv[..nv]);
+        for (row, xs) in [(r1, w1), (r2, w2)] {
+            for k in 0..ND {
+                let c = simd.splat_f64s(row[k]);
+                let (xv, _) = S::as_simd_f64s(&xs[k][..]);
+                for j in 0..nv {
+                    let p = simd.mul_f64s(c, xv[j]);
+                    acc[j] = if NEG {
+                        simd.sub_f64s(acc[j], p)
+                    } else {
+                        simd.add_f64s(acc[j], p)
+                    };
+                }
+            }
+        }
+        yv[..nv].copy_from_slice(&acc[..nv]);
+    }
+}
+
 /// `y += a · A x` over the lanes for rows whose `ND` coefficients (`coeffs`, row by row) apply to
 /// the windows `x[i..i + ND]`.
 #[inline(always)]
@@ -1073,6 +1170,26 @@ mod tests {
             let (yl, sl) = pulp::Arch::new().dispatch(Both(&band, &chol, &xl, yl.clone()));
             assert_eq!(yl, yl_scalar);
             assert_eq!(sl, sl_scalar);
+            // Two products in one pass: the bits of the two calls, for a = ±1 (the exact scales)
+            // and another a (the fallback); the second matrix is the first scaled by 0.3.
+            let other = BandedMatrix::new(&a.linear_combination(0.3, &a, 0.0), &ord, bw);
+            let x2: Vec<[f64; W]> = xl.iter().map(|r| r.map(|v| 1.7 - 0.9 * v)).collect();
+            for scale in [1.0, -1.0, 0.5] {
+                let (mut pair, mut two) = (y0.clone(), y0.clone());
+                band.mul_add_pair_lanes(pulp::Scalar::new(), scale, &xl, &other, &x2, &mut pair);
+                band.mul_add_lanes(pulp::Scalar::new(), scale, &xl, &mut two);
+                other.mul_add_lanes(pulp::Scalar::new(), scale, &x2, &mut two);
+                let bits = |v: &[[f64; W]]| {
+                    v.iter()
+                        .flat_map(|r| r.map(f64::to_bits))
+                        .collect::<Vec<_>>()
+                };
+                assert_eq!(
+                    bits(&pair),
+                    bits(&two),
+                    "b {bw} a {scale}: pair of products"
+                );
+            }
             for l in 0..W {
                 let mut x = PaddedVector::zeros(n, bw);
                 for i in 0..n {

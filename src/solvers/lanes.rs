@@ -239,10 +239,14 @@ impl super::dispatch::LaneLoop for PaperScheme {
             );
             // q̈ = M⁻¹ (F − C q̇ − K q).
             acc[b..b + n].copy_from_slice(&f);
-            self.damping
-                .mul_add_lanes(simd, -1.0, &q_dot, &mut acc[b..b + n]);
-            self.stiffness
-                .mul_add_lanes(simd, -1.0, &q, &mut acc[b..b + n]);
+            self.damping.mul_add_pair_lanes(
+                simd,
+                -1.0,
+                &q_dot,
+                &self.stiffness,
+                &q,
+                &mut acc[b..b + n],
+            );
             self.m_factor.solve_lanes(simd, &mut acc);
             if step == 0 {
                 for (((p, &x), &v), &a) in q_prev
@@ -296,10 +300,14 @@ impl super::dispatch::LaneLoop for PaperScheme {
             {
                 *r = dt2 * fi;
             }
-            self.b_current
-                .mul_add_lanes(simd, 1.0, &q, &mut q_next[b..b + n]);
-            self.b_previous
-                .mul_add_lanes(simd, 1.0, &q_prev, &mut q_next[b..b + n]);
+            self.b_current.mul_add_pair_lanes(
+                simd,
+                1.0,
+                &q,
+                &self.b_previous,
+                &q_prev,
+                &mut q_next[b..b + n],
+            );
             self.a_factor.solve_lanes(simd, &mut q_next);
             // Eq. 51 (leapfrog current) with V_c and φ̇_top at t_i.
             if let Some((td, _)) = &motor {
@@ -499,10 +507,14 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
             {
                 *r = h2 * fi;
             }
-            self.b_current
-                .mul_add_lanes(simd, 1.0, &q, &mut q_next[b..b + n]);
-            self.b_previous
-                .mul_add_lanes(simd, 1.0, &q_prev, &mut q_next[b..b + n]);
+            self.b_current.mul_add_pair_lanes(
+                simd,
+                1.0,
+                &q,
+                &self.b_previous,
+                &q_prev,
+                &mut q_next[b..b + n],
+            );
             self.a_factor.solve_lanes(simd, &mut q_next);
 
             // Each lane's Newton on its implicit forces f_u.
