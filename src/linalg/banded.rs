@@ -134,6 +134,8 @@ pub struct BandedMatrix {
     by_row: Vec<f64>,
     /// Runs of rows whose nonzero entries lie within a narrower band (see [`BandSegment`]).
     segments: Vec<BandSegment>,
+    /// For diagonal `k`, the rows `lo..hi` between its first and last nonzero entry.
+    diag_rows: Vec<(usize, usize)>,
 }
 
 /// Rows `start..end` of a band matrix whose nonzero entries all lie within `b` of the diagonal
@@ -230,12 +232,22 @@ impl BandedMatrix {
                 .collect(),
         })
         .collect();
+        let diag_rows = diags
+            .chunks_exact(n.max(1))
+            .take(nd)
+            .map(|d| {
+                let lo = d.iter().position(|&v| v != 0.0).unwrap_or(0);
+                let hi = d.iter().rposition(|&v| v != 0.0).map_or(lo, |h| h + 1);
+                (lo, hi)
+            })
+            .collect();
         Self {
             n,
             b,
             diags,
             by_row,
             segments,
+            diag_rows,
         }
     }
 
@@ -255,13 +267,26 @@ impl BandedMatrix {
         let n = self.n;
         debug_assert_eq!(x_padded.len(), n + 2 * self.b);
         debug_assert_eq!(y.len(), n);
-        // Whole diagonals, the zeros included: over one vector the long loops vectorize, and the
-        // segments of `mul_add_lanes` would only add loop overhead (the sums are the same).
+        // Diagonal by diagonal, each over the rows between its first and last nonzero entry:
+        // over one vector the long loops vectorize, and the segments of `mul_add_lanes` would
+        // only add loop overhead. The exact scales ±1 add or subtract `d x` without the
+        // multiplication by `a` (the same bits).
         for (k, d) in self.diags.chunks_exact(n).enumerate() {
+            let (lo, hi) = self.diag_rows[k];
             // Row i uses x[i + k − b], i.e. padded index i + k.
-            let xs = &x_padded[k..k + n];
-            for ((yi, &di), &xi) in y.iter_mut().zip(d).zip(xs) {
-                *yi += a * di * xi;
+            let (d, xs, ys) = (&d[lo..hi], &x_padded[k + lo..k + hi], &mut y[lo..hi]);
+            if a == 1.0 {
+                for ((yi, &di), &xi) in ys.iter_mut().zip(d).zip(xs) {
+                    *yi += di * xi;
+                }
+            } else if a == -1.0 {
+                for ((yi, &di), &xi) in ys.iter_mut().zip(d).zip(xs) {
+                    *yi -= di * xi;
+                }
+            } else {
+                for ((yi, &di), &xi) in ys.iter_mut().zip(d).zip(xs) {
+                    *yi += a * di * xi;
+                }
             }
         }
     }
@@ -567,6 +592,12 @@ pub struct BandedCholesky {
 struct Lanes {
     len: usize,
     rows: Vec<usize>,
+    /// The rows' coefficients lane by lane, `[k][p][l]` for row `rows[k * LANES + l]`: the
+    /// forward and backward sweep's three (farthest first) and `1 / L_ii`, so each step of
+    /// the sweep is a few whole-vector operations.
+    fwd: Vec<[[f64; LANES]; 3]>,
+    bwd: Vec<[[f64; LANES]; 3]>,
+    inv: Vec<[f64; LANES]>,
 }
 
 const LANES: usize = 4;
@@ -577,8 +608,8 @@ const LANES: usize = 4;
 #[inline(always)]
 fn sweep_lanes(
     body: &mut [f64],
-    coeffs: &[f64],
-    inv: &[f64],
+    coeffs: &[[[f64; LANES]; 3]],
+    inv: &[[f64; LANES]],
     lane_rows: &[usize],
     steps: impl Iterator<Item = usize>,
 ) {
@@ -587,11 +618,11 @@ fn sweep_lanes(
         let rows: &[usize; LANES] = lane_rows[k * LANES..(k + 1) * LANES]
             .try_into()
             .expect("LANES rows");
+        let (r, d) = (&coeffs[k], &inv[k]);
+        let x: [f64; LANES] = std::array::from_fn(|l| body[rows[l]]);
         let mut s = [0.0f64; LANES];
         for l in 0..LANES {
-            let i = rows[l];
-            let r = &coeffs[3 * i..3 * i + 3];
-            s[l] = body[i] * inv[i] - r[0] * w0[l] - r[1] * w1[l] - r[2] * w2[l];
+            s[l] = x[l] * d[l] - r[0][l] * w0[l] - r[1][l] * w1[l] - r[2][l] * w2[l];
         }
         for l in 0..LANES {
             body[rows[l]] = s[l];
@@ -640,7 +671,30 @@ impl Lanes {
                 rows[k * LANES + l] = r;
             }
         }
-        Self { len, rows }
+        Self {
+            len,
+            rows,
+            fwd: Vec::new(),
+            bwd: Vec::new(),
+            inv: Vec::new(),
+        }
+    }
+
+    /// Lays out the coefficients lane by lane (`fwd`, `bwd`, `inv` with the dummy row `n`).
+    fn pack(&mut self, fwd: &[f64], bwd: &[f64], inv: &[f64]) {
+        let rows = |k: usize| &self.rows[k * LANES..(k + 1) * LANES];
+        let pack3 = |c: &[f64], k: usize| {
+            let r = rows(k);
+            std::array::from_fn(|p| std::array::from_fn(|l| c[3 * r[l] + p]))
+        };
+        let (f, b, v) = (
+            (0..self.len).map(|k| pack3(fwd, k)).collect(),
+            (0..self.len).map(|k| pack3(bwd, k)).collect(),
+            (0..self.len)
+                .map(|k| std::array::from_fn(|l| inv[rows(k)[l]]))
+                .collect(),
+        );
+        (self.fwd, self.bwd, self.inv) = (f, b, v);
     }
 }
 
@@ -718,6 +772,10 @@ impl BandedCholesky {
         fwd.extend(std::iter::repeat_n(0.0, b));
         bwd.extend(std::iter::repeat_n(0.0, b));
         inv_diag.push(0.0);
+        let mut lanes = lanes;
+        if let Some(l) = lanes.as_mut() {
+            l.pack(&fwd, &bwd, &inv_diag);
+        }
         Ok(Self {
             n,
             b,
@@ -770,13 +828,14 @@ impl BandedCholesky {
             .expect("lanes exist for half-bandwidth 3");
         // Rows 0..n and the dummy row n (the first trailing padding zero, kept zero).
         let body = &mut x[3..3 + n + 1];
-        let (fwd, bwd, inv) = (
-            &self.fwd[..3 * (n + 1)],
-            &self.bwd[..3 * (n + 1)],
-            &self.inv_diag[..n + 1],
+        sweep_lanes(body, &lanes.fwd, &lanes.inv, &lanes.rows, 0..lanes.len);
+        sweep_lanes(
+            body,
+            &lanes.bwd,
+            &lanes.inv,
+            &lanes.rows,
+            (0..lanes.len).rev(),
         );
-        sweep_lanes(body, fwd, inv, &lanes.rows, 0..lanes.len);
-        sweep_lanes(body, bwd, inv, &lanes.rows, (0..lanes.len).rev());
     }
 
     /// Overwrites `W` vectors side by side (structure of arrays, padded by `b` zero rows at each
