@@ -246,12 +246,14 @@ impl super::dispatch::StepLoop for CentralScheme {
                 let vp = work.inner_mut();
                 let bdf2 = |r: usize| (3.0 * qi[r] - 4.0 * qp[r] + qpp[r]) / (2.0 * h);
                 match &self.rate_rows {
-                    // The other rows keep the last central rates, which nothing reads.
-                    Some(rows) => rows.iter().for_each(|&r| vp[r] = bdf2(r)),
-                    None => (0..n).for_each(|r| vp[r] = bdf2(r)),
+                    // The other rates keep the last central ones, which nothing reads.
+                    Some(rows) => rows.iter().for_each(|&r| v_nat[ord.old(r)] = bdf2(r)),
+                    None => {
+                        (0..n).for_each(|r| vp[r] = bdf2(r));
+                        ord.scatter(work.inner(), &mut v_nat);
+                    }
                 }
             }
-            ord.scatter(work.inner(), &mut v_nat);
             let noise_torque = noise.next_torque();
             system.explicit_forces(op, &q_nat, &v_nat, noise_torque, &mut f_nat);
             ord.gather(&f_nat, &mut f);
