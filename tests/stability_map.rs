@@ -249,6 +249,23 @@ fn map_checks_its_grid_and_output_folder_before_any_work() {
         assert!(err.contains("10000"), "{err}");
         assert!(!out.exists());
     }
+    // One point of a range (COUNT 1 with FIRST ≠ LAST) is ambiguous: refused, not mapped at FIRST.
+    let out = dir.path().join("one");
+    let (code, err) = run(&[
+        "map",
+        "--speeds",
+        "10:20:1",
+        "--hook-load-ratios",
+        "0.6:0.6:1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("--speeds") && err.contains("10:20:1") && err.contains("COUNT 1"),
+        "{err}"
+    );
+    assert!(!out.exists());
     // An --out that is a file, or holds someone else's files: refused before the first point.
     let file = dir.path().join("a-file");
     std::fs::write(&file, "x").unwrap();

@@ -92,6 +92,12 @@ fn parse_range(s: &str) -> Result<(f64, f64, usize), String> {
             "`{s}`: FIRST and LAST must be finite and COUNT at least 1"
         ));
     }
+    if n == 1 && a != b {
+        return Err(format!(
+            "`{s}`: COUNT 1 is one point, so FIRST and LAST must be equal ({a} ≠ {b}); \
+             give COUNT at least 2 for the range, or `{a}:{a}:1`"
+        ));
+    }
     if n > MAX_POINTS {
         return Err(format!(
             "`{s}`: COUNT must be at most {MAX_POINTS} (a map holds at most {MAX_POINTS} points)"
