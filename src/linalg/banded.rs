@@ -861,19 +861,19 @@ impl BandedCholesky {
                 for seg in &self.fwd_segments {
                     match seg.b {
                         0 => scale_rows(simd, x, b, seg, inv),
-                        1 => sweep_forward::<S, W, 1>(simd, x, b, seg, inv),
-                        2 => sweep_forward::<S, W, 2>(simd, x, b, seg, inv),
-                        3 => sweep_forward::<S, W, 3>(simd, x, b, seg, inv),
-                        _ => sweep_forward::<S, W, 4>(simd, x, b, seg, inv),
+                        1 => sweep::<S, W, 1, true>(simd, x, b, seg, inv),
+                        2 => sweep::<S, W, 2, true>(simd, x, b, seg, inv),
+                        3 => sweep::<S, W, 3, true>(simd, x, b, seg, inv),
+                        _ => sweep::<S, W, 4, true>(simd, x, b, seg, inv),
                     }
                 }
                 for seg in self.bwd_segments.iter().rev() {
                     match seg.b {
                         0 => scale_rows(simd, x, b, seg, inv),
-                        1 => sweep_backward::<S, W, 1>(simd, x, b, seg, inv),
-                        2 => sweep_backward::<S, W, 2>(simd, x, b, seg, inv),
-                        3 => sweep_backward::<S, W, 3>(simd, x, b, seg, inv),
-                        _ => sweep_backward::<S, W, 4>(simd, x, b, seg, inv),
+                        1 => sweep::<S, W, 1, false>(simd, x, b, seg, inv),
+                        2 => sweep::<S, W, 2, false>(simd, x, b, seg, inv),
+                        3 => sweep::<S, W, 3, false>(simd, x, b, seg, inv),
+                        _ => sweep::<S, W, 4, false>(simd, x, b, seg, inv),
                     }
                 }
             }
@@ -956,11 +956,11 @@ fn scale_rows<S: Simd, const W: usize>(
     }
 }
 
-/// The forward sweep over a segment whose rows reach the `B` unknowns before them, carried in
-/// registers (row `i − B + p` at `w[p]`, farthest first: the order of the single-vector sums);
-/// row `r` of the system is `x[pad + r]`.
+/// A sweep over a segment (forward: its rows reach the `B` unknowns before them; backward: the
+/// `B` after them), those unknowns carried in registers (row `i ∓ B ± p` at `w[p]`, farthest
+/// first: the order of the single-vector sums); row `r` of the system is `x[pad + r]`.
 #[inline(always)]
-fn sweep_forward<S: Simd, const W: usize, const B: usize>(
+fn sweep<S: Simd, const W: usize, const B: usize, const FORWARD: bool>(
     simd: S,
     x: &mut [[f64; W]],
     pad: usize,
@@ -969,39 +969,29 @@ fn sweep_forward<S: Simd, const W: usize, const B: usize>(
 ) {
     let nv = W / S::F64_LANES;
     assert_eq!(nv * S::F64_LANES, W, "the lanes fill whole vectors");
-    let (before, body) = x.split_at_mut(pad + seg.start);
-    let k = before.len() - B;
-    let mut w: [[S::f64s; W]; B] = std::array::from_fn(|p| load_lanes(simd, &before[k + p]));
-    for ((xi, row), &d) in body[..seg.end - seg.start]
+    let (lo, hi) = (pad + seg.start, pad + seg.end);
+    let w: [[S::f64s; W]; B] = std::array::from_fn(|p| {
+        load_lanes(simd, &x[if FORWARD { lo - B + p } else { hi + B - 1 - p }])
+    });
+    let rows = x[lo..hi]
         .iter_mut()
         .zip(seg.coeffs.as_chunks::<B>().0)
-        .zip(&inv[seg.start..seg.end])
-    {
-        let s = substitute_row(simd, xi, row, d, &w);
-        w = std::array::from_fn(|p| if p + 1 < B { w[p + 1] } else { s });
+        .zip(&inv[seg.start..seg.end]);
+    if FORWARD {
+        chain(simd, w, rows);
+    } else {
+        chain(simd, w, rows.rev());
     }
 }
 
-/// The backward sweep over a segment whose rows reach the `B` unknowns after them (row
-/// `i + B − p` at `w[p]`, farthest first).
+/// The substitution rows `rows` in turn, each with the window `w` of the last `B` unknowns.
 #[inline(always)]
-fn sweep_backward<S: Simd, const W: usize, const B: usize>(
+fn chain<'a, S: Simd, const W: usize, const B: usize>(
     simd: S,
-    x: &mut [[f64; W]],
-    pad: usize,
-    seg: &BandSegment,
-    inv: &[f64],
+    mut w: [[S::f64s; W]; B],
+    rows: impl Iterator<Item = ((&'a mut [f64; W], &'a [f64; B]), &'a f64)>,
 ) {
-    let nv = W / S::F64_LANES;
-    assert_eq!(nv * S::F64_LANES, W, "the lanes fill whole vectors");
-    let (body, after) = x[pad + seg.start..].split_at_mut(seg.end - seg.start);
-    let mut w: [[S::f64s; W]; B] = std::array::from_fn(|p| load_lanes(simd, &after[B - 1 - p]));
-    for ((xi, row), &d) in body
-        .iter_mut()
-        .zip(seg.coeffs.as_chunks::<B>().0)
-        .zip(&inv[seg.start..seg.end])
-        .rev()
-    {
+    for ((xi, row), &d) in rows {
         let s = substitute_row(simd, xi, row, d, &w);
         w = std::array::from_fn(|p| if p + 1 < B { w[p + 1] } else { s });
     }

@@ -14,7 +14,7 @@
 use super::central_difference::{
     Divergence, Dynamics, NoiseSource, PaperScheme, StepView, check_finite,
 };
-use crate::linalg::Ordering;
+use crate::linalg::{BandedCholesky, BandedMatrix, Ordering};
 use crate::model::{ForceReport, Lanes};
 
 /// Runs per batch: 8 doubles, one AVX-512 register or two AVX2 ones.
@@ -70,6 +70,30 @@ fn add_scaled_column<S: pulp::Simd, const W: usize>(
             xv[j] = simd.add_f64s(xv[j], simd.mul_f64s(cv[j], gv));
         }
     }
+}
+
+/// Eq. 43 over the lanes, as both fixed-step schemes take it:
+/// `A q_{i+1} = Δt² F_i + (2M − Δt² K) q_i + (Δt/2 C − M) q_{i−1}` (`q_next` padded like `q`).
+#[inline(always)]
+fn displacement_update<S: pulp::Simd, const W: usize>(
+    simd: S,
+    [b_current, b_previous]: [&BandedMatrix; 2],
+    a_factor: &BandedCholesky,
+    dt2: f64,
+    f: &[[f64; W]],
+    [q, q_prev]: [&[[f64; W]]; 2],
+    q_next: &mut [[f64; W]],
+) {
+    let (n, b) = (f.len(), b_current.bandwidth());
+    for (r, &fi) in q_next[b..b + n]
+        .as_flattened_mut()
+        .iter_mut()
+        .zip(f.as_flattened())
+    {
+        *r = dt2 * fi;
+    }
+    b_current.mul_add_pair_lanes(simd, 1.0, q, b_previous, q_prev, &mut q_next[b..b + n]);
+    a_factor.solve_lanes(simd, q_next);
 }
 
 /// The lanes' state at a step, for the observer.
@@ -293,22 +317,15 @@ impl super::dispatch::LaneLoop for PaperScheme {
             }
 
             // Eq. 43: A q_{i+1} = Δt² F_i + (2M − Δt² K) q_i + (Δt/2 C − M) q_{i−1}.
-            for (r, &fi) in q_next[b..b + n]
-                .as_flattened_mut()
-                .iter_mut()
-                .zip(f.as_flattened())
-            {
-                *r = dt2 * fi;
-            }
-            self.b_current.mul_add_pair_lanes(
+            displacement_update(
                 simd,
-                1.0,
-                &q,
-                &self.b_previous,
-                &q_prev,
-                &mut q_next[b..b + n],
+                [&self.b_current, &self.b_previous],
+                &self.a_factor,
+                dt2,
+                &f,
+                [&q, &q_prev],
+                &mut q_next,
             );
-            self.a_factor.solve_lanes(simd, &mut q_next);
             // Eq. 51 (leapfrog current) with V_c and φ̇_top at t_i.
             if let Some((td, _)) = &motor {
                 let voltage = model.command_voltage(op_index);
@@ -500,22 +517,15 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
                 &mut f,
                 &mut scratch,
             );
-            for (r, &fi) in q_next[b..b + n]
-                .as_flattened_mut()
-                .iter_mut()
-                .zip(f.as_flattened())
-            {
-                *r = h2 * fi;
-            }
-            self.b_current.mul_add_pair_lanes(
+            displacement_update(
                 simd,
-                1.0,
-                &q,
-                &self.b_previous,
-                &q_prev,
-                &mut q_next[b..b + n],
+                [&self.b_current, &self.b_previous],
+                &self.a_factor,
+                h2,
+                &f,
+                [&q, &q_prev],
+                &mut q_next,
             );
-            self.a_factor.solve_lanes(simd, &mut q_next);
 
             // Each lane's Newton on its implicit forces f_u.
             let voltage = system.command_voltage(op);
