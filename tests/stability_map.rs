@@ -98,6 +98,9 @@ fn map_command_writes_the_grid_and_refuses_bad_points() {
             String::from_utf8_lossy(&o.stderr)
         );
         assert!(!bad.exists(), "{args:?} wrote output");
+        // Refused before the banner: nothing says the map started.
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!err.contains("drillsim map:"), "{args:?}: {err}");
     }
     let o = Command::new(bin)
         .args([

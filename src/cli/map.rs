@@ -9,10 +9,12 @@ use drillsim::output::files::write_json;
 use drillsim::output::format::{fmt_sig, fmt_step};
 use drillsim::simulation::default_window;
 use drillsim::stability_map::{
-    GainGrid, MapPoint, MapRequest, MapSummary, linspace, map_warnings, run_map_with_progress,
+    GainGrid, MapPoint, MapRequest, MapSummary, linspace, map_warnings, prepare_map_share,
+    run_map_jobs,
 };
 use std::path::PathBuf;
 use std::sync::Mutex;
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 /// Arguments of `drillsim map`.
@@ -216,6 +218,12 @@ pub fn run(args: MapArgs) -> Result<(), CliError> {
     // The output folder is checked before any work and filled in a staging folder beside it,
     // swapped in at the end: an interrupted map leaves the previous result as it was.
     let dir = super::durable::prepare_output(&args.out, false)?;
+    // Every point is built and checked before the banner and before any runs: bad points are
+    // refused with status 2.
+    let jobs = prepare_map_share(&case, &req, 0..usize::MAX).map_err(|e| {
+        let _ = std::fs::remove_dir_all(dir.staging());
+        map_error(e)
+    })?;
     let (duration, threads) = (req.duration, req.threads);
     let (nx, ny) = match &req.gains {
         Some(g) => (g.kp_nm_s_rad.len(), g.ki_nm_rad.len()),
@@ -243,8 +251,7 @@ pub fn run(args: MapArgs) -> Result<(), CliError> {
             p.update(done as u64);
         }
     };
-    // Every point is built and checked before any runs: bad points are refused with status 2.
-    let points = run_map_with_progress(&case, &req, &report);
+    let points = run_map_jobs(&jobs, &req, &report, &AtomicBool::new(false));
     if let Ok(p) = progress.lock() {
         p.finish();
     }
