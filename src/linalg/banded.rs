@@ -879,37 +879,35 @@ impl BandedCholesky {
             }
             _ => {
                 for i in 0..n {
-                    let row = &self.fwd[i * b..(i + 1) * b];
-                    let inv = self.inv_diag[i];
-                    let mut s = x[i + b];
-                    for l in 0..W {
-                        s[l] *= inv;
-                    }
-                    for p in 0..b {
-                        let (c, xp) = (row[p], x[i + p]);
-                        for l in 0..W {
-                            s[l] -= c * xp[l];
-                        }
-                    }
-                    x[i + b] = s;
+                    self.substitute_row_dynamic(x, i, true);
                 }
                 for i in (0..n).rev() {
-                    let row = &self.bwd[i * b..(i + 1) * b];
-                    let inv = self.inv_diag[i];
-                    let mut s = x[i + b];
-                    for l in 0..W {
-                        s[l] *= inv;
-                    }
-                    for p in 0..b {
-                        let (c, xp) = (row[p], x[i + 2 * b - p]);
-                        for l in 0..W {
-                            s[l] -= c * xp[l];
-                        }
-                    }
-                    x[i + b] = s;
+                    self.substitute_row_dynamic(x, i, false);
                 }
             }
         }
+    }
+
+    /// Row `i` of the forward (`x_i / L_ii − Σ_p c_p x_{i−b+p}`) or backward
+    /// (`x_i / L_ii − Σ_p c_p x_{i+b−p}`) substitution over `W` lanes, any half-bandwidth: the
+    /// operations of [`Self::solve_dynamic`] lane by lane.
+    #[inline(always)]
+    fn substitute_row_dynamic<const W: usize>(&self, x: &mut [[f64; W]], i: usize, forward: bool) {
+        let b = self.b;
+        let coeffs = if forward { &self.fwd } else { &self.bwd };
+        let row = &coeffs[i * b..(i + 1) * b];
+        let inv = self.inv_diag[i];
+        let mut s = x[i + b];
+        for v in s.iter_mut() {
+            *v *= inv;
+        }
+        for (p, &c) in row.iter().enumerate() {
+            let xp = x[if forward { i + p } else { i + 2 * b - p }];
+            for (v, &y) in s.iter_mut().zip(&xp) {
+                *v -= c * y;
+            }
+        }
+        x[i + b] = s;
     }
 
     #[inline(always)]
