@@ -124,7 +124,8 @@ fn sigma_scales_with_the_square_root_of_s0() {
     assert_eq!(a.mean, b.mean);
 }
 
-/// Convergence under step refinement: the window σ of every channel at Δt = 2e-4, 1e-4, 5e-5 s
+/// Convergence under step refinement: the window σ of every channel that the noise has reached
+/// at Δt = 2e-4, 1e-4, 5e-5 s
 /// (0.1–0.2 s of the paper's S₀ = 200 case): the change from the second to the third step is
 /// at most 0.6 of the change from the first to the second (first order or better: the paper
 /// scheme's velocity recursion is forward Euler), and at most 3 % of σ.
@@ -144,7 +145,9 @@ fn sigma_converges_under_step_refinement() {
         ]
     };
     let (s1, s2, s3) = (sig(2e-4), sig(1e-4), sig(5e-5));
-    for ch in 0..7 {
+    // The top speed (channel 1) is left out, as above: over 0.2 s the torsional wave has not
+    // reached the top, and its σ (about 3e-8 rad/s against 1e-3 once it has) is rounding.
+    for ch in [0, 2, 3, 4, 5, 6] {
         let (d12, d23) = ((s1[ch] - s2[ch]).abs(), (s2[ch] - s3[ch]).abs());
         eprintln!(
             "channel {ch}: {:.6e} {:.6e} {:.6e}  changes {:.3e} {:.3e}",

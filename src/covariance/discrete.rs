@@ -213,6 +213,17 @@ impl TangentMap {
             r: r1,
             s,
             condition: bs.condition,
+            // Kept modes renumbered, component by component.
+            blocks: bs
+                .blocks
+                .iter()
+                .map(|b| {
+                    b.iter()
+                        .filter_map(|i| keep.iter().position(|k| k == i))
+                        .collect::<Vec<_>>()
+                })
+                .filter(|b| !b.is_empty())
+                .collect(),
         };
         Self {
             n: self.n,

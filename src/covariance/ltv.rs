@@ -81,6 +81,9 @@ pub struct EigenBasis {
     pub s: usize,
     /// Condition number estimate `‖V‖_F ‖V⁻¹‖_F / m` of the eigenvectors.
     pub condition: f64,
+    /// The decoupled components of `A₀` (state indices; mode `j` belongs to the component of
+    /// state `j`, each component diagonalised on its own states).
+    pub blocks: Vec<Vec<usize>>,
 }
 
 /// Largest accepted eigenvector condition number.
@@ -178,6 +181,7 @@ impl EigenBasis {
             r,
             s,
             condition,
+            blocks,
         })
     }
 

@@ -26,6 +26,7 @@
 //! the same noise. [`ltv`] keeps the continuous-time low-rank core (eigenbasis, ETD2RK, Lyapunov)
 //! with its closed-form tests (tests/covariance.rs); the drill-string driver no longer uses it.
 
+pub mod blocked;
 pub mod control;
 pub mod discrete;
 pub mod jacobian;
@@ -329,6 +330,38 @@ pub(crate) fn output_maps(
     }
 }
 
+/// The real output maps of every channel with unit coefficients on every state it may read:
+/// which components the outputs touch (so which blocks the recursion keeps).
+fn structural_outputs(model: &Model, basis: &blocked::RealBasis) -> Vec<Vec<f64>> {
+    let n = model.n_dofs();
+    let d = model.dofs;
+    let mut lists: Vec<Vec<(usize, f64)>> = vec![
+        vec![(2 * n + d.bit_theta, 1.0)],
+        vec![(d.bit_u, 1.0)],
+        vec![
+            (d.bit_u, 1.0),
+            (2 * n + d.bit_u, 1.0),
+            (d.bit_theta, 1.0),
+            (2 * n + d.bit_theta, 1.0),
+        ],
+    ];
+    if let Some(t) = d.top_theta {
+        lists.push(vec![(2 * n + t, 1.0)]);
+    }
+    if let Some((a, b)) = d.bit_lateral {
+        lists.push(vec![(a, 1.0)]);
+        lists.push(vec![(b, 1.0)]);
+    }
+    lists
+        .iter()
+        .map(|h| {
+            let mut out = vec![0.0; basis.m];
+            basis.project_output(h, &mut out);
+            out
+        })
+        .collect()
+}
+
 /// What the deterministic pass gives the covariance and the control variate: the response, its
 /// switching, and the tangent map with the pattern of its time-varying Jacobian.
 #[derive(Debug, Clone)]
@@ -350,6 +383,48 @@ pub struct Setup {
     pub g_const: Vec<f64>,
     /// Wall-clock time of the deterministic pass [s].
     pub deterministic_time_s: f64,
+    /// The Jacobians and output maps of every step, kept from the deterministic pass when they
+    /// fit in [`REPLAY_LIMIT_BYTES`], so the recursion needs no second pass.
+    pub replay: Option<Replay>,
+}
+
+/// Largest record of the deterministic pass kept for the recursion (beyond it the run is
+/// integrated a second time alongside the recursion).
+pub const REPLAY_LIMIT_BYTES: usize = 1 << 29;
+
+/// The force Jacobians of every step and the output maps of every output row, as the
+/// deterministic pass found them.
+#[derive(Debug, Clone, Default)]
+pub struct Replay {
+    /// Start of each step's entries in `entries` (one more than the steps).
+    offsets: Vec<usize>,
+    /// `(DOF written, tangent-state entry read, value)`: the displacement derivatives of a step
+    /// then its rate derivatives, as [`jacobian::force_jacobian`] lists them.
+    entries: Vec<(u32, u32, f64)>,
+    /// The output maps of each output row.
+    maps: Vec<ChannelMaps>,
+}
+
+impl Replay {
+    /// `G` of step `i` (row-major `writes × reads`, without the constant part): the same sums
+    /// as [`jacobian_block`].
+    fn jacobian(
+        &self,
+        i: usize,
+        wpos: &[usize],
+        rpos: &[usize],
+        s: usize,
+        g_const: &[f64],
+        g: &mut [f64],
+    ) {
+        g.copy_from_slice(g_const);
+        for v in g.iter_mut() {
+            *v = -*v;
+        }
+        for &(a, b, val) in &self.entries[self.offsets[i]..self.offsets[i + 1]] {
+            g[wpos[a as usize] * s + rpos[b as usize]] += val;
+        }
+    }
 }
 
 /// Runs the deterministic response of `model` under `run` from the static state, calling
@@ -437,6 +512,8 @@ pub fn setup_until(
     let mut pattern = std::collections::BTreeSet::new();
     let mut jac = ForceJacobian::new();
     let mut g_const_bit = (0.0, 0.0);
+    let mut replay = Some(Replay::default());
+    let mut out_maps: ChannelMaps = Default::default();
     integrate(&mut |v: &StepView<'_>| {
         let mut wall = false;
         for (k, l) in model.lateral_nodes.iter().enumerate() {
@@ -462,6 +539,27 @@ pub fn setup_until(
         }
         for &(i, j, _) in &jac.dv {
             pattern.insert((i, 2 * n + j));
+        }
+        if let Some(rp) = replay.as_mut() {
+            if v.step < n_steps {
+                rp.offsets.push(rp.entries.len());
+                for &(i, j, val) in &jac.dq {
+                    rp.entries.push((i as u32, j as u32, val));
+                }
+                for &(i, j, val) in &jac.dv {
+                    rp.entries.push((i as u32, (2 * n + j) as u32, val));
+                }
+            }
+            if v.step.is_multiple_of(every) {
+                output_maps(model, &op, v.q, v.q_dot, &mut out_maps);
+                rp.maps.push(out_maps.clone());
+            }
+            let bytes = rp.entries.len() * std::mem::size_of::<(u32, u32, f64)>()
+                + rp.offsets.len() * 8
+                + rp.maps.len() * 7 * 64;
+            if bytes > REPLAY_LIMIT_BYTES {
+                replay = None;
+            }
         }
         if v.step == 0 {
             let g = bit_rock_gradient(model, &op, v.q[d.bit_u], v.q_dot[d.bit_u], 0.0, 0.0);
@@ -524,6 +622,10 @@ pub fn setup_until(
         rpos,
         g_const,
         deterministic_time_s,
+        replay: replay.map(|mut r| {
+            r.offsets.push(r.entries.len());
+            r
+        }),
     })
 }
 
@@ -573,6 +675,7 @@ fn run_covariance_impl(
         rpos,
         g_const,
         deterministic_time_s,
+        replay,
     } = setup_until(model, run, stop)?;
     let start = Instant::now();
     let integrate = |observer: &mut dyn FnMut(&StepView<'_>)| {
@@ -605,7 +708,59 @@ fn run_covariance_impl(
     let first = n_steps - per_rev;
     let mut deflated = Vec::new();
 
-    if !req.stationary {
+    if !req.stationary && !reference && matches!(req.modes, Modes::All) {
+        // Pass 2: the recursion along the deterministic run, in the real modal basis by blocks
+        // (blocked.rs; the same recursion as `Recursion`, fewer terms).
+        let basis =
+            blocked::RealBasis::new(map).map_err(|e| CovarianceError::Integrator(e.to_string()))?;
+        let structure = structural_outputs(model, &basis);
+        let mut brec = blocked::BlockRecursion::new(&basis, run.dt, req.s0, &structure);
+        let mut hreal = vec![0.0; m];
+        let mut scratch = vec![0.0; m];
+        if let Some(rp) = replay.as_ref() {
+            // The recursion from the deterministic pass's record, on up to two threads.
+            let g_of =
+                |i: u64, g: &mut [f64]| rp.jacobian(i as usize, &wpos, &rpos, s, &g_const, g);
+            let finished = brec.run(
+                n_steps,
+                rayon::current_num_threads(),
+                &g_of,
+                &|i| i.is_multiple_of(every),
+                &mut |i, view| {
+                    let row = (i / every) as usize;
+                    for ch in 0..7 {
+                        basis.project_output(&rp.maps[row][ch], &mut hreal);
+                        std[row * 7 + ch] = view.variance(&hreal, &mut scratch).sqrt();
+                    }
+                },
+                stop,
+            );
+            if !finished {
+                return Err(RunError::Interrupted {
+                    time_s: brec.steps() as f64 * run.dt,
+                }
+                .into());
+            }
+        } else {
+            integrate(&mut |v: &StepView<'_>| {
+                let op = model.schedule.point(v.operating_point);
+                if v.step.is_multiple_of(every) {
+                    let row = (v.step / every) as usize;
+                    output_maps(model, &op, v.q, v.q_dot, &mut maps);
+                    for ch in 0..7 {
+                        basis.project_output(&maps[ch], &mut hreal);
+                        std[row * 7 + ch] = brec.variance(&hreal, &mut scratch).sqrt();
+                    }
+                }
+                if v.step < n_steps {
+                    jacobian_block(
+                        model, &op, v.q, v.q_dot, &mut jac, &wpos, &rpos, n, s, &g_const, &mut g,
+                    );
+                    brec.step(&g);
+                }
+            })?;
+        }
+    } else if !req.stationary {
         // Pass 2: the recursion along the deterministic run.
         integrate(&mut |v: &StepView<'_>| {
             let op = model.schedule.point(v.operating_point);

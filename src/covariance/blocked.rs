@@ -1,0 +1,1306 @@
+//! The covariance recursion of docs/model.md §19 in the real modal basis, block by block.
+//!
+//! [`super::discrete::Recursion`] carries the whole complex `m × m` covariance `X̃` in the
+//! eigenbasis of `L` and adds a dense update of `2s + 1` columns every step. This is the same
+//! recursion with three savings, none of which drops a term:
+//!
+//! 1. **Real coordinates.** A conjugate pair `λ, λ̄` with eigenvectors `v, v̄` becomes the real pair
+//!    `Re v, Im v` on which `L` acts as `[[a, b], [−b, a]]` (`λ = a + ib`), a real eigenvalue its
+//!    real eigenvector. The covariance `Z` is then real: one multiply–add per term instead of four.
+//! 2. **Blocks.** `L` decouples into components (in the drill string: axial, torsion with the
+//!    motor, the two bending planes); every read of the time-varying Jacobian `G` lies in a few of
+//!    them, the *core*. The update adds `Ū R̄ + R̄ᵀ Ūᵀ + q c̄ c̄ᵀ`, whose write columns `Ū` live on one
+//!    component each, so each block of `Z` gets only the terms of its own components. A block
+//!    between two non-core components is never read by any update; it is kept only when an output
+//!    reads it (σ of a channel is `hᵀ X h`). In the paper case the cross block of the two bending
+//!    planes is never formed.
+//! 3. **Two threads.** Every kept sub-block (a component of the rows against one of the
+//!    columns) is updated from the same step quantities (`R̄`, `Ū`, `c̄`, formed from the reads
+//!    of the last step), and writes its own columns of the next reads. [`BlockRecursion::run`]
+//!    shares the sub-blocks out between two threads that meet at a barrier after each step; the
+//!    arithmetic of each sub-block is the same whichever thread does it, so the results are
+//!    bit-identical for any thread count.
+//!
+//! In the rotating frame `X = Λᵉ Z Λᵉᵀ` (as in [`super::discrete::Recursion`]) a step is, with the
+//! reads `Y = W X`:
+//!
+//! `Ŵ = W Λᵉ`, `Ŷ = Ŵ Z`, `T = Ŷ Ŵᵀ`, `S = G T Gᵀ`, `Ū = Λ^{−e−1} U`, `c̄ = Λ^{−e−1} c`,
+//! `R̄ᵀ = Ŷᵀ Gᵀ + ½ Ū S`, `Z ← Z + Ū R̄ + R̄ᵀ Ūᵀ + q c̄ c̄ᵀ`,
+//!
+//! which is `X ← Φ X Φᵀ + q c cᵀ` with `Φ = Λ + U G W` (expand `Φ X Φᵀ` with `W X = Y`). Every
+//! [`BlockRecursion::anchor_every`] steps `Z` is mapped back to `X` and `e` reset.
+
+use super::discrete::TangentMap;
+use faer::c64;
+use std::ops::Range;
+
+/// What one real coordinate is in terms of the complex eigenbasis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Coord {
+    /// A real eigenvalue: the eigenvector `v = e^{iφ} r`, `r` real; the coordinate `e^{iφ} x̃`.
+    Real { mode: usize, phase: c64 },
+    /// `Re v` of a pair (`λ` with positive imaginary part): the coordinate `2 Re x̃`.
+    PairRe { mode: usize },
+    /// `Im v` of the same pair: the coordinate `−2 Im x̃`.
+    PairIm { mode: usize },
+}
+
+/// A column vector restricted to one component (a write column of `U`, the noise column).
+#[derive(Debug, Clone)]
+struct Piece {
+    /// Row of `G` (for a write) or unused (noise).
+    row: usize,
+    /// Component.
+    comp: usize,
+    /// Entries over the component's range.
+    v: Vec<f64>,
+}
+
+/// The tangent map in the real modal basis, blocked by components (built once per run).
+#[derive(Debug, Clone)]
+pub struct RealBasis {
+    /// States.
+    pub m: usize,
+    coords: Vec<Coord>,
+    /// The multiplier of each real coordinate (a pair's two coordinates carry `λ` with positive
+    /// imaginary part).
+    lambda: Vec<c64>,
+    /// Whether coordinate `i` starts a pair (`i`, `i + 1`).
+    pair_start: Vec<bool>,
+    /// Component ranges, the core's components first.
+    comps: Vec<Range<usize>>,
+    /// The core: the components holding the reads, `0..core_end`.
+    core_end: usize,
+    /// Reads `W` (row-major `s × m`, real coordinates).
+    w: Vec<f64>,
+    /// The write columns of `U`, split by component.
+    writes: Vec<Piece>,
+    /// The noise column `c`, split by component.
+    noise: Vec<Piece>,
+    /// The column of the first step (`Λ d + c`: the noise of step 0 also enters `q₋₁`).
+    start: Vec<Piece>,
+    /// `r` (rows of `G`) and `s` (columns).
+    r: usize,
+    s: usize,
+    /// The eigenvectors (row-major `m × m`, complex modes) for output maps.
+    v: Vec<c64>,
+}
+
+/// Why the real basis could not be formed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("the eigenvalues of a component of the linearised step do not come in conjugate pairs")]
+pub struct UnpairedEigenvalues;
+
+impl RealBasis {
+    /// The real form of `map`'s eigenbasis. `outputs` are the components every output map may
+    /// read (a channel's variance needs the blocks between them), given as state indices.
+    pub fn new(map: &TangentMap) -> Result<Self, UnpairedEigenvalues> {
+        let bs = &map.basis;
+        let m = bs.m;
+        let (r, s) = (map.writes.len(), map.reads.len());
+        // Components of the modes: mode j belongs to the component of state j (EigenBasis
+        // diagonalises each component on its own states).
+        let mut comp_of_mode = vec![usize::MAX; m];
+        for (b, block) in bs.blocks.iter().enumerate() {
+            for &j in block {
+                comp_of_mode[j] = b;
+            }
+        }
+        let nb = bs.blocks.len();
+        // The core: components of the read states.
+        let mut is_core = vec![false; nb];
+        for &rd in &map.reads {
+            is_core[comp_of_mode[rd]] = true;
+        }
+        let order: Vec<usize> = (0..nb)
+            .filter(|&b| is_core[b])
+            .chain((0..nb).filter(|&b| !is_core[b]))
+            .collect();
+        let mut coords = Vec::with_capacity(m);
+        let mut lambda = Vec::with_capacity(m);
+        let mut pair_start = Vec::with_capacity(m);
+        let mut comps = Vec::with_capacity(nb);
+        let mut core_end = 0;
+        for &b in &order {
+            let start = coords.len();
+            let (mut pos, mut neg) = (0usize, 0usize);
+            for &j in &bs.blocks[b] {
+                let l = bs.lambda[j];
+                if l.im > 0.0 {
+                    pos += 1;
+                    coords.push(Coord::PairRe { mode: j });
+                    coords.push(Coord::PairIm { mode: j });
+                    lambda.extend([l, l]);
+                    pair_start.extend([true, false]);
+                } else if l.im < 0.0 {
+                    neg += 1;
+                } else {
+                    // The phase of the largest entry of the eigenvector.
+                    let mut best = c64::new(1.0, 0.0);
+                    let mut big = -1.0;
+                    for i in 0..m {
+                        let x = bs.v[i * m + j];
+                        if x.norm() > big {
+                            big = x.norm();
+                            best = x;
+                        }
+                    }
+                    let phase = if big > 0.0 {
+                        best / best.norm()
+                    } else {
+                        c64::new(1.0, 0.0)
+                    };
+                    coords.push(Coord::Real { mode: j, phase });
+                    lambda.push(l);
+                    pair_start.push(false);
+                }
+            }
+            if pos != neg {
+                return Err(UnpairedEigenvalues);
+            }
+            comps.push(start..coords.len());
+            if is_core[b] {
+                core_end = coords.len();
+            }
+        }
+        debug_assert_eq!(coords.len(), m);
+        // Column vectors (complex modal coordinates → real coordinates).
+        let column = |x: &dyn Fn(usize) -> c64| -> Vec<f64> {
+            coords
+                .iter()
+                .map(|c| match *c {
+                    Coord::Real { mode, phase } => (x(mode) * phase).re,
+                    Coord::PairRe { mode } => 2.0 * x(mode).re,
+                    Coord::PairIm { mode } => -2.0 * x(mode).im,
+                })
+                .collect()
+        };
+        let split = |v: &[f64], row: usize| -> Vec<Piece> {
+            comps
+                .iter()
+                .enumerate()
+                .filter(|(_, rg)| v[(*rg).clone()].iter().any(|&x| x != 0.0))
+                .map(|(ci, rg)| Piece {
+                    row,
+                    comp: ci,
+                    v: v[rg.clone()].to_vec(),
+                })
+                .collect()
+        };
+        let mut writes = Vec::new();
+        for l in 0..r {
+            let col = column(&|j| bs.u[j * (r + 1) + l]);
+            writes.extend(split(&col, l));
+        }
+        let noise = split(&column(&|j| bs.b[j]), 0);
+        let start = split(
+            &column(&|j| bs.lambda[j] * bs.u[j * (r + 1) + r] + bs.b[j]),
+            0,
+        );
+        let mut w = vec![0.0; s * m];
+        for k in 0..s {
+            let row = Self::functional(&coords, &|j| bs.w[k * m + j]);
+            w[k * m..(k + 1) * m].copy_from_slice(&row);
+        }
+        Ok(Self {
+            m,
+            coords,
+            lambda,
+            pair_start,
+            comps,
+            core_end,
+            w,
+            writes,
+            noise,
+            start,
+            r,
+            s,
+            v: bs.v.clone(),
+        })
+    }
+
+    /// A row functional in real coordinates from its complex modal form `w̃_j = w · v_j`.
+    fn functional(coords: &[Coord], x: &dyn Fn(usize) -> c64) -> Vec<f64> {
+        coords
+            .iter()
+            .map(|c| match *c {
+                Coord::Real { mode, phase } => (x(mode) * phase.conj()).re,
+                Coord::PairRe { mode } => x(mode).re,
+                Coord::PairIm { mode } => x(mode).im,
+            })
+            .collect()
+    }
+
+    /// The real coordinates of a sparse physical output map `h` (entries `(state, coefficient)`).
+    pub fn project_output(&self, h: &[(usize, f64)], out: &mut [f64]) {
+        let m = self.m;
+        let row = Self::functional(&self.coords, &|j| {
+            let mut acc = c64::new(0.0, 0.0);
+            for &(idx, coef) in h {
+                acc += self.v[idx * m + j] * coef;
+            }
+            acc
+        });
+        out.copy_from_slice(&row);
+    }
+
+    /// Component ranges (the core's first).
+    pub fn components(&self) -> &[Range<usize>] {
+        &self.comps
+    }
+
+    /// The core `0..core_end`: the components the reads lie in.
+    pub fn core(&self) -> Range<usize> {
+        0..self.core_end
+    }
+
+    /// `x ← x Λᵖ` for a row vector over `range` (`pw` the powers `λᵖ` per coordinate).
+    #[inline(always)]
+    fn row_times_power(&self, x: &mut [f64], range: Range<usize>, pw: &[c64]) {
+        let mut i = range.start;
+        while i < range.end {
+            let p = pw[i];
+            let k = i - range.start;
+            if self.pair_start[i] {
+                let (a, b) = (x[k], x[k + 1]);
+                x[k] = a * p.re - b * p.im;
+                x[k + 1] = a * p.im + b * p.re;
+                i += 2;
+            } else {
+                x[k] *= p.re;
+                i += 1;
+            }
+        }
+    }
+
+    /// `x ← x Λᵖᵀ` for a row vector over `range` (a row of `Z` or `Ŷ` when the frame is anchored).
+    #[inline(always)]
+    fn row_times_power_t(&self, x: &mut [f64], range: Range<usize>, pw: &[c64]) {
+        let mut i = range.start;
+        while i < range.end {
+            let p = pw[i];
+            let k = i - range.start;
+            if self.pair_start[i] {
+                let (a, b) = (x[k], x[k + 1]);
+                x[k] = a * p.re + b * p.im;
+                x[k + 1] = -a * p.im + b * p.re;
+                i += 2;
+            } else {
+                x[k] *= p.re;
+                i += 1;
+            }
+        }
+    }
+
+    /// `x ← Λ^{−p} x` for a column vector over `range` (`pw` the powers `λᵖ`).
+    #[inline(always)]
+    fn inverse_power_times_column(&self, x: &mut [f64], range: Range<usize>, pw: &[c64]) {
+        let mut i = range.start;
+        while i < range.end {
+            let p = pw[i];
+            let k = i - range.start;
+            if self.pair_start[i] {
+                let n2 = p.norm_sqr();
+                let (a, b) = (x[k], x[k + 1]);
+                x[k] = (a * p.re - b * p.im) / n2;
+                x[k + 1] = (a * p.im + b * p.re) / n2;
+                i += 2;
+            } else {
+                x[k] /= p.re;
+                i += 1;
+            }
+        }
+    }
+}
+
+/// Which sub-blocks of `Z` a run keeps, as (row component, column component, multiplicity):
+/// every pair of core components; each other component that an output reads against every core
+/// component (stored once, counted twice in a variance) and against itself; and two such
+/// components against each other when one output reads both.
+fn kept_pairs(basis: &RealBasis, outputs: &[Vec<f64>]) -> Vec<(usize, usize, f64)> {
+    let nc = basis.comps.len();
+    let core_comps = basis
+        .comps
+        .iter()
+        .take_while(|r| r.end <= basis.core_end)
+        .count();
+    let touches = |h: &Vec<f64>, c: usize| h[basis.comps[c].clone()].iter().any(|&x| x != 0.0);
+    let outer: Vec<usize> = (core_comps..nc)
+        .filter(|&c| outputs.iter().any(|h| touches(h, c)))
+        .collect();
+    let mut pairs = Vec::new();
+    for a in 0..core_comps {
+        for b in 0..core_comps {
+            pairs.push((a, b, 1.0));
+        }
+    }
+    for &c in &outer {
+        for a in 0..core_comps {
+            pairs.push((a, c, 2.0));
+        }
+        pairs.push((c, c, 1.0));
+    }
+    for (i, &ca) in outer.iter().enumerate() {
+        for &cb in outer.iter().skip(i + 1) {
+            if outputs.iter().any(|h| touches(h, ca) && touches(h, cb)) {
+                pairs.push((ca, cb, 2.0));
+            }
+        }
+    }
+    pairs
+}
+
+/// Largest `|λ|^{−2e}` allowed in the rotating frame.
+const MAX_FRAME_GROWTH: f64 = 1e100;
+
+/// Longest stretch between anchorings.
+const MAX_ANCHOR_EVERY: usize = 64;
+
+/// Most terms of one sub-block's update, and most reads in one component.
+const MAX_TERMS: usize = 8;
+const MAX_READS: usize = 4;
+
+/// A kept sub-block of `Z`: the rows of one component against the columns of another.
+#[derive(Debug, Clone)]
+struct Sub {
+    rows: Range<usize>,
+    cols: Range<usize>,
+    rcomp: usize,
+    ccomp: usize,
+    /// 1 for a block on or across the diagonal stored both ways, 2 for one stored once.
+    mult: f64,
+    /// Row-major `rows × cols`.
+    z: Vec<f64>,
+}
+
+impl Sub {
+    /// Multiply–adds per step (terms and reads per entry), for sharing the sub-blocks out.
+    fn cost(&self, basis: &RealBasis) -> usize {
+        let terms = basis
+            .writes
+            .iter()
+            .filter(|p| p.comp == self.rcomp || p.comp == self.ccomp)
+            .count()
+            + 1;
+        let reads = if self.rows.end <= basis.core_end {
+            basis.s
+        } else {
+            0
+        };
+        self.rows.len() * self.cols.len() * (terms + reads / 2 + 1)
+    }
+}
+
+/// The quantities of one step that every sub-block's update uses: computed from the reads `Ŷ`
+/// and `G` alone, so each thread forms its own copy, bit for bit the same.
+#[derive(Debug, Clone)]
+struct Frame {
+    /// `λᵉ` and `λ^{e+1}` per coordinate.
+    pw: Vec<c64>,
+    next: Vec<c64>,
+    /// `Ŵ` of the frame the update is read in (row-major `s × m`).
+    what: Vec<f64>,
+    /// `Ū` pieces (as the basis' writes), `c̄` and `q c̄` pieces (as the step's noise column).
+    ubar: Vec<Vec<f64>>,
+    cbar: Vec<Vec<f64>>,
+    qcbar: Vec<Vec<f64>>,
+    /// `R̄` (row-major `r × m`).
+    rbar: Vec<f64>,
+    t: Vec<f64>,
+    gt: Vec<f64>,
+    s_mat: Vec<f64>,
+    active: bool,
+}
+
+impl Frame {
+    fn new(basis: &RealBasis) -> Self {
+        let (m, r, s) = (basis.m, basis.r, basis.s);
+        Self {
+            pw: vec![c64::new(1.0, 0.0); m],
+            next: vec![c64::new(1.0, 0.0); m],
+            what: basis.w.clone(),
+            ubar: basis.writes.iter().map(|p| p.v.clone()).collect(),
+            cbar: basis.start.iter().map(|p| p.v.clone()).collect(),
+            qcbar: basis.start.iter().map(|p| p.v.clone()).collect(),
+            rbar: vec![0.0; r * m],
+            t: vec![0.0; s * s],
+            gt: vec![0.0; r * s],
+            s_mat: vec![0.0; r * r],
+            active: false,
+        }
+    }
+
+    /// From the reads `yhat` of frame `e` and `g`: `T`, `S`, `Ū`, `c̄`, `R̄`; then `Ŵ` of frame
+    /// `e + 1`, in which the update's reads are taken.
+    #[inline(always)]
+    fn prepare<S: pulp::Simd>(
+        &mut self,
+        simd: S,
+        basis: &RealBasis,
+        q: f64,
+        first: bool,
+        g: &[f64],
+        yhat: &[f64],
+    ) {
+        let (m, r, s) = (basis.m, basis.r, basis.s);
+        let nc = basis.core_end;
+        for ((n, p), l) in self.next.iter_mut().zip(&self.pw).zip(&basis.lambda) {
+            *n = p * l;
+        }
+        let sources = if first { &basis.start } else { &basis.noise };
+        if self.cbar.len() != sources.len()
+            || self
+                .cbar
+                .iter()
+                .zip(sources)
+                .any(|(c, p)| c.len() != p.v.len())
+        {
+            self.cbar = sources.iter().map(|p| p.v.clone()).collect();
+            self.qcbar = self.cbar.clone();
+        }
+        for ((c, qc), p) in self.cbar.iter_mut().zip(self.qcbar.iter_mut()).zip(sources) {
+            c.copy_from_slice(&p.v);
+            basis.inverse_power_times_column(c, basis.comps[p.comp].clone(), &self.next);
+            for (a, b) in qc.iter_mut().zip(c.iter()) {
+                *a = q * b;
+            }
+        }
+        for (u, p) in self.ubar.iter_mut().zip(&basis.writes) {
+            u.copy_from_slice(&p.v);
+            basis.inverse_power_times_column(u, basis.comps[p.comp].clone(), &self.next);
+        }
+        // T = Ŷ Ŵᵀ over the core (the reads lie in it), S = G T Gᵀ.
+        for k in 0..s {
+            for l in 0..s {
+                self.t[k * s + l] = dot_simd(
+                    simd,
+                    &yhat[k * m..k * m + nc],
+                    &self.what[l * m..l * m + nc],
+                );
+            }
+        }
+        for a in 0..r {
+            for l in 0..s {
+                let mut acc = 0.0;
+                for k in 0..s {
+                    acc += g[a * s + k] * self.t[k * s + l];
+                }
+                self.gt[a * s + l] = acc;
+            }
+        }
+        for a in 0..r {
+            for b in 0..r {
+                let mut acc = 0.0;
+                for l in 0..s {
+                    acc += self.gt[a * s + l] * g[b * s + l];
+                }
+                self.s_mat[a * r + b] = acc;
+            }
+        }
+        self.active = g.iter().any(|&v| v != 0.0);
+        // R̄_l = Σ_k G_lk Ŷ_k + ½ Σ_l' Ū_l' S_l'l.
+        self.rbar.fill(0.0);
+        if self.active {
+            for l in 0..r {
+                let row = &mut self.rbar[l * m..(l + 1) * m];
+                for k in 0..s {
+                    let gv = g[l * s + k];
+                    if gv != 0.0 {
+                        axpy(gv, &yhat[k * m..(k + 1) * m], row);
+                    }
+                }
+                for (p, u) in basis.writes.iter().zip(&self.ubar) {
+                    let sv = 0.5 * self.s_mat[p.row * r + l];
+                    if sv != 0.0 {
+                        axpy(sv, u, &mut row[basis.comps[p.comp].clone()]);
+                    }
+                }
+            }
+        }
+        std::mem::swap(&mut self.pw, &mut self.next);
+        self.what.copy_from_slice(&basis.w);
+        for k in 0..s {
+            basis.row_times_power(&mut self.what[k * m..(k + 1) * m], 0..m, &self.pw);
+        }
+    }
+
+    fn reset(&mut self, basis: &RealBasis) {
+        self.pw.fill(c64::new(1.0, 0.0));
+        self.what.copy_from_slice(&basis.w);
+    }
+}
+
+/// The covariance recursion in the real modal basis by sub-blocks, with its buffers (allocated
+/// once). Results are bit-identical for any number of threads: each sub-block's update is the
+/// same arithmetic whichever thread does it, and the shared quantities of a step are formed
+/// from the same data in every thread.
+#[derive(Debug, Clone)]
+pub struct BlockRecursion<'a> {
+    basis: &'a RealBasis,
+    /// Noise variance per step `2π S₀ / Δt`.
+    pub q: f64,
+    subs: Vec<Sub>,
+    frame: Frame,
+    /// The reads `Ŷ` (row-major `s × m`) of the present frame, and the buffer the next are
+    /// accumulated in.
+    yhat: Vec<f64>,
+    ynext: Vec<f64>,
+    since_anchor: usize,
+    anchor_every: usize,
+    steps: u64,
+}
+
+/// Which sub-blocks, reads and buffers a step touches: the shared state of the two threads of
+/// [`BlockRecursion::run`], behind raw pointers whose use the barriers order.
+struct Shared {
+    subs: *mut Sub,
+    n_subs: usize,
+    yhat: *mut f64,
+    ynext: *mut f64,
+    len: usize,
+}
+
+// SAFETY: the threads of `run` write disjoint sub-blocks and disjoint ranges of `ynext`, and
+// read `yhat` (and, at output steps, the main thread reads everything) only between barriers.
+unsafe impl Sync for Shared {}
+unsafe impl Send for Shared {}
+
+/// A spinning barrier for two threads stepping together (a step is tens of microseconds, a
+/// sleeping barrier's wake-up is as long); `abort` releases a thread whose partner stopped.
+struct SpinBarrier {
+    arrived: std::sync::atomic::AtomicUsize,
+    generation: std::sync::atomic::AtomicUsize,
+    abort: std::sync::atomic::AtomicBool,
+    n: usize,
+}
+
+impl SpinBarrier {
+    fn new(n: usize) -> Self {
+        Self {
+            arrived: 0.into(),
+            generation: 0.into(),
+            abort: false.into(),
+            n,
+        }
+    }
+
+    /// Waits for every thread; `false` if the run was aborted.
+    fn wait(&self) -> bool {
+        use std::sync::atomic::Ordering::{AcqRel, Acquire, Relaxed, Release};
+        let generation = self.generation.load(Acquire);
+        if self.arrived.fetch_add(1, AcqRel) + 1 == self.n {
+            self.arrived.store(0, Relaxed);
+            self.generation.fetch_add(1, Release);
+        } else {
+            let mut spins = 0u32;
+            while self.generation.load(Acquire) == generation {
+                if self.abort.load(Relaxed) {
+                    return false;
+                }
+                spins = spins.wrapping_add(1);
+                if spins.is_multiple_of(4096) {
+                    std::thread::yield_now();
+                } else {
+                    std::hint::spin_loop();
+                }
+            }
+        }
+        !self.abort.load(Relaxed)
+    }
+}
+
+impl<'a> BlockRecursion<'a> {
+    /// `P₀ = 0` with noise intensity `s0`; `outputs` the real output maps the run will read
+    /// (they decide which sub-blocks are kept).
+    pub fn new(basis: &'a RealBasis, dt: f64, s0: f64, outputs: &[Vec<f64>]) -> Self {
+        let m = basis.m;
+        let subs = kept_pairs(basis, outputs)
+            .into_iter()
+            .map(|(a, b, mult)| {
+                let (rows, cols) = (basis.comps[a].clone(), basis.comps[b].clone());
+                Sub {
+                    z: vec![0.0; rows.len() * cols.len()],
+                    rows,
+                    cols,
+                    rcomp: a,
+                    ccomp: b,
+                    mult,
+                }
+            })
+            .collect();
+        let min_mod = basis.lambda.iter().map(|l| l.norm()).fold(1.0, f64::min);
+        let anchor_every = if min_mod >= 1.0 {
+            MAX_ANCHOR_EVERY
+        } else if min_mod <= 0.0 {
+            1
+        } else {
+            ((MAX_FRAME_GROWTH.log10() / (-2.0 * min_mod.log10())).floor() as usize)
+                .clamp(1, MAX_ANCHOR_EVERY)
+        };
+        Self {
+            basis,
+            q: 2.0 * std::f64::consts::PI * s0 / dt,
+            subs,
+            frame: Frame::new(basis),
+            yhat: vec![0.0; basis.s * m],
+            ynext: vec![0.0; basis.s * m],
+            since_anchor: 0,
+            anchor_every,
+            steps: 0,
+        }
+    }
+
+    /// Steps between anchorings of the rotating frame.
+    pub fn anchor_every(&self) -> usize {
+        self.anchor_every
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The kept sub-blocks as (row component, column component).
+    pub fn kept(&self) -> Vec<(usize, usize)> {
+        self.subs.iter().map(|s| (s.rcomp, s.ccomp)).collect()
+    }
+
+    /// One step `P ← Φ P Φᵀ + q c cᵀ` with the time-varying Jacobian `g` (row-major `r × s`,
+    /// without its constant part), on this thread.
+    pub fn step(&mut self, g: &[f64]) {
+        struct Op<'r, 'a> {
+            rec: &'r mut BlockRecursion<'a>,
+            g: &'r [f64],
+        }
+        impl pulp::WithSimd for Op<'_, '_> {
+            type Output = ();
+            #[inline(always)]
+            fn with_simd<S: pulp::Simd>(self, simd: S) {
+                let rec = self.rec;
+                let (basis, q, first) = (rec.basis, rec.q, rec.steps == 0);
+                rec.frame.prepare(simd, basis, q, first, self.g, &rec.yhat);
+                let due = rec.since_anchor + 1 >= rec.anchor_every;
+                for sub in rec.subs.iter_mut() {
+                    update_sub(simd, basis, &rec.frame, sub, first, &mut rec.ynext);
+                    if due {
+                        anchor_sub(basis, &rec.frame.pw, sub, &mut rec.ynext);
+                    }
+                }
+                rec.end_step(due);
+            }
+        }
+        pulp::Arch::new().dispatch(Op { rec: self, g });
+    }
+
+    fn end_step(&mut self, anchored: bool) {
+        std::mem::swap(&mut self.yhat, &mut self.ynext);
+        self.steps += 1;
+        self.since_anchor += 1;
+        if anchored {
+            self.frame.reset(self.basis);
+            self.since_anchor = 0;
+        }
+    }
+
+    /// `n` steps, the time-varying Jacobian of step `i` written by `g_of(i, g)` (called on
+    /// every thread, so it must give the same `g` each time), on up to two threads (`threads`):
+    /// the sub-blocks are shared out by their cost, and the threads meet at a barrier after
+    /// every step. Before step `i` when `is_output(i)` (and after the last), `out(i, self)` is
+    /// called on this thread with every sub-block up to date. Stops early, returning `false`,
+    /// when `stop` is raised.
+    pub fn run(
+        &mut self,
+        n: u64,
+        threads: usize,
+        g_of: &(dyn Fn(u64, &mut [f64]) + Sync),
+        is_output: &dyn Fn(u64) -> bool,
+        out: &mut dyn FnMut(u64, &CovView<'_>),
+        stop: &std::sync::atomic::AtomicBool,
+    ) -> bool {
+        use std::sync::atomic::Ordering::Relaxed;
+        let gl = self.basis.r * self.basis.s;
+        if threads < 2 || self.subs.len() < 2 {
+            let mut g = vec![0.0; gl];
+            for i in 0..n {
+                if is_output(i) {
+                    out(i, &self.view());
+                }
+                if stop.load(Relaxed) {
+                    return false;
+                }
+                g_of(i, &mut g);
+                self.step(&g);
+            }
+            if is_output(n) {
+                out(n, &self.view());
+            }
+            return true;
+        }
+        // Share the sub-blocks out: largest first to the less loaded thread.
+        let mut order: Vec<usize> = (0..self.subs.len()).collect();
+        order.sort_by_key(|&i| std::cmp::Reverse(self.subs[i].cost(self.basis)));
+        let mut load = [0usize; 2];
+        let mut owner = vec![0usize; self.subs.len()];
+        for i in order {
+            let t = usize::from(load[1] < load[0]);
+            owner[i] = t;
+            load[t] += self.subs[i].cost(self.basis);
+        }
+        let barrier = SpinBarrier::new(2);
+        let shared = Shared {
+            subs: self.subs.as_mut_ptr(),
+            n_subs: self.subs.len(),
+            yhat: self.yhat.as_mut_ptr(),
+            ynext: self.ynext.as_mut_ptr(),
+            len: self.yhat.len(),
+        };
+        let (basis, q, anchor_every) = (self.basis, self.q, self.anchor_every);
+        let (since0, steps0) = (self.since_anchor, self.steps);
+        let worker_frame = self.frame.clone();
+        // One thread's share of a step; `cur` selects which buffer holds the present reads.
+        let work = |frame: &mut Frame, who: usize, i: u64, g: &[f64], since: usize, flip: bool| {
+            struct Op<'r> {
+                frame: &'r mut Frame,
+                basis: &'r RealBasis,
+                shared: &'r Shared,
+                owner: &'r [usize],
+                who: usize,
+                q: f64,
+                first: bool,
+                g: &'r [f64],
+                due: bool,
+                flip: bool,
+            }
+            impl pulp::WithSimd for Op<'_> {
+                type Output = ();
+                #[inline(always)]
+                fn with_simd<S: pulp::Simd>(self, simd: S) {
+                    let sh = self.shared;
+                    // SAFETY: between barriers the present reads are only read, each thread
+                    // writes the sub-blocks it owns and their ranges of the next reads.
+                    let (cur, nxt) = if self.flip {
+                        (sh.ynext, sh.yhat)
+                    } else {
+                        (sh.yhat, sh.ynext)
+                    };
+                    let yhat = unsafe { std::slice::from_raw_parts(cur, sh.len) };
+                    self.frame
+                        .prepare(simd, self.basis, self.q, self.first, self.g, yhat);
+                    let ynext = unsafe { std::slice::from_raw_parts_mut(nxt, sh.len) };
+                    for k in 0..sh.n_subs {
+                        if self.owner[k] != self.who {
+                            continue;
+                        }
+                        let sub = unsafe { &mut *sh.subs.add(k) };
+                        update_sub(simd, self.basis, self.frame, sub, self.first, ynext);
+                        if self.due {
+                            anchor_sub(self.basis, &self.frame.pw, sub, ynext);
+                        }
+                    }
+                }
+            }
+            let due = since + 1 >= anchor_every;
+            pulp::Arch::new().dispatch(Op {
+                frame,
+                basis,
+                shared: &shared,
+                owner: &owner,
+                who,
+                q,
+                first: steps0 + i == 0,
+                g,
+                due,
+                flip,
+            });
+            if due {
+                frame.reset(basis);
+            }
+            if due { 0 } else { since + 1 }
+        };
+        let mut finished = true;
+        let mut main_frame = self.frame.clone();
+        let mut since_end = since0;
+        std::thread::scope(|scope| {
+            let worker = scope.spawn(|| {
+                let mut frame = worker_frame;
+                let mut g = vec![0.0; gl];
+                let mut since = since0;
+                for i in 0..n {
+                    if !barrier.wait() {
+                        return;
+                    }
+                    g_of(i, &mut g);
+                    since = work(&mut frame, 1, i, &g, since, i % 2 == 1);
+                    if !barrier.wait() {
+                        return;
+                    }
+                }
+            });
+            let mut g = vec![0.0; gl];
+            let mut since = since0;
+            for i in 0..n {
+                if is_output(i) {
+                    // The worker waits at the barrier: every sub-block is up to date and only
+                    // read here.
+                    let subs = unsafe { std::slice::from_raw_parts(shared.subs, shared.n_subs) };
+                    out(
+                        i,
+                        &CovView {
+                            basis,
+                            subs,
+                            pw: &main_frame.pw,
+                        },
+                    );
+                }
+                if stop.load(Relaxed) {
+                    finished = false;
+                    barrier.abort.store(true, Relaxed);
+                    break;
+                }
+                if !barrier.wait() {
+                    finished = false;
+                    break;
+                }
+                g_of(i, &mut g);
+                since = work(&mut main_frame, 0, i, &g, since, i % 2 == 1);
+                if !barrier.wait() {
+                    finished = false;
+                    break;
+                }
+            }
+            since_end = since;
+            if worker.join().is_err() {
+                finished = false;
+            }
+        });
+        if !finished {
+            return false;
+        }
+        if n % 2 == 1 {
+            std::mem::swap(&mut self.yhat, &mut self.ynext);
+        }
+        self.frame = main_frame;
+        self.since_anchor = since_end;
+        self.steps = steps0 + n;
+        if is_output(n) {
+            out(n, &self.view());
+        }
+        true
+    }
+
+    /// A read-only view for variances.
+    pub fn view(&self) -> CovView<'_> {
+        CovView {
+            basis: self.basis,
+            subs: &self.subs,
+            pw: &self.frame.pw,
+        }
+    }
+
+    /// The variance `hᵀ X h` of an output with real map `h` (from [`RealBasis::project_output`]);
+    /// `scratch` of length `m`.
+    pub fn variance(&self, h: &[f64], scratch: &mut [f64]) -> f64 {
+        self.view().variance(h, scratch)
+    }
+
+    /// The covariance `X` in real coordinates over the kept sub-blocks (row-major `m × m`, the
+    /// others left zero): for tests.
+    pub fn dense(&self) -> Vec<f64> {
+        let bs = self.basis;
+        let m = bs.m;
+        let pw = &self.frame.pw;
+        let mut x = vec![0.0; m * m];
+        for sub in &self.subs {
+            let mut z = sub.z.clone();
+            let mut scratch = Vec::new();
+            anchor_block(bs, pw, &sub.rows, &sub.cols, &mut z, &mut scratch);
+            let nj = sub.cols.len();
+            for (i, row) in z.chunks(nj).enumerate() {
+                for (j, v) in row.iter().enumerate() {
+                    let (a, b) = (sub.rows.start + i, sub.cols.start + j);
+                    x[a * m + b] = *v;
+                    x[b * m + a] = *v;
+                }
+            }
+        }
+        x
+    }
+}
+
+/// A read-only view of the sub-blocks and the frame: what a variance needs.
+pub struct CovView<'r> {
+    basis: &'r RealBasis,
+    subs: &'r [Sub],
+    pw: &'r [c64],
+}
+
+impl CovView<'_> {
+    /// The variance `hᵀ X h` of an output with real map `h` (from
+    /// [`RealBasis::project_output`]); `scratch` of length `m`.
+    pub fn variance(&self, h: &[f64], scratch: &mut [f64]) -> f64 {
+        struct Op<'r, 'v> {
+            view: &'r CovView<'v>,
+            h: &'r [f64],
+            scratch: &'r mut [f64],
+        }
+        impl pulp::WithSimd for Op<'_, '_> {
+            type Output = f64;
+            #[inline(always)]
+            fn with_simd<S: pulp::Simd>(self, simd: S) -> f64 {
+                let v = self.view;
+                let bs = v.basis;
+                self.scratch.copy_from_slice(self.h);
+                // ĥ = Λᵉᵀ h, i.e. the row functional hᵀ Λᵉ.
+                bs.row_times_power(self.scratch, 0..bs.m, v.pw);
+                let hs = &*self.scratch;
+                let mut total = 0.0;
+                for sub in v.subs {
+                    let hc = &hs[sub.cols.clone()];
+                    let hr = &hs[sub.rows.clone()];
+                    if hc.iter().all(|&x| x == 0.0) || hr.iter().all(|&x| x == 0.0) {
+                        continue;
+                    }
+                    let nj = sub.cols.len();
+                    let mut part = 0.0;
+                    for (row, &hi) in sub.z.chunks(nj).zip(hr) {
+                        if hi != 0.0 {
+                            part += hi * dot_simd(simd, row, hc);
+                        }
+                    }
+                    total += sub.mult * part;
+                }
+                total.max(0.0)
+            }
+        }
+        pulp::Arch::new().dispatch(Op {
+            view: self,
+            h,
+            scratch,
+        })
+    }
+}
+
+/// Adds the step's terms to `sub` and accumulates its rows' share of the next reads (its columns
+/// of the reads that lie in its row component).
+#[inline(always)]
+fn update_sub<S: pulp::Simd>(
+    simd: S,
+    bs: &RealBasis,
+    fr: &Frame,
+    sub: &mut Sub,
+    first: bool,
+    ynext: &mut [f64],
+) {
+    let (m, s) = (bs.m, bs.s);
+    let (rc, cc) = (sub.rcomp, sub.ccomp);
+    let (rr, cr) = (sub.rows.clone(), sub.cols.clone());
+    let sources = if first { &bs.start } else { &bs.noise };
+    let mut alpha: [&[f64]; MAX_TERMS] = [&[]; MAX_TERMS];
+    let mut beta: [&[f64]; MAX_TERMS] = [&[]; MAX_TERMS];
+    let mut nt = 0;
+    if fr.active {
+        for (p, u) in bs.writes.iter().zip(&fr.ubar) {
+            if p.comp == rc && nt < MAX_TERMS {
+                alpha[nt] = u;
+                beta[nt] = &fr.rbar[p.row * m + cr.start..p.row * m + cr.end];
+                nt += 1;
+            }
+            if p.comp == cc && nt < MAX_TERMS {
+                alpha[nt] = &fr.rbar[p.row * m + rr.start..p.row * m + rr.end];
+                beta[nt] = u;
+                nt += 1;
+            }
+        }
+    }
+    for (pa, qa) in sources.iter().zip(&fr.qcbar) {
+        for (pb, cb) in sources.iter().zip(&fr.cbar) {
+            if pa.comp == rc && pb.comp == cc && nt < MAX_TERMS {
+                alpha[nt] = qa;
+                beta[nt] = cb;
+                nt += 1;
+            }
+        }
+    }
+    assert!(nt < MAX_TERMS, "more terms than a sub-block update takes");
+    // Reads lying in the rows' component accumulate over these columns.
+    let mut wr: [&[f64]; MAX_READS] = [&[]; MAX_READS];
+    let mut acc_at = [0usize; MAX_READS];
+    let mut nr = 0;
+    if rr.end <= bs.core_end {
+        for k in 0..s {
+            let wk = &fr.what[k * m + rr.start..k * m + rr.end];
+            if wk.iter().any(|&x| x != 0.0) {
+                assert!(
+                    nr < MAX_READS,
+                    "more reads in a component than an update takes"
+                );
+                wr[nr] = wk;
+                acc_at[nr] = k * m + cr.start;
+                nr += 1;
+            }
+        }
+    }
+    let mut accs: [&mut [f64]; MAX_READS] = Default::default();
+    {
+        let mut rest: &mut [f64] = ynext;
+        let mut offset = 0;
+        for (slot, &at) in accs.iter_mut().zip(&acc_at[..nr]) {
+            let (_, tail) = rest.split_at_mut(at - offset);
+            let (mine, tail2) = tail.split_at_mut(cr.len());
+            mine.fill(0.0);
+            *slot = mine;
+            rest = tail2;
+            offset = at + cr.len();
+        }
+    }
+    let nj = cr.len();
+    sub_dispatch(
+        simd,
+        &mut sub.z,
+        nj,
+        0..rr.len(),
+        0..nj,
+        &alpha[..nt],
+        &beta[..nt],
+        &wr[..nr],
+        &mut accs[..nr],
+    );
+}
+
+/// `Z ← Λᵉ Z Λᵉᵀ` on one sub-block, and `Ŷ ← Ŷ Λᵉᵀ` on its columns of the next reads.
+fn anchor_sub(bs: &RealBasis, pw: &[c64], sub: &mut Sub, ynext: &mut [f64]) {
+    let mut scratch = Vec::new();
+    anchor_block(bs, pw, &sub.rows, &sub.cols, &mut sub.z, &mut scratch);
+    if sub.rows.end <= bs.core_end {
+        let m = bs.m;
+        for k in 0..bs.s {
+            if bs.w[k * m + sub.rows.start..k * m + sub.rows.end]
+                .iter()
+                .any(|&x| x != 0.0)
+            {
+                let row = &mut ynext[k * m + sub.cols.start..k * m + sub.cols.end];
+                bs.row_times_power_t(row, sub.cols.clone(), pw);
+            }
+        }
+    }
+}
+
+/// `Z ← Λᵉ Z Λᵉᵀ` on a block with the given global row and column ranges.
+fn anchor_block(
+    bs: &RealBasis,
+    pw: &[c64],
+    rows: &Range<usize>,
+    cols: &Range<usize>,
+    z: &mut [f64],
+    _scratch: &mut Vec<f64>,
+) {
+    let nj = cols.len();
+    for row in z.chunks_mut(nj) {
+        bs.row_times_power_t(row, cols.clone(), pw);
+    }
+    let mut i = rows.start;
+    while i < rows.end {
+        let p = pw[i];
+        let k = i - rows.start;
+        if bs.pair_start[i] {
+            let (top, bot) = z[k * nj..(k + 2) * nj].split_at_mut(nj);
+            for (a, b) in top.iter_mut().zip(bot.iter_mut()) {
+                let (x, y) = (*a, *b);
+                *a = p.re * x + p.im * y;
+                *b = -p.im * x + p.re * y;
+            }
+            i += 2;
+        } else {
+            for a in &mut z[k * nj..(k + 1) * nj] {
+                *a *= p.re;
+            }
+            i += 1;
+        }
+    }
+}
+
+/// One sub-block's update with its fused reads: `z_i += Σ_t α_t[i] β_t` for each row `i`
+/// (the terms added in order), then `acc_k += ŵ_k[i] z_i` (rows in order). The columns are
+/// taken two vectors at a time down all the rows, so `β` and the read accumulators stay in
+/// registers; each entry is loaded and stored once.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn sub_block<S: pulp::Simd, const T: usize, const R: usize>(
+    simd: S,
+    z: &mut [f64],
+    nj: usize,
+    rows: Range<usize>,
+    cols: Range<usize>,
+    alpha: &[&[f64]],
+    beta: &[&[f64]],
+    w: &[&[f64]],
+    acc: &mut [&mut [f64]],
+) {
+    let (nr, nc) = (rows.len(), cols.len());
+    assert!(rows.end.saturating_sub(1) * nj + cols.end <= z.len() && cols.end <= nj);
+    assert!(alpha.len() == T && beta.len() == T && w.len() == R && acc.len() == R);
+    assert!(alpha.iter().all(|a| a.len() >= nr) && beta.iter().all(|b| b.len() >= nc));
+    assert!(w.iter().all(|a| a.len() >= nr) && acc.iter().all(|b| b.len() >= nc));
+    let lanes = std::mem::size_of::<S::f64s>() / std::mem::size_of::<f64>();
+    let zp = z.as_mut_ptr();
+    let ap: [*const f64; T] = std::array::from_fn(|t| alpha[t].as_ptr());
+    let bp: [*const f64; T] = std::array::from_fn(|t| beta[t].as_ptr());
+    let wp: [*const f64; R] = std::array::from_fn(|k| w[k].as_ptr());
+    let cp: [*mut f64; R] = {
+        let mut it = acc.iter_mut();
+        std::array::from_fn(|_| it.next().expect("one accumulator per read").as_mut_ptr())
+    };
+    // SAFETY: every pointer below stays inside the slices checked above: rows
+    // `rows.start + ii < rows.end`, columns `cols.start + c + j < cols.end` (the vector chunks
+    // end at or before `nc`), `α`, `ŵ` indexed by `ii < nr`, `β`, `acc` by columns `< nc`.
+    unsafe {
+        let ld = |p: *const f64| std::ptr::read_unaligned(p as *const S::f64s);
+        let st = |p: *mut f64, v: S::f64s| std::ptr::write_unaligned(p as *mut S::f64s, v);
+        let mut c = 0;
+        while c + 2 * lanes <= nc {
+            let bt: [[S::f64s; 2]; T] =
+                std::array::from_fn(|t| [ld(bp[t].add(c)), ld(bp[t].add(c + lanes))]);
+            let mut ak: [[S::f64s; 2]; R] =
+                std::array::from_fn(|k| [ld(cp[k].add(c)), ld(cp[k].add(c + lanes))]);
+            for ii in 0..nr {
+                let p = zp.add((rows.start + ii) * nj + cols.start + c);
+                let (mut z0, mut z1) = (ld(p), ld(p.add(lanes)));
+                for t in 0..T {
+                    let a = simd.splat_f64s(*ap[t].add(ii));
+                    z0 = simd.mul_add_f64s(a, bt[t][0], z0);
+                    z1 = simd.mul_add_f64s(a, bt[t][1], z1);
+                }
+                st(p, z0);
+                st(p.add(lanes), z1);
+                for k in 0..R {
+                    let wv = simd.splat_f64s(*wp[k].add(ii));
+                    ak[k][0] = simd.mul_add_f64s(wv, z0, ak[k][0]);
+                    ak[k][1] = simd.mul_add_f64s(wv, z1, ak[k][1]);
+                }
+            }
+            for k in 0..R {
+                st(cp[k].add(c), ak[k][0]);
+                st(cp[k].add(c + lanes), ak[k][1]);
+            }
+            c += 2 * lanes;
+        }
+        while c + lanes <= nc {
+            let bt: [S::f64s; T] = std::array::from_fn(|t| ld(bp[t].add(c)));
+            let mut ak: [S::f64s; R] = std::array::from_fn(|k| ld(cp[k].add(c)));
+            for ii in 0..nr {
+                let p = zp.add((rows.start + ii) * nj + cols.start + c);
+                let mut z0 = ld(p);
+                for t in 0..T {
+                    z0 = simd.mul_add_f64s(simd.splat_f64s(*ap[t].add(ii)), bt[t], z0);
+                }
+                st(p, z0);
+                for k in 0..R {
+                    ak[k] = simd.mul_add_f64s(simd.splat_f64s(*wp[k].add(ii)), z0, ak[k]);
+                }
+            }
+            for k in 0..R {
+                st(cp[k].add(c), ak[k]);
+            }
+            c += lanes;
+        }
+        while c < nc {
+            let bt: [f64; T] = std::array::from_fn(|t| *bp[t].add(c));
+            let mut ak: [f64; R] = std::array::from_fn(|k| *cp[k].add(c));
+            for ii in 0..nr {
+                let p = zp.add((rows.start + ii) * nj + cols.start + c);
+                let mut v = *p;
+                for t in 0..T {
+                    v = (*ap[t].add(ii)).mul_add(bt[t], v);
+                }
+                *p = v;
+                for k in 0..R {
+                    ak[k] = (*wp[k].add(ii)).mul_add(v, ak[k]);
+                }
+            }
+            for k in 0..R {
+                *cp[k].add(c) = ak[k];
+            }
+            c += 1;
+        }
+    }
+}
+
+/// [`sub_block`] for the term and read counts that occur; row by row otherwise (the same sums).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn sub_dispatch<S: pulp::Simd>(
+    simd: S,
+    z: &mut [f64],
+    nj: usize,
+    rows: Range<usize>,
+    cols: Range<usize>,
+    alpha: &[&[f64]],
+    beta: &[&[f64]],
+    w: &[&[f64]],
+    acc: &mut [&mut [f64]],
+) {
+    macro_rules! arms {
+        ($(($t:literal, $r:literal)),*) => {
+            match (alpha.len(), w.len()) {
+                $(($t, $r) => sub_block::<S, $t, $r>(simd, z, nj, rows, cols, alpha, beta, w, acc),)*
+                _ => {
+                    for (ii, i) in rows.enumerate() {
+                        let row = &mut z[i * nj + cols.start..i * nj + cols.end];
+                        for c in 0..row.len() {
+                            let mut v = row[c];
+                            for (a, b) in alpha.iter().zip(beta) {
+                                v = a[ii].mul_add(b[c], v);
+                            }
+                            row[c] = v;
+                            for (wk, ak) in w.iter().zip(acc.iter_mut()) {
+                                ak[c] = wk[ii].mul_add(v, ak[c]);
+                            }
+                        }
+                    }
+                }
+            }
+        };
+    }
+    arms!(
+        (0, 0),
+        (0, 1),
+        (0, 2),
+        (1, 0),
+        (1, 1),
+        (1, 2),
+        (2, 0),
+        (2, 1),
+        (2, 2),
+        (3, 0),
+        (3, 1),
+        (3, 2),
+        (4, 0),
+        (4, 2)
+    )
+}
+
+/// `a · b` in whole vectors (summed lane-wise, then the lanes and the tail in a fixed order).
+#[inline(always)]
+fn dot_simd<S: pulp::Simd>(simd: S, a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (av, at) = S::as_simd_f64s(&a[..n]);
+    let (bv, bt) = S::as_simd_f64s(&b[..n]);
+    let nv = av.len();
+    let (av, bv) = (&av[..nv], &bv[..nv]);
+    let mut acc = simd.splat_f64s(0.0);
+    for c in 0..nv {
+        acc = simd.mul_add_f64s(av[c], bv[c], acc);
+    }
+    let mut s = simd.reduce_sum_f64s(acc);
+    for (x, y) in at.iter().zip(bt) {
+        s = x.mul_add(*y, s);
+    }
+    s
+}
+
+#[inline(always)]
+fn axpy(a: f64, x: &[f64], y: &mut [f64]) {
+    for (yv, xv) in y.iter_mut().zip(x) {
+        *yv = a.mul_add(*xv, *yv);
+    }
+}
