@@ -351,10 +351,10 @@ fn kept_pairs(basis: &RealBasis, outputs: &[Vec<f64>]) -> Vec<(usize, usize, f64
 }
 
 /// Largest `|λ|^{−2e}` allowed in the rotating frame.
-const MAX_FRAME_GROWTH: f64 = 1e100;
+const MAX_FRAME_GROWTH: f64 = 1e200;
 
 /// Longest stretch between anchorings.
-const MAX_ANCHOR_EVERY: usize = 64;
+const MAX_ANCHOR_EVERY: usize = 128;
 
 /// Most terms of one sub-block's update, and most reads in one component.
 const MAX_TERMS: usize = 8;
@@ -369,25 +369,30 @@ struct Sub {
     ccomp: usize,
     /// 1 for a block on or across the diagonal stored both ways, 2 for one stored once.
     mult: f64,
+    /// The reads that lie in the row component (their columns of the next reads accumulate
+    /// here).
+    reads: Vec<usize>,
     /// Row-major `rows × cols`.
     z: Vec<f64>,
 }
 
 impl Sub {
-    /// Multiply–adds per step (terms and reads per entry), for sharing the sub-blocks out.
+    /// Instructions per step of the update, roughly (for sharing the sub-blocks out between
+    /// threads): per row, each chunk of two vectors of columns costs its loads, stores and
+    /// loop (about 6) and three per term or read (a broadcast and two multiply–adds); a chunk
+    /// of one vector and single columns somewhat more per column.
     fn cost(&self, basis: &RealBasis) -> usize {
-        let terms = basis
-            .writes
-            .iter()
-            .filter(|p| p.comp == self.rcomp || p.comp == self.ccomp)
-            .count()
-            + 1;
-        let reads = if self.rows.end <= basis.core_end {
-            basis.s
-        } else {
-            0
-        };
-        self.rows.len() * self.cols.len() * (terms + reads / 2 + 1)
+        let count = |c: usize| basis.writes.iter().filter(|p| p.comp == c).count();
+        let noise = usize::from(
+            basis.noise.iter().any(|p| p.comp == self.rcomp)
+                && basis.noise.iter().any(|p| p.comp == self.ccomp),
+        );
+        let tr = count(self.rcomp) + count(self.ccomp) + noise + self.reads.len();
+        let nc = self.cols.len();
+        let per_row = (nc / 8) * (6 + 3 * tr)
+            + usize::from(nc % 8 >= 4) * (4 + 2 * tr)
+            + (nc % 4) * (3 + 2 * tr);
+        self.rows.len() * per_row
     }
 }
 
@@ -410,6 +415,12 @@ struct Frame {
     gt: Vec<f64>,
     s_mat: Vec<f64>,
     active: bool,
+    /// Per-coordinate coefficients of `x Λᵖ` (scratch of `prepare`).
+    ca: Vec<f64>,
+    cp: Vec<f64>,
+    cm: Vec<f64>,
+    /// A row with a zero on either side (scratch of `prepare`).
+    tmp: Vec<f64>,
 }
 
 impl Frame {
@@ -427,6 +438,10 @@ impl Frame {
             gt: vec![0.0; r * s],
             s_mat: vec![0.0; r * r],
             active: false,
+            ca: vec![0.0; m],
+            cp: vec![0.0; m],
+            cm: vec![0.0; m],
+            tmp: vec![0.0; m + 2],
         }
     }
 
@@ -518,9 +533,42 @@ impl Frame {
             }
         }
         std::mem::swap(&mut self.pw, &mut self.next);
-        self.what.copy_from_slice(&basis.w);
+        // Ŵ = W Λ^{e+1} over the core (W is zero elsewhere): for a pair (x, y),
+        // (x, y) Λᵖ = (a x − b y, b x + a y), λᵖ = a + ib.
+        let (ca, cp, cm) = (&mut self.ca, &mut self.cp, &mut self.cm);
+        let mut j = 0;
+        while j < nc {
+            let p = self.pw[j];
+            if basis.pair_start[j] {
+                ca[j] = p.re;
+                ca[j + 1] = p.re;
+                cp[j] = -p.im;
+                cm[j] = 0.0;
+                cp[j + 1] = 0.0;
+                cm[j + 1] = p.im;
+                j += 2;
+            } else {
+                ca[j] = p.re;
+                cp[j] = 0.0;
+                cm[j] = 0.0;
+                j += 1;
+            }
+        }
+        let tmp = &mut self.tmp;
         for k in 0..s {
-            basis.row_times_power(&mut self.what[k * m..(k + 1) * m], 0..m, &self.pw);
+            tmp[1..=nc].copy_from_slice(&basis.w[k * m..k * m + nc]);
+            let (mid, up, down) = (&tmp[1..=nc], &tmp[2..nc + 2], &tmp[..nc]);
+            let out = &mut self.what[k * m..k * m + nc];
+            for (((((o, a), p), q), x), (u, d)) in out
+                .iter_mut()
+                .zip(&ca[..nc])
+                .zip(&cp[..nc])
+                .zip(&cm[..nc])
+                .zip(mid)
+                .zip(up.iter().zip(down))
+            {
+                *o = q.mul_add(*d, a.mul_add(*x, p * u));
+            }
         }
     }
 
@@ -618,7 +666,17 @@ impl<'a> BlockRecursion<'a> {
             .into_iter()
             .map(|(a, b, mult)| {
                 let (rows, cols) = (basis.comps[a].clone(), basis.comps[b].clone());
+                let m = basis.m;
+                let reads = (0..basis.s)
+                    .filter(|&k| {
+                        rows.end <= basis.core_end
+                            && basis.w[k * m + rows.start..k * m + rows.end]
+                                .iter()
+                                .any(|&x| x != 0.0)
+                    })
+                    .collect();
                 Sub {
+                    reads,
                     z: vec![0.0; rows.len() * cols.len()],
                     rows,
                     cols,
@@ -683,7 +741,7 @@ impl<'a> BlockRecursion<'a> {
                 for sub in rec.subs.iter_mut() {
                     update_sub(simd, basis, &rec.frame, sub, first, &mut rec.ynext);
                     if due {
-                        anchor_sub(basis, &rec.frame.pw, sub, &mut rec.ynext);
+                        anchor_sub(simd, basis, &rec.frame.pw, sub, &mut rec.ynext);
                     }
                 }
                 rec.end_step(due);
@@ -713,7 +771,7 @@ impl<'a> BlockRecursion<'a> {
         n: u64,
         threads: usize,
         g_of: &(dyn Fn(u64, &mut [f64]) + Sync),
-        is_output: &dyn Fn(u64) -> bool,
+        is_output: &(dyn Fn(u64) -> bool + Sync),
         out: &mut dyn FnMut(u64, &CovView<'_>),
         stop: &std::sync::atomic::AtomicBool,
     ) -> bool {
@@ -722,11 +780,11 @@ impl<'a> BlockRecursion<'a> {
         if threads < 2 || self.subs.len() < 2 {
             let mut g = vec![0.0; gl];
             for i in 0..n {
-                if is_output(i) {
-                    out(i, &self.view());
-                }
                 if stop.load(Relaxed) {
                     return false;
+                }
+                if is_output(i) {
+                    out(i, &self.view());
                 }
                 g_of(i, &mut g);
                 self.step(&g);
@@ -794,7 +852,7 @@ impl<'a> BlockRecursion<'a> {
                         let sub = unsafe { &mut *sh.subs.add(k) };
                         update_sub(simd, self.basis, self.frame, sub, self.first, ynext);
                         if self.due {
-                            anchor_sub(self.basis, &self.frame.pw, sub, ynext);
+                            anchor_sub(simd, self.basis, &self.frame.pw, sub, ynext);
                         }
                     }
                 }
@@ -820,13 +878,24 @@ impl<'a> BlockRecursion<'a> {
         let mut finished = true;
         let mut main_frame = self.frame.clone();
         let mut since_end = since0;
+        /// Releases the other thread when this one unwinds.
+        struct AbortOnUnwind<'b>(&'b SpinBarrier);
+        impl Drop for AbortOnUnwind<'_> {
+            fn drop(&mut self) {
+                if std::thread::panicking() {
+                    self.0.abort.store(true, Relaxed);
+                }
+            }
+        }
         std::thread::scope(|scope| {
             let worker = scope.spawn(|| {
+                let _guard = AbortOnUnwind(&barrier);
                 let mut frame = worker_frame;
                 let mut g = vec![0.0; gl];
                 let mut since = since0;
                 for i in 0..n {
-                    if !barrier.wait() {
+                    // At an output step the main thread reads every sub-block first.
+                    if is_output(i) && !barrier.wait() {
                         return;
                     }
                     g_of(i, &mut g);
@@ -836,9 +905,15 @@ impl<'a> BlockRecursion<'a> {
                     }
                 }
             });
+            let _guard = AbortOnUnwind(&barrier);
             let mut g = vec![0.0; gl];
             let mut since = since0;
             for i in 0..n {
+                if stop.load(Relaxed) {
+                    finished = false;
+                    barrier.abort.store(true, Relaxed);
+                    break;
+                }
                 if is_output(i) {
                     // The worker waits at the barrier: every sub-block is up to date and only
                     // read here.
@@ -851,15 +926,10 @@ impl<'a> BlockRecursion<'a> {
                             pw: &main_frame.pw,
                         },
                     );
-                }
-                if stop.load(Relaxed) {
-                    finished = false;
-                    barrier.abort.store(true, Relaxed);
-                    break;
-                }
-                if !barrier.wait() {
-                    finished = false;
-                    break;
+                    if !barrier.wait() {
+                        finished = false;
+                        break;
+                    }
                 }
                 g_of(i, &mut g);
                 since = work(&mut main_frame, 0, i, &g, since, i % 2 == 1);
@@ -912,8 +982,7 @@ impl<'a> BlockRecursion<'a> {
         let mut x = vec![0.0; m * m];
         for sub in &self.subs {
             let mut z = sub.z.clone();
-            let mut scratch = Vec::new();
-            anchor_block(bs, pw, &sub.rows, &sub.cols, &mut z, &mut scratch);
+            anchor_block(pulp::Scalar::new(), bs, pw, &sub.rows, &sub.cols, &mut z);
             let nj = sub.cols.len();
             for (i, row) in z.chunks(nj).enumerate() {
                 for (j, v) in row.iter().enumerate() {
@@ -991,7 +1060,7 @@ fn update_sub<S: pulp::Simd>(
     first: bool,
     ynext: &mut [f64],
 ) {
-    let (m, s) = (bs.m, bs.s);
+    let m = bs.m;
     let (rc, cc) = (sub.rcomp, sub.ccomp);
     let (rr, cr) = (sub.rows.clone(), sub.cols.clone());
     let sources = if first { &bs.start } else { &bs.noise };
@@ -1026,19 +1095,14 @@ fn update_sub<S: pulp::Simd>(
     let mut wr: [&[f64]; MAX_READS] = [&[]; MAX_READS];
     let mut acc_at = [0usize; MAX_READS];
     let mut nr = 0;
-    if rr.end <= bs.core_end {
-        for k in 0..s {
-            let wk = &fr.what[k * m + rr.start..k * m + rr.end];
-            if wk.iter().any(|&x| x != 0.0) {
-                assert!(
-                    nr < MAX_READS,
-                    "more reads in a component than an update takes"
-                );
-                wr[nr] = wk;
-                acc_at[nr] = k * m + cr.start;
-                nr += 1;
-            }
-        }
+    assert!(
+        sub.reads.len() <= MAX_READS,
+        "more reads in a component than an update takes"
+    );
+    for &k in &sub.reads {
+        wr[nr] = &fr.what[k * m + rr.start..k * m + rr.end];
+        acc_at[nr] = k * m + cr.start;
+        nr += 1;
     }
     let mut accs: [&mut [f64]; MAX_READS] = Default::default();
     {
@@ -1068,9 +1132,15 @@ fn update_sub<S: pulp::Simd>(
 }
 
 /// `Z ← Λᵉ Z Λᵉᵀ` on one sub-block, and `Ŷ ← Ŷ Λᵉᵀ` on its columns of the next reads.
-fn anchor_sub(bs: &RealBasis, pw: &[c64], sub: &mut Sub, ynext: &mut [f64]) {
-    let mut scratch = Vec::new();
-    anchor_block(bs, pw, &sub.rows, &sub.cols, &mut sub.z, &mut scratch);
+#[inline(always)]
+fn anchor_sub<S: pulp::Simd>(
+    simd: S,
+    bs: &RealBasis,
+    pw: &[c64],
+    sub: &mut Sub,
+    ynext: &mut [f64],
+) {
+    anchor_block(simd, bs, pw, &sub.rows, &sub.cols, &mut sub.z);
     if sub.rows.end <= bs.core_end {
         let m = bs.m;
         for k in 0..bs.s {
@@ -1085,34 +1155,60 @@ fn anchor_sub(bs: &RealBasis, pw: &[c64], sub: &mut Sub, ynext: &mut [f64]) {
     }
 }
 
-/// `Z ← Λᵉ Z Λᵉᵀ` on a block with the given global row and column ranges.
-fn anchor_block(
+/// `Z ← Λᵉ Z Λᵉᵀ` on a block with the given global row and column ranges: each row times
+/// `Λᵉᵀ` as `z'_j = a_j z_j + b⁺_j z_{j+1} + b⁻_j z_{j−1}` (a pair's two coordinates mix, a real
+/// one is scaled), then pairs of rows mixed by `Λᵉ`.
+#[inline(always)]
+fn anchor_block<S: pulp::Simd>(
+    simd: S,
     bs: &RealBasis,
     pw: &[c64],
     rows: &Range<usize>,
     cols: &Range<usize>,
     z: &mut [f64],
-    _scratch: &mut Vec<f64>,
 ) {
     let nj = cols.len();
-    for row in z.chunks_mut(nj) {
-        bs.row_times_power_t(row, cols.clone(), pw);
+    let (mut a, mut bp, mut bm) = (vec![0.0; nj], vec![0.0; nj], vec![0.0; nj]);
+    let mut j = cols.start;
+    while j < cols.end {
+        let (p, k) = (pw[j], j - cols.start);
+        if bs.pair_start[j] {
+            // (x, y) Λᵉᵀ = (a x + b y, −b x + a y), λᵉ = a + ib.
+            a[k] = p.re;
+            a[k + 1] = p.re;
+            bp[k] = p.im;
+            bm[k + 1] = -p.im;
+            j += 2;
+        } else {
+            a[k] = p.re;
+            j += 1;
+        }
     }
+    // The row with a zero on either side, so the shifted reads stay inside.
+    let mut tmp = vec![0.0; nj + 2];
+    for row in z.chunks_mut(nj) {
+        tmp[1..=nj].copy_from_slice(row);
+        let (mid, up, down) = (&tmp[1..=nj], &tmp[2..nj + 2], &tmp[..nj]);
+        for k in 0..nj {
+            row[k] = bm[k].mul_add(down[k], bp[k].mul_add(up[k], a[k] * mid[k]));
+        }
+    }
+    let _ = simd;
     let mut i = rows.start;
     while i < rows.end {
         let p = pw[i];
         let k = i - rows.start;
         if bs.pair_start[i] {
             let (top, bot) = z[k * nj..(k + 2) * nj].split_at_mut(nj);
-            for (a, b) in top.iter_mut().zip(bot.iter_mut()) {
-                let (x, y) = (*a, *b);
-                *a = p.re * x + p.im * y;
-                *b = -p.im * x + p.re * y;
+            for (x, y) in top.iter_mut().zip(bot.iter_mut()) {
+                let (u, v) = (*x, *y);
+                *x = p.im.mul_add(v, p.re * u);
+                *y = p.re.mul_add(v, -p.im * u);
             }
             i += 2;
         } else {
-            for a in &mut z[k * nj..(k + 1) * nj] {
-                *a *= p.re;
+            for x in &mut z[k * nj..(k + 1) * nj] {
+                *x *= p.re;
             }
             i += 1;
         }
@@ -1162,8 +1258,8 @@ fn sub_block<S: pulp::Simd, const T: usize, const R: usize>(
                 std::array::from_fn(|t| [ld(bp[t].add(c)), ld(bp[t].add(c + lanes))]);
             let mut ak: [[S::f64s; 2]; R] =
                 std::array::from_fn(|k| [ld(cp[k].add(c)), ld(cp[k].add(c + lanes))]);
+            let mut p = zp.add(rows.start * nj + cols.start + c);
             for ii in 0..nr {
-                let p = zp.add((rows.start + ii) * nj + cols.start + c);
                 let (mut z0, mut z1) = (ld(p), ld(p.add(lanes)));
                 for t in 0..T {
                     let a = simd.splat_f64s(*ap[t].add(ii));
@@ -1177,6 +1273,7 @@ fn sub_block<S: pulp::Simd, const T: usize, const R: usize>(
                     ak[k][0] = simd.mul_add_f64s(wv, z0, ak[k][0]);
                     ak[k][1] = simd.mul_add_f64s(wv, z1, ak[k][1]);
                 }
+                p = p.add(nj);
             }
             for k in 0..R {
                 st(cp[k].add(c), ak[k][0]);

@@ -510,6 +510,7 @@ pub fn setup_until(
     let mut touched = vec![false; model.lateral_nodes.len()];
     let mut counts = vec![Counts::default(); run.windows.len()];
     let mut pattern = std::collections::BTreeSet::new();
+    let mut seen: Vec<(usize, usize)> = Vec::new();
     let mut jac = ForceJacobian::new();
     let mut g_const_bit = (0.0, 0.0);
     let mut replay = Some(Replay::default());
@@ -534,11 +535,18 @@ pub fn setup_until(
         }
         let op = model.schedule.point(v.operating_point);
         force_jacobian(model, &op, v.q, v.q_dot, &mut jac);
+        // The pattern rarely changes from step to step: look before inserting.
         for &(i, j, _) in &jac.dq {
-            pattern.insert((i, j));
+            if !seen.contains(&(i, j)) {
+                seen.push((i, j));
+                pattern.insert((i, j));
+            }
         }
         for &(i, j, _) in &jac.dv {
-            pattern.insert((i, 2 * n + j));
+            if !seen.contains(&(i, 2 * n + j)) {
+                seen.push((i, 2 * n + j));
+                pattern.insert((i, 2 * n + j));
+            }
         }
         if let Some(rp) = replay.as_mut() {
             if v.step < n_steps {
