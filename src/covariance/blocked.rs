@@ -1253,34 +1253,48 @@ fn sub_block<S: pulp::Simd, const T: usize, const R: usize>(
         let ld = |p: *const f64| std::ptr::read_unaligned(p as *const S::f64s);
         let st = |p: *mut f64, v: S::f64s| std::ptr::write_unaligned(p as *mut S::f64s, v);
         let mut c = 0;
-        while c + 2 * lanes <= nc {
-            let bt: [[S::f64s; 2]; T] =
-                std::array::from_fn(|t| [ld(bp[t].add(c)), ld(bp[t].add(c + lanes))]);
-            let mut ak: [[S::f64s; 2]; R] =
-                std::array::from_fn(|k| [ld(cp[k].add(c)), ld(cp[k].add(c + lanes))]);
-            let mut p = zp.add(rows.start * nj + cols.start + c);
-            for ii in 0..nr {
-                let (mut z0, mut z1) = (ld(p), ld(p.add(lanes)));
-                for t in 0..T {
-                    let a = simd.splat_f64s(*ap[t].add(ii));
-                    z0 = simd.mul_add_f64s(a, bt[t][0], z0);
-                    z1 = simd.mul_add_f64s(a, bt[t][1], z1);
+        // V vectors of columns at a time: three when the terms and reads leave the registers
+        // for it (16 vector registers: 3T + 3R + 3 + 1), else two.
+        macro_rules! chunks {
+            ($v:literal) => {
+                while c + $v * lanes <= nc {
+                    let bt: [[S::f64s; $v]; T] =
+                        std::array::from_fn(|t| std::array::from_fn(|j| ld(bp[t].add(c + j * lanes))));
+                    let mut ak: [[S::f64s; $v]; R] =
+                        std::array::from_fn(|k| std::array::from_fn(|j| ld(cp[k].add(c + j * lanes))));
+                    let mut p = zp.add(rows.start * nj + cols.start + c);
+                    for ii in 0..nr {
+                        let mut zv: [S::f64s; $v] = std::array::from_fn(|j| ld(p.add(j * lanes)));
+                        for t in 0..T {
+                            let a = simd.splat_f64s(*ap[t].add(ii));
+                            for j in 0..$v {
+                                zv[j] = simd.mul_add_f64s(a, bt[t][j], zv[j]);
+                            }
+                        }
+                        for j in 0..$v {
+                            st(p.add(j * lanes), zv[j]);
+                        }
+                        for k in 0..R {
+                            let wv = simd.splat_f64s(*wp[k].add(ii));
+                            for j in 0..$v {
+                                ak[k][j] = simd.mul_add_f64s(wv, zv[j], ak[k][j]);
+                            }
+                        }
+                        p = p.add(nj);
+                    }
+                    for k in 0..R {
+                        for j in 0..$v {
+                            st(cp[k].add(c + j * lanes), ak[k][j]);
+                        }
+                    }
+                    c += $v * lanes;
                 }
-                st(p, z0);
-                st(p.add(lanes), z1);
-                for k in 0..R {
-                    let wv = simd.splat_f64s(*wp[k].add(ii));
-                    ak[k][0] = simd.mul_add_f64s(wv, z0, ak[k][0]);
-                    ak[k][1] = simd.mul_add_f64s(wv, z1, ak[k][1]);
-                }
-                p = p.add(nj);
-            }
-            for k in 0..R {
-                st(cp[k].add(c), ak[k][0]);
-                st(cp[k].add(c + lanes), ak[k][1]);
-            }
-            c += 2 * lanes;
+            };
         }
+        if T + R <= 4 {
+            chunks!(3);
+        }
+        chunks!(2);
         while c + lanes <= nc {
             let bt: [S::f64s; T] = std::array::from_fn(|t| ld(bp[t].add(c)));
             let mut ak: [S::f64s; R] = std::array::from_fn(|k| ld(cp[k].add(c)));
