@@ -131,6 +131,125 @@ fn blocked_step_matches_the_dense_recursion() {
     }
 }
 
+/// The real block form (`blocked.rs`, docs/model.md §19) against the complex recursion in the
+/// test's own dense form: twelve steps with random time-varying Jacobians (every third step
+/// re-anchors the real frame, which anchors every ~106 steps by itself, so the frame is read
+/// at `e > 0`), on one thread and on two. After every step the variance of random outputs over
+/// the components kept (axial, torsion and either bending plane) equals `gᴴ X g` of the dense
+/// `X ← Φ̃ X Φ̃ᴴ + q c̃ c̃ᴴ` within 1e-9, and the two thread counts agree bit for bit.
+#[test]
+fn real_blocks_match_the_dense_complex_recursion() {
+    use drillsim::covariance::blocked::{BlockRecursion, RealBasis};
+    let model = example_model("mc-s0-200.toml");
+    let su = setup(&model, &request(&model, 0.002)).unwrap();
+    let map = &su.map;
+    let bs = &map.basis;
+    let (m, r, s, n) = (map.m, map.writes.len(), map.reads.len(), map.n);
+    let s0 = 200.0;
+    let q = 2.0 * std::f64::consts::PI * s0 / map.dt;
+    let d = model.dofs;
+    let (bv, bw) = d.bit_lateral.unwrap();
+    let mut seed = 29u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    // Outputs: the core (bit u, u̇, θ, θ̇ and the top's rate) with each bending plane's bit
+    // displacement, random coefficients.
+    let core = [d.bit_u, 2 * n + d.bit_u, d.bit_theta, 2 * n + d.bit_theta];
+    let outputs: Vec<Vec<(usize, f64)>> = (0..4)
+        .map(|k| {
+            let mut h: Vec<(usize, f64)> = core.iter().map(|&i| (i, rnd())).collect();
+            h.push((if k % 2 == 0 { bv } else { bw }, 1e3 * rnd()));
+            h
+        })
+        .collect();
+    let real = RealBasis::new(map).unwrap();
+    let project = |h: &[(usize, f64)]| {
+        let mut out = vec![0.0; m];
+        real.project_output(h, &mut out);
+        out
+    };
+    let hreal: Vec<Vec<f64>> = outputs.iter().map(|h| project(h)).collect();
+    let gs: Vec<Vec<f64>> = (0..12)
+        .map(|step| {
+            (0..r * s)
+                .map(|_| if step == 1 { 0.0 } else { 2e6 * rnd() })
+                .collect()
+        })
+        .collect();
+    let mut one = BlockRecursion::new(&real, map.dt, s0, &hreal);
+    let mut two = BlockRecursion::new(&real, map.dt, s0, &hreal);
+    assert!(one.anchor_every() > 8, "{}", one.anchor_every());
+    one.set_anchor_every(3);
+    two.set_anchor_every(3);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let g_of = |i: u64, g: &mut [f64]| g.copy_from_slice(&gs[i as usize]);
+    let mut x = Mat::<c64>::zeros(m, m);
+    let mut scratch = vec![0.0; m];
+    for step in 0..12 {
+        let g = &gs[step];
+        let phi = Mat::<c64>::from_fn(m, m, |i, j| {
+            let mut v = if i == j {
+                bs.lambda[i]
+            } else {
+                c64::new(0.0, 0.0)
+            };
+            for l in 0..r {
+                for k in 0..s {
+                    v += bs.u[i * (r + 1) + l] * g[l * s + k] * bs.w[k * m + j];
+                }
+            }
+            v
+        });
+        let c: Vec<c64> = (0..m)
+            .map(|i| {
+                if step == 0 {
+                    bs.lambda[i] * bs.u[i * (r + 1) + r] + bs.b[i]
+                } else {
+                    bs.b[i]
+                }
+            })
+            .collect();
+        x = &phi * &x * phi.adjoint() + Mat::<c64>::from_fn(m, m, |i, j| c[i] * c[j].conj() * q);
+        one.step(g);
+        // Two threads, one step at a time from the same state.
+        let i0 = step as u64;
+        let g_shift = |i: u64, gg: &mut [f64]| g_of(i + i0, gg);
+        assert!(two.run(1, 2, &g_shift, &|_| false, &mut |_, _| {}, &stop));
+        for (h, hr) in outputs.iter().zip(&hreal) {
+            let gv: Vec<c64> = (0..m)
+                .map(|j| {
+                    h.iter()
+                        .map(|&(idx, coef)| bs.v[idx * m + j].conj() * coef)
+                        .sum()
+                })
+                .collect();
+            let mut dense = 0.0;
+            for i in 0..m {
+                for j in 0..m {
+                    dense += (gv[i].conj() * x[(i, j)] * gv[j]).re;
+                }
+            }
+            let (a, b) = (
+                one.variance(hr, &mut scratch),
+                two.variance(hr, &mut scratch),
+            );
+            assert!(
+                (a - dense).abs() <= 1e-9 * dense.abs().max(1e-300),
+                "step {step}: variance {a:e} vs {dense:e}"
+            );
+            assert_eq!(a.to_bits(), b.to_bits(), "step {step}: one vs two threads");
+        }
+    }
+    // The cross block of the two bending planes is never formed.
+    let comps = real.components();
+    assert_eq!(comps.len(), 4, "{comps:?}");
+    assert!(!one.kept().contains(&(2, 3)) && !one.kept().contains(&(3, 2)));
+}
+
 /// The modal basis (docs/model.md §19): keeping every mode (`Cutoff(∞)`, through the reduced
 /// map) reproduces `Modes::All` to rounding on every channel, while dropping only the modes of
 /// `L` above 3000 rad/s (12 of 320, the fast bit-on-rock modes) moves σ of WOB by far more than

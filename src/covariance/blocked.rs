@@ -713,6 +713,12 @@ impl<'a> BlockRecursion<'a> {
         self.anchor_every
     }
 
+    /// Sets the steps between anchorings (at least 1; for tests of the frame). Takes effect
+    /// from the present frame on.
+    pub fn set_anchor_every(&mut self, k: usize) {
+        self.anchor_every = k.max(1);
+    }
+
     /// Steps taken.
     pub fn steps(&self) -> u64 {
         self.steps
