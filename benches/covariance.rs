@@ -6,9 +6,10 @@
 //! Reports, in order:
 //! 1. `--stationary` on the full 80 s case (the deterministic run, then the final revolution:
 //!    its monodromy, its noise covariance and the periodic Lyapunov equation);
-//! 2. the transient recursion over the first 2 s (10,000 steps), the median of three runs, and
-//!    its cost per step, with the projected time of the full 80 s; then the same over 1 s with
-//!    the reference step (no rotating frame, `run_covariance_reference`) for the speed-up;
+//! 2. the transient recursion (real blocks, two threads) over the first 2 s (10,000 steps), the
+//!    median of three runs, and its cost per step, with the projected time of the full 80 s;
+//!    then the same over 1 s with the reference step (the complex recursion without the
+//!    rotating frame, `run_covariance_reference`) for the speed-up;
 //! 3. the full 80 s transient (skip with `DRILLSIM_BENCH_QUICK=1`).
 
 use drillsim::case::parse_case;
@@ -98,7 +99,7 @@ fn main() {
     .expect("reference covariance");
     let ref_step = reference.covariance_time_s / one.n_steps() as f64;
     println!(
-        "2b. reference step (no rotating frame), 1 s: {:.3} ms per step, {:.2}x the fast step",
+        "2b. reference step (complex, no rotating frame), 1 s: {:.3} ms per step, {:.2}x the fast step",
         1e3 * ref_step,
         ref_step / per_step
     );

@@ -244,6 +244,51 @@ impl RealBasis {
         out.copy_from_slice(&row);
     }
 
+    /// One step of the tangent map on a single state `x` in real coordinates (the control
+    /// variate's linear response, docs/model.md §19): `x ← Λ x + U G (W x) + c w`, with the
+    /// column of the first step when `first`. Costs `O(m)`: the reads lie in the core, each
+    /// write column in one component.
+    pub fn tangent_step(&self, x: &mut [f64], g: &[f64], w: f64, first: bool) {
+        let (m, r, s) = (self.m, self.r, self.s);
+        let nc = self.core_end;
+        let mut reads = [0.0; 64];
+        assert!(s <= 64 && r <= 64, "at most 64 reads and writes");
+        for k in 0..s {
+            reads[k] = self.w[k * m..k * m + nc]
+                .iter()
+                .zip(&x[..nc])
+                .map(|(a, b)| a * b)
+                .sum();
+        }
+        let mut i = 0;
+        while i < m {
+            let l = self.lambda[i];
+            if self.pair_start[i] {
+                let (u, v) = (x[i], x[i + 1]);
+                x[i] = l.re * u + l.im * v;
+                x[i + 1] = -l.im * u + l.re * v;
+                i += 2;
+            } else {
+                x[i] *= l.re;
+                i += 1;
+            }
+        }
+        for p in &self.writes {
+            let f: f64 = (0..s).map(|k| g[p.row * s + k] * reads[k]).sum();
+            if f != 0.0 {
+                for (xi, ui) in x[self.comps[p.comp].clone()].iter_mut().zip(&p.v) {
+                    *xi += ui * f;
+                }
+            }
+        }
+        let sources = if first { &self.start } else { &self.noise };
+        for p in sources {
+            for (xi, ci) in x[self.comps[p.comp].clone()].iter_mut().zip(&p.v) {
+                *xi += ci * w;
+            }
+        }
+    }
+
     /// Component ranges (the core's first).
     pub fn components(&self) -> &[Range<usize>] {
         &self.comps

@@ -15,6 +15,7 @@
 //! The samples are those of `drillsim mc` (same noise streams: seed and sample index); the
 //! result does not depend on the thread count.
 
+#[cfg(test)]
 use super::discrete::TangentMap;
 use super::jacobian::ForceJacobian;
 use super::{CovarianceError, CovarianceRequest, Setup, integrate_deterministic, run_covariance};
@@ -23,6 +24,7 @@ use crate::monte_carlo::noise::WhiteNoise;
 use crate::monte_carlo::{MC_CHANNELS, McRequest, rows_in_window};
 use crate::simulation::{RunError, initial_velocity};
 use crate::solvers::{FixedStep, StepView};
+#[cfg(test)]
 use faer::c64;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -95,7 +97,10 @@ pub struct CvResult {
     pub covariance: super::CovarianceResult,
 }
 
-/// The linear response of one sample: `x̃_{i+1} = Λ x̃_i + Ũ G_i W̃ x̃_i + c̃ w_i`.
+/// The linear response of one sample in the complex eigenbasis:
+/// `x̃_{i+1} = Λ x̃_i + Ũ G_i W̃ x̃_i + c̃ w_i` (the reference [`super::blocked::RealBasis::tangent_step`]
+/// is tested against).
+#[cfg(test)]
 #[allow(clippy::needless_range_loop)]
 fn linear_step(map: &TangentMap, x: &mut [c64], g: &[f64], w: f64, first: bool, start: &[c64]) {
     let bs = &map.basis;
@@ -172,15 +177,28 @@ pub fn run_control_variate(model: &Model, req: &McRequest) -> Result<CvResult, C
             hrows.push(maps.clone());
         }
     })?;
-    let start_vec: Vec<c64> = (0..m)
-        .map(|i| map.basis.lambda[i] * map.basis.u[i * (r + 1) + r] + map.basis.b[i])
-        .collect();
+    // The linear responses step in the real modal basis (blocked.rs); each output reads the
+    // physical tangent state entries it names, as rows of the real basis.
+    let real = super::blocked::RealBasis::new(map)
+        .map_err(|e| CovarianceError::Integrator(e.to_string()))?;
+    let mut state_rows: std::collections::BTreeMap<usize, Vec<f64>> = Default::default();
+    for row in &hrows {
+        for ch in row {
+            for &(idx, _) in ch {
+                state_rows.entry(idx).or_insert_with(|| {
+                    let mut out = vec![0.0; m];
+                    real.project_output(&[(idx, 1.0)], &mut out);
+                    out
+                });
+            }
+        }
+    }
     let q_dot0 = initial_velocity(model);
     let d = model.dofs;
     // Each sample: 7 nonlinear then 7 linear channel values per row.
     let one = |sample: u64| -> Result<Vec<f64>, CovarianceError> {
         let mut out = vec![0.0; rows * 14];
-        let mut x = vec![c64::new(0.0, 0.0); m];
+        let mut x = vec![0.0; m];
         let mut noise = WhiteNoise::new(req.s0, run.dt, req.seed, sample);
         let mut obs = |v: &StepView<'_>| {
             if v.step.is_multiple_of(every) {
@@ -198,22 +216,20 @@ pub fn run_control_variate(model: &Model, req: &McRequest) -> Result<CvResult, C
                 for ch in 0..7 {
                     let mut y = 0.0;
                     for &(idx, c) in &hrows[row][ch] {
-                        let vrow = &map.basis.v[idx * m..(idx + 1) * m];
-                        let z: c64 = vrow.iter().zip(&x).map(|(a, b)| a * b).sum();
-                        y += c * z.re;
+                        let trow = &state_rows[&idx];
+                        let z: f64 = trow.iter().zip(&x).map(|(a, b)| a * b).sum();
+                        y += c * z;
                     }
                     out[row * 14 + 7 + ch] = y;
                 }
             }
             if v.step < n_steps {
                 let k = v.step as usize;
-                linear_step(
-                    map,
+                real.tangent_step(
                     &mut x,
                     &gseq[k * r * s..(k + 1) * r * s],
                     v.noise_torque,
                     v.step == 0,
-                    &start_vec,
                 );
             }
             ControlFlow::Continue(())
@@ -341,4 +357,74 @@ pub fn run_control_variate(model: &Model, req: &McRequest) -> Result<CvResult, C
         },
         covariance,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::case::parse_case;
+    use crate::output::Window;
+    use crate::simulation::RunRequest;
+
+    /// The real-basis tangent step against the complex one: 40 steps of the paper case's map
+    /// with random Jacobians and noise give the same physical tangent state (`V x̃` against
+    /// `T x`, `T` the real basis) to 1e-9 of its largest entry (the eigenvectors' condition
+    /// number, 2e5, times the rounding of the steps).
+    #[test]
+    fn real_tangent_step_matches_the_complex_one() {
+        let text = std::fs::read_to_string("examples/qiu-yang-2013/mc-s0-200.toml").unwrap();
+        let (case, _) = parse_case("mc-s0-200.toml", &text).unwrap();
+        let model = Model::new(&case).unwrap();
+        let mut run = RunRequest::from_model(&model);
+        run.duration = 0.002;
+        run.windows = vec![Window { t0: 0.0, t1: 0.002 }];
+        let su = super::super::setup(&model, &run).unwrap();
+        let map = &su.map;
+        let (m, r, s) = (map.m, map.writes.len(), map.reads.len());
+        let real = super::super::blocked::RealBasis::new(map).unwrap();
+        let start: Vec<c64> = (0..m)
+            .map(|i| map.basis.lambda[i] * map.basis.u[i * (r + 1) + r] + map.basis.b[i])
+            .collect();
+        let rows: Vec<Vec<f64>> = (0..m)
+            .map(|idx| {
+                let mut out = vec![0.0; m];
+                real.project_output(&[(idx, 1.0)], &mut out);
+                out
+            })
+            .collect();
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let (mut xc, mut xr) = (vec![c64::new(0.0, 0.0); m], vec![0.0; m]);
+        for step in 0..40 {
+            let g: Vec<f64> = (0..r * s).map(|_| 2e6 * rnd()).collect();
+            let w = 1e3 * rnd();
+            linear_step(map, &mut xc, &g, w, step == 0, &start);
+            real.tangent_step(&mut xr, &g, w, step == 0);
+            let zc: Vec<f64> = (0..m)
+                .map(|i| {
+                    let row = &map.basis.v[i * m..(i + 1) * m];
+                    row.iter().zip(&xc).map(|(a, b)| (a * b).re).sum()
+                })
+                .collect();
+            let zr: Vec<f64> = rows
+                .iter()
+                .map(|t| t.iter().zip(&xr).map(|(a, b)| a * b).sum())
+                .collect();
+            let scale = zc.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            assert!(scale > 0.0);
+            for i in 0..m {
+                assert!(
+                    (zc[i] - zr[i]).abs() <= 1e-9 * scale,
+                    "step {step}, state {i}: {} vs {}",
+                    zc[i],
+                    zr[i]
+                );
+            }
+        }
+    }
 }
