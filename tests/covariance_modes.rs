@@ -189,8 +189,7 @@ fn real_blocks_match_the_dense_complex_recursion() {
     let g_of = |i: u64, g: &mut [f64]| g.copy_from_slice(&gs[i as usize]);
     let mut x = Mat::<c64>::zeros(m, m);
     let mut scratch = vec![0.0; m];
-    for step in 0..12 {
-        let g = &gs[step];
+    for (step, g) in gs.iter().enumerate() {
         let phi = Mat::<c64>::from_fn(m, m, |i, j| {
             let mut v = if i == j {
                 bs.lambda[i]

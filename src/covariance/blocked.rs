@@ -253,26 +253,15 @@ impl RealBasis {
         let nc = self.core_end;
         let mut reads = [0.0; 64];
         assert!(s <= 64 && r <= 64, "at most 64 reads and writes");
-        for k in 0..s {
-            reads[k] = self.w[k * m..k * m + nc]
+        for (k, rd) in reads.iter_mut().enumerate().take(s) {
+            *rd = self.w[k * m..k * m + nc]
                 .iter()
                 .zip(&x[..nc])
                 .map(|(a, b)| a * b)
                 .sum();
         }
-        let mut i = 0;
-        while i < m {
-            let l = self.lambda[i];
-            if self.pair_start[i] {
-                let (u, v) = (x[i], x[i + 1]);
-                x[i] = l.re * u + l.im * v;
-                x[i + 1] = -l.im * u + l.re * v;
-                i += 2;
-            } else {
-                x[i] *= l.re;
-                i += 1;
-            }
-        }
+        // Λ x: a column vector, so the transposed row form.
+        self.row_times_power_t(x, 0..m, &self.lambda);
         for p in &self.writes {
             let f: f64 = (0..s).map(|k| g[p.row * s + k] * reads[k]).sum();
             if f != 0.0 {
@@ -302,56 +291,56 @@ impl RealBasis {
     /// `x ← x Λᵖ` for a row vector over `range` (`pw` the powers `λᵖ` per coordinate).
     #[inline(always)]
     fn row_times_power(&self, x: &mut [f64], range: Range<usize>, pw: &[c64]) {
-        let mut i = range.start;
-        while i < range.end {
-            let p = pw[i];
-            let k = i - range.start;
-            if self.pair_start[i] {
-                let (a, b) = (x[k], x[k + 1]);
-                x[k] = a * p.re - b * p.im;
-                x[k + 1] = a * p.im + b * p.re;
-                i += 2;
-            } else {
-                x[k] *= p.re;
-                i += 1;
-            }
-        }
+        self.apply_power(x, range, pw, false, false);
     }
 
-    /// `x ← x Λᵖᵀ` for a row vector over `range` (a row of `Z` or `Ŷ` when the frame is anchored).
+    /// `x ← x Λᵖᵀ` for a row vector over `range` (a row of `Z` or `Ŷ` when the frame is
+    /// anchored); also `Λᵖ x` for a column vector.
     #[inline(always)]
     fn row_times_power_t(&self, x: &mut [f64], range: Range<usize>, pw: &[c64]) {
-        let mut i = range.start;
-        while i < range.end {
-            let p = pw[i];
-            let k = i - range.start;
-            if self.pair_start[i] {
-                let (a, b) = (x[k], x[k + 1]);
-                x[k] = a * p.re + b * p.im;
-                x[k + 1] = -a * p.im + b * p.re;
-                i += 2;
-            } else {
-                x[k] *= p.re;
-                i += 1;
-            }
-        }
+        self.apply_power(x, range, pw, true, false);
     }
 
     /// `x ← Λ^{−p} x` for a column vector over `range` (`pw` the powers `λᵖ`).
     #[inline(always)]
     fn inverse_power_times_column(&self, x: &mut [f64], range: Range<usize>, pw: &[c64]) {
+        self.apply_power(x, range, pw, false, true);
+    }
+
+    /// The three above: on a pair `(a, b)` with `λᵖ = c + id`, `(a c − b σ, a σ + b c)` with
+    /// `σ = d` (or `−d` for the transpose), divided by `|λᵖ|²` for the inverse; a real
+    /// coordinate times `c` (or divided by it).
+    #[inline(always)]
+    fn apply_power(
+        &self,
+        x: &mut [f64],
+        range: Range<usize>,
+        pw: &[c64],
+        transpose: bool,
+        inverse: bool,
+    ) {
         let mut i = range.start;
         while i < range.end {
             let p = pw[i];
             let k = i - range.start;
             if self.pair_start[i] {
-                let n2 = p.norm_sqr();
+                let sigma = if transpose { -p.im } else { p.im };
                 let (a, b) = (x[k], x[k + 1]);
-                x[k] = (a * p.re - b * p.im) / n2;
-                x[k + 1] = (a * p.im + b * p.re) / n2;
+                if inverse {
+                    let n2 = p.norm_sqr();
+                    x[k] = (a * p.re - b * sigma) / n2;
+                    x[k + 1] = (a * sigma + b * p.re) / n2;
+                } else {
+                    x[k] = a * p.re - b * sigma;
+                    x[k + 1] = a * sigma + b * p.re;
+                }
                 i += 2;
             } else {
-                x[k] /= p.re;
+                if inverse {
+                    x[k] /= p.re;
+                } else {
+                    x[k] *= p.re;
+                }
                 i += 1;
             }
         }
@@ -731,15 +720,8 @@ impl<'a> BlockRecursion<'a> {
                 }
             })
             .collect();
-        let min_mod = basis.lambda.iter().map(|l| l.norm()).fold(1.0, f64::min);
-        let anchor_every = if min_mod >= 1.0 {
-            MAX_ANCHOR_EVERY
-        } else if min_mod <= 0.0 {
-            1
-        } else {
-            ((MAX_FRAME_GROWTH.log10() / (-2.0 * min_mod.log10())).floor() as usize)
-                .clamp(1, MAX_ANCHOR_EVERY)
-        };
+        let anchor_every =
+            super::discrete::anchor_interval(&basis.lambda, MAX_FRAME_GROWTH, MAX_ANCHOR_EVERY);
         Self {
             basis,
             q: 2.0 * std::f64::consts::PI * s0 / dt,

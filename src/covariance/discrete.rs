@@ -281,6 +281,19 @@ pub struct Recursion<'a> {
     steps: u64,
 }
 
+/// Steps between anchorings of a rotating frame: the most `e` with `|λ|_min^{−2e}` below
+/// `max_growth`, at least 1 and at most `max_every`.
+pub(crate) fn anchor_interval(lambda: &[c64], max_growth: f64, max_every: usize) -> usize {
+    let min_mod = lambda.iter().map(|l| l.norm()).fold(1.0, f64::min);
+    if min_mod >= 1.0 {
+        max_every
+    } else if min_mod <= 0.0 {
+        1
+    } else {
+        ((max_growth.log10() / (-2.0 * min_mod.log10())).floor() as usize).clamp(1, max_every)
+    }
+}
+
 /// Largest `|λ|^{−2e}` allowed in the rotating frame of [`Recursion`].
 const MAX_FRAME_GROWTH: f64 = 1e100;
 
@@ -298,15 +311,7 @@ impl<'a> Recursion<'a> {
         let start = (0..m)
             .map(|i| bs.lambda[i] * bs.u[i * (r + 1) + r] + bs.b[i])
             .collect();
-        let min_mod = bs.lambda.iter().map(|l| l.norm()).fold(1.0, f64::min);
-        let anchor_every = if min_mod >= 1.0 {
-            MAX_ANCHOR_EVERY
-        } else if min_mod <= 0.0 {
-            1
-        } else {
-            ((MAX_FRAME_GROWTH.log10() / (-2.0 * min_mod.log10())).floor() as usize)
-                .clamp(1, MAX_ANCHOR_EVERY)
-        };
+        let anchor_every = anchor_interval(&bs.lambda, MAX_FRAME_GROWTH, MAX_ANCHOR_EVERY);
         Self {
             map,
             q: 2.0 * std::f64::consts::PI * s0 / map.dt,

@@ -723,8 +723,13 @@ fn run_covariance_impl(
             blocked::RealBasis::new(map).map_err(|e| CovarianceError::Integrator(e.to_string()))?;
         let structure = structural_outputs(model, &basis);
         let mut brec = blocked::BlockRecursion::new(&basis, run.dt, req.s0, &structure);
-        let mut hreal = vec![0.0; m];
-        let mut scratch = vec![0.0; m];
+        let (mut hreal, mut scratch) = (vec![0.0; m], vec![0.0; m]);
+        let mut record = |row: usize, maps: &ChannelMaps, view: &blocked::CovView<'_>| {
+            for ch in 0..7 {
+                basis.project_output(&maps[ch], &mut hreal);
+                std[row * 7 + ch] = view.variance(&hreal, &mut scratch).sqrt();
+            }
+        };
         if let Some(rp) = replay.as_ref() {
             // The recursion from the deterministic pass's record, on up to two threads.
             let g_of =
@@ -736,10 +741,7 @@ fn run_covariance_impl(
                 &|i| i.is_multiple_of(every),
                 &mut |i, view| {
                     let row = (i / every) as usize;
-                    for ch in 0..7 {
-                        basis.project_output(&rp.maps[row][ch], &mut hreal);
-                        std[row * 7 + ch] = view.variance(&hreal, &mut scratch).sqrt();
-                    }
+                    record(row, &rp.maps[row], view);
                 },
                 stop,
             );
@@ -753,12 +755,8 @@ fn run_covariance_impl(
             integrate(&mut |v: &StepView<'_>| {
                 let op = model.schedule.point(v.operating_point);
                 if v.step.is_multiple_of(every) {
-                    let row = (v.step / every) as usize;
                     output_maps(model, &op, v.q, v.q_dot, &mut maps);
-                    for ch in 0..7 {
-                        basis.project_output(&maps[ch], &mut hreal);
-                        std[row * 7 + ch] = brec.variance(&hreal, &mut scratch).sqrt();
-                    }
+                    record((v.step / every) as usize, &maps, &brec.view());
                 }
                 if v.step < n_steps {
                     jacobian_block(
