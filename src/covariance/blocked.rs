@@ -67,6 +67,11 @@ pub struct RealBasis {
     lambda: Vec<c64>,
     /// Whether coordinate `i` starts a pair (`i`, `i + 1`).
     pair_start: Vec<bool>,
+    /// `1/λ` per coordinate, and masks of the pairs' first (`Re v`) and second (`Im v`)
+    /// coordinates (1 there, 0 elsewhere), for the frame's powers without branches.
+    lambda_inv: Vec<c64>,
+    px: Vec<f64>,
+    py: Vec<f64>,
     /// Component ranges, the core's components first.
     comps: Vec<Range<usize>>,
     /// The core: the components holding the reads, `0..core_end`.
@@ -202,11 +207,19 @@ impl RealBasis {
             let row = Self::functional(&coords, &|j| bs.w[k * m + j]);
             w[k * m..(k + 1) * m].copy_from_slice(&row);
         }
+        let lambda_inv = lambda.iter().map(|l| c64::new(1.0, 0.0) / l).collect();
+        let px: Vec<f64> = pair_start.iter().map(|&p| f64::from(u8::from(p))).collect();
+        let py: Vec<f64> = (0..m)
+            .map(|i| f64::from(u8::from(i > 0 && pair_start[i - 1])))
+            .collect();
         Ok(Self {
             m,
             coords,
             lambda,
             pair_start,
+            lambda_inv,
+            px,
+            py,
             comps,
             core_end,
             w,
@@ -291,34 +304,20 @@ impl RealBasis {
     /// `x ← x Λᵖ` for a row vector over `range` (`pw` the powers `λᵖ` per coordinate).
     #[inline(always)]
     fn row_times_power(&self, x: &mut [f64], range: Range<usize>, pw: &[c64]) {
-        self.apply_power(x, range, pw, false, false);
+        self.apply_power(x, range, pw, false);
     }
 
     /// `x ← x Λᵖᵀ` for a row vector over `range` (a row of `Z` or `Ŷ` when the frame is
     /// anchored); also `Λᵖ x` for a column vector.
     #[inline(always)]
     fn row_times_power_t(&self, x: &mut [f64], range: Range<usize>, pw: &[c64]) {
-        self.apply_power(x, range, pw, true, false);
+        self.apply_power(x, range, pw, true);
     }
 
-    /// `x ← Λ^{−p} x` for a column vector over `range` (`pw` the powers `λᵖ`).
+    /// The two above: on a pair `(a, b)` with `λᵖ = c + id`, `(a c − b σ, a σ + b c)` with
+    /// `σ = d` (or `−d` for the transpose); a real coordinate times `c`.
     #[inline(always)]
-    fn inverse_power_times_column(&self, x: &mut [f64], range: Range<usize>, pw: &[c64]) {
-        self.apply_power(x, range, pw, false, true);
-    }
-
-    /// The three above: on a pair `(a, b)` with `λᵖ = c + id`, `(a c − b σ, a σ + b c)` with
-    /// `σ = d` (or `−d` for the transpose), divided by `|λᵖ|²` for the inverse; a real
-    /// coordinate times `c` (or divided by it).
-    #[inline(always)]
-    fn apply_power(
-        &self,
-        x: &mut [f64],
-        range: Range<usize>,
-        pw: &[c64],
-        transpose: bool,
-        inverse: bool,
-    ) {
+    fn apply_power(&self, x: &mut [f64], range: Range<usize>, pw: &[c64], transpose: bool) {
         let mut i = range.start;
         while i < range.end {
             let p = pw[i];
@@ -326,21 +325,11 @@ impl RealBasis {
             if self.pair_start[i] {
                 let sigma = if transpose { -p.im } else { p.im };
                 let (a, b) = (x[k], x[k + 1]);
-                if inverse {
-                    let n2 = p.norm_sqr();
-                    x[k] = (a * p.re - b * sigma) / n2;
-                    x[k + 1] = (a * sigma + b * p.re) / n2;
-                } else {
-                    x[k] = a * p.re - b * sigma;
-                    x[k + 1] = a * sigma + b * p.re;
-                }
+                x[k] = a * p.re - b * sigma;
+                x[k + 1] = a * sigma + b * p.re;
                 i += 2;
             } else {
-                if inverse {
-                    x[k] /= p.re;
-                } else {
-                    x[k] *= p.re;
-                }
+                x[k] *= p.re;
                 i += 1;
             }
         }
@@ -455,6 +444,13 @@ struct Frame {
     cm: Vec<f64>,
     /// A row with a zero on either side (scratch of `prepare`).
     tmp: Vec<f64>,
+    /// `λ^{−e}` and `λ^{−e−1}` per coordinate, and the coefficients of `Λ^{−e−1}` on a column
+    /// (`x'_j = a_j x_j + u_j x_{j+1} + d_j x_{j−1}`).
+    ipw: Vec<c64>,
+    inext: Vec<c64>,
+    ia: Vec<f64>,
+    iu: Vec<f64>,
+    id: Vec<f64>,
 }
 
 impl Frame {
@@ -476,6 +472,11 @@ impl Frame {
             cp: vec![0.0; m],
             cm: vec![0.0; m],
             tmp: vec![0.0; m + 2],
+            ipw: vec![c64::new(1.0, 0.0); m],
+            inext: vec![c64::new(1.0, 0.0); m],
+            ia: vec![0.0; m],
+            iu: vec![0.0; m],
+            id: vec![0.0; m],
         }
     }
 
@@ -496,6 +497,24 @@ impl Frame {
         for ((n, p), l) in self.next.iter_mut().zip(&self.pw).zip(&basis.lambda) {
             *n = p * l;
         }
+        for ((n, p), l) in self.inext.iter_mut().zip(&self.ipw).zip(&basis.lambda_inv) {
+            *n = p * l;
+        }
+        // Λ^{−e−1} on a column is the transposed row form with 1/λ^{e+1} = c + id:
+        // (x, y) → (c x + d y, −d x + c y).
+        for (((((a, u), dn), p), mx), my) in self
+            .ia
+            .iter_mut()
+            .zip(self.iu.iter_mut())
+            .zip(self.id.iter_mut())
+            .zip(&self.inext)
+            .zip(&basis.px)
+            .zip(&basis.py)
+        {
+            *a = p.re;
+            *u = p.im * mx;
+            *dn = -p.im * my;
+        }
         let sources = if first { &basis.start } else { &basis.noise };
         if self.cbar.len() != sources.len()
             || self
@@ -507,16 +526,17 @@ impl Frame {
             self.cbar = sources.iter().map(|p| p.v.clone()).collect();
             self.qcbar = self.cbar.clone();
         }
+        let (ia, iu, id, tmp) = (&self.ia, &self.iu, &self.id, &mut self.tmp);
         for ((c, qc), p) in self.cbar.iter_mut().zip(self.qcbar.iter_mut()).zip(sources) {
-            c.copy_from_slice(&p.v);
-            basis.inverse_power_times_column(c, basis.comps[p.comp].clone(), &self.next);
+            let rg = basis.comps[p.comp].clone();
+            three_term(c, &p.v, &ia[rg.clone()], &iu[rg.clone()], &id[rg], tmp);
             for (a, b) in qc.iter_mut().zip(c.iter()) {
                 *a = q * b;
             }
         }
         for (u, p) in self.ubar.iter_mut().zip(&basis.writes) {
-            u.copy_from_slice(&p.v);
-            basis.inverse_power_times_column(u, basis.comps[p.comp].clone(), &self.next);
+            let rg = basis.comps[p.comp].clone();
+            three_term(u, &p.v, &ia[rg.clone()], &iu[rg.clone()], &id[rg], tmp);
         }
         // T = Ŷ Ŵᵀ over the core (the reads lie in it), S = G T Gᵀ.
         for k in 0..s {
@@ -567,47 +587,39 @@ impl Frame {
             }
         }
         std::mem::swap(&mut self.pw, &mut self.next);
+        std::mem::swap(&mut self.ipw, &mut self.inext);
         // Ŵ = W Λ^{e+1} over the core (W is zero elsewhere): for a pair (x, y),
         // (x, y) Λᵖ = (a x − b y, b x + a y), λᵖ = a + ib.
-        let (ca, cp, cm) = (&mut self.ca, &mut self.cp, &mut self.cm);
-        let mut j = 0;
-        while j < nc {
-            let p = self.pw[j];
-            if basis.pair_start[j] {
-                ca[j] = p.re;
-                ca[j + 1] = p.re;
-                cp[j] = -p.im;
-                cm[j] = 0.0;
-                cp[j + 1] = 0.0;
-                cm[j + 1] = p.im;
-                j += 2;
-            } else {
-                ca[j] = p.re;
-                cp[j] = 0.0;
-                cm[j] = 0.0;
-                j += 1;
-            }
+        for (((((a, u), dn), p), mx), my) in self
+            .ca
+            .iter_mut()
+            .zip(self.cp.iter_mut())
+            .zip(self.cm.iter_mut())
+            .zip(&self.pw)
+            .zip(&basis.px)
+            .zip(&basis.py)
+            .take(nc)
+        {
+            *a = p.re;
+            *u = -p.im * mx;
+            *dn = p.im * my;
         }
-        let tmp = &mut self.tmp;
+        let (ca, cp, cm) = (&self.ca, &self.cp, &self.cm);
         for k in 0..s {
-            tmp[1..=nc].copy_from_slice(&basis.w[k * m..k * m + nc]);
-            let (mid, up, down) = (&tmp[1..=nc], &tmp[2..nc + 2], &tmp[..nc]);
-            let out = &mut self.what[k * m..k * m + nc];
-            for (((((o, a), p), q), x), (u, d)) in out
-                .iter_mut()
-                .zip(&ca[..nc])
-                .zip(&cp[..nc])
-                .zip(&cm[..nc])
-                .zip(mid)
-                .zip(up.iter().zip(down))
-            {
-                *o = q.mul_add(*d, a.mul_add(*x, p * u));
-            }
+            three_term(
+                &mut self.what[k * m..k * m + nc],
+                &basis.w[k * m..k * m + nc],
+                &ca[..nc],
+                &cp[..nc],
+                &cm[..nc],
+                &mut self.tmp,
+            );
         }
     }
 
     fn reset(&mut self, basis: &RealBasis) {
         self.pw.fill(c64::new(1.0, 0.0));
+        self.ipw.fill(c64::new(1.0, 0.0));
         self.what.copy_from_slice(&basis.w);
     }
 }
@@ -1421,6 +1433,27 @@ fn sub_dispatch<S: pulp::Simd>(
         (4, 0),
         (4, 2)
     )
+}
+
+/// `out_j = d_j x_{j−1} + a_j x_j + u_j x_{j+1}` (zero beyond the ends), through `tmp` (at least
+/// `x.len() + 2`): a frame power on a row or a column, with the pairs' mixing in `u`, `d`.
+#[inline(always)]
+fn three_term(out: &mut [f64], x: &[f64], a: &[f64], u: &[f64], d: &[f64], tmp: &mut [f64]) {
+    let n = x.len();
+    tmp[0] = 0.0;
+    tmp[n + 1] = 0.0;
+    tmp[1..=n].copy_from_slice(x);
+    let (mid, up, down) = (&tmp[1..=n], &tmp[2..n + 2], &tmp[..n]);
+    for (((((o, a), u), d), x), (xu, xd)) in out[..n]
+        .iter_mut()
+        .zip(&a[..n])
+        .zip(&u[..n])
+        .zip(&d[..n])
+        .zip(mid)
+        .zip(up.iter().zip(down))
+    {
+        *o = d.mul_add(*xd, a.mul_add(*x, u * xu));
+    }
 }
 
 /// `a · b` in whole vectors (summed lane-wise, then the lanes and the tail in a fixed order).
