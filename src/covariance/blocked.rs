@@ -1262,8 +1262,9 @@ fn anchor_block<S: pulp::Simd>(
 
 /// One sub-block's update with its fused reads: `z_i += Σ_t α_t[i] β_t` for each row `i`
 /// (the terms added in order), then `acc_k += ŵ_k[i] z_i` (rows in order). The columns are
-/// taken two vectors at a time down all the rows, so `β` and the read accumulators stay in
-/// registers; each entry is loaded and stored once.
+/// taken three vectors at a time (two when the terms and reads need the registers) down all the
+/// rows, so `β` and the read accumulators stay in registers; each entry is loaded and stored
+/// once.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn sub_block<S: pulp::Simd, const T: usize, const R: usize>(
