@@ -25,6 +25,41 @@ fn request(model: &Model, duration: f64) -> RunRequest {
     run
 }
 
+/// The step in the eigenbasis formed densely, as the tests' reference: `Φ̃ = Λ + Ũ G W̃` and the
+/// noise column `c̃` (at step 0 the start column `Λ d̃ + b̃`).
+fn dense_step(
+    bs: &drillsim::covariance::ltv::EigenBasis,
+    r: usize,
+    s: usize,
+    g: &[f64],
+    first: bool,
+) -> (Mat<c64>, Vec<c64>) {
+    let m = bs.m;
+    let phi = Mat::<c64>::from_fn(m, m, |i, j| {
+        let mut v = if i == j {
+            bs.lambda[i]
+        } else {
+            c64::new(0.0, 0.0)
+        };
+        for l in 0..r {
+            for k in 0..s {
+                v += bs.u[i * (r + 1) + l] * g[l * s + k] * bs.w[k * m + j];
+            }
+        }
+        v
+    });
+    let c = (0..m)
+        .map(|i| {
+            if first {
+                bs.lambda[i] * bs.u[i * (r + 1) + r] + bs.b[i]
+            } else {
+                bs.b[i]
+            }
+        })
+        .collect();
+    (phi, c)
+}
+
 /// Seven steps of `Recursion::step` on the paper case's tangent map (320 states) with random
 /// time-varying Jacobians agree with `X ← Φ̃ X Φ̃ᴴ + q c̃ c̃ᴴ` formed densely in the test
 /// (`Φ̃ = Λ + Ũ G W̃` in the eigenbasis, the start column at step 0), to 1e-10 of max |X|, read
@@ -56,28 +91,7 @@ fn blocked_step_matches_the_dense_recursion() {
         let g: Vec<f64> = (0..r * s)
             .map(|_| if step == 1 { 0.0 } else { 2e6 * rnd() })
             .collect();
-        let phi = Mat::<c64>::from_fn(m, m, |i, j| {
-            let mut v = if i == j {
-                bs.lambda[i]
-            } else {
-                c64::new(0.0, 0.0)
-            };
-            for l in 0..r {
-                for k in 0..s {
-                    v += bs.u[i * (r + 1) + l] * g[l * s + k] * bs.w[k * m + j];
-                }
-            }
-            v
-        });
-        let c: Vec<c64> = (0..m)
-            .map(|i| {
-                if step == 0 {
-                    bs.lambda[i] * bs.u[i * (r + 1) + r] + bs.b[i]
-                } else {
-                    bs.b[i]
-                }
-            })
-            .collect();
+        let (phi, c) = dense_step(bs, r, s, &g, step == 0);
         let noise = Mat::<c64>::from_fn(m, m, |i, j| c[i] * c[j].conj() * q);
         // The noise-free map of random columns: `Φ̃ F`.
         let f = Mat::<c64>::from_fn(m, m, |_, _| c64::new(rnd(), rnd()));
@@ -190,28 +204,7 @@ fn real_blocks_match_the_dense_complex_recursion() {
     let mut x = Mat::<c64>::zeros(m, m);
     let mut scratch = vec![0.0; m];
     for (step, g) in gs.iter().enumerate() {
-        let phi = Mat::<c64>::from_fn(m, m, |i, j| {
-            let mut v = if i == j {
-                bs.lambda[i]
-            } else {
-                c64::new(0.0, 0.0)
-            };
-            for l in 0..r {
-                for k in 0..s {
-                    v += bs.u[i * (r + 1) + l] * g[l * s + k] * bs.w[k * m + j];
-                }
-            }
-            v
-        });
-        let c: Vec<c64> = (0..m)
-            .map(|i| {
-                if step == 0 {
-                    bs.lambda[i] * bs.u[i * (r + 1) + r] + bs.b[i]
-                } else {
-                    bs.b[i]
-                }
-            })
-            .collect();
+        let (phi, c) = dense_step(bs, r, s, g, step == 0);
         x = &phi * &x * phi.adjoint() + Mat::<c64>::from_fn(m, m, |i, j| c[i] * c[j].conj() * q);
         one.step(g);
         // Two threads, one step at a time from the same state.

@@ -97,8 +97,8 @@ pub struct RealBasis {
 pub struct UnpairedEigenvalues;
 
 impl RealBasis {
-    /// The real form of `map`'s eigenbasis. `outputs` are the components every output map may
-    /// read (a channel's variance needs the blocks between them), given as state indices.
+    /// The real form of `map`'s eigenbasis, its coordinates ordered by component with the core
+    /// (the components of the read states) first.
     pub fn new(map: &TangentMap) -> Result<Self, UnpairedEigenvalues> {
         let bs = &map.basis;
         let m = bs.m;
@@ -294,11 +294,6 @@ impl RealBasis {
     /// Component ranges (the core's first).
     pub fn components(&self) -> &[Range<usize>] {
         &self.comps
-    }
-
-    /// The core `0..core_end`: the components the reads lie in.
-    pub fn core(&self) -> Range<usize> {
-        0..self.core_end
     }
 
     /// `x ← x Λᵖ` for a row vector over `range` (`pw` the powers `λᵖ` per coordinate).
@@ -500,21 +495,15 @@ impl Frame {
         for ((n, p), l) in self.inext.iter_mut().zip(&self.ipw).zip(&basis.lambda_inv) {
             *n = p * l;
         }
-        // Λ^{−e−1} on a column is the transposed row form with 1/λ^{e+1} = c + id:
-        // (x, y) → (c x + d y, −d x + c y).
-        for (((((a, u), dn), p), mx), my) in self
-            .ia
-            .iter_mut()
-            .zip(self.iu.iter_mut())
-            .zip(self.id.iter_mut())
-            .zip(&self.inext)
-            .zip(&basis.px)
-            .zip(&basis.py)
-        {
-            *a = p.re;
-            *u = p.im * mx;
-            *dn = -p.im * my;
-        }
+        // Λ^{−e−1} on a column is the transposed row form with 1/λ^{e+1}.
+        power_coeffs(
+            basis,
+            &self.inext,
+            true,
+            &mut self.ia,
+            &mut self.iu,
+            &mut self.id,
+        );
         let sources = if first { &basis.start } else { &basis.noise };
         if self.cbar.len() != sources.len()
             || self
@@ -588,22 +577,15 @@ impl Frame {
         }
         std::mem::swap(&mut self.pw, &mut self.next);
         std::mem::swap(&mut self.ipw, &mut self.inext);
-        // Ŵ = W Λ^{e+1} over the core (W is zero elsewhere): for a pair (x, y),
-        // (x, y) Λᵖ = (a x − b y, b x + a y), λᵖ = a + ib.
-        for (((((a, u), dn), p), mx), my) in self
-            .ca
-            .iter_mut()
-            .zip(self.cp.iter_mut())
-            .zip(self.cm.iter_mut())
-            .zip(&self.pw)
-            .zip(&basis.px)
-            .zip(&basis.py)
-            .take(nc)
-        {
-            *a = p.re;
-            *u = -p.im * mx;
-            *dn = p.im * my;
-        }
+        // Ŵ = W Λ^{e+1} over the core (W is zero elsewhere).
+        power_coeffs(
+            basis,
+            &self.pw,
+            false,
+            &mut self.ca,
+            &mut self.cp,
+            &mut self.cm,
+        );
         let (ca, cp, cm) = (&self.ca, &self.cp, &self.cm);
         for k in 0..s {
             three_term(
@@ -786,7 +768,7 @@ impl<'a> BlockRecursion<'a> {
                 for sub in rec.subs.iter_mut() {
                     update_sub(simd, basis, &rec.frame, sub, first, &mut rec.ynext);
                     if due {
-                        anchor_sub(simd, basis, &rec.frame.pw, sub, &mut rec.ynext);
+                        anchor_sub(basis, &rec.frame.pw, sub, &mut rec.ynext);
                     }
                 }
                 rec.end_step(due);
@@ -897,7 +879,7 @@ impl<'a> BlockRecursion<'a> {
                         let sub = unsafe { &mut *sh.subs.add(k) };
                         update_sub(simd, self.basis, self.frame, sub, self.first, ynext);
                         if self.due {
-                            anchor_sub(simd, self.basis, &self.frame.pw, sub, ynext);
+                            anchor_sub(self.basis, &self.frame.pw, sub, ynext);
                         }
                     }
                 }
@@ -1017,28 +999,6 @@ impl<'a> BlockRecursion<'a> {
     pub fn variance(&self, h: &[f64], scratch: &mut [f64]) -> f64 {
         self.view().variance(h, scratch)
     }
-
-    /// The covariance `X` in real coordinates over the kept sub-blocks (row-major `m × m`, the
-    /// others left zero): for tests.
-    pub fn dense(&self) -> Vec<f64> {
-        let bs = self.basis;
-        let m = bs.m;
-        let pw = &self.frame.pw;
-        let mut x = vec![0.0; m * m];
-        for sub in &self.subs {
-            let mut z = sub.z.clone();
-            anchor_block(pulp::Scalar::new(), bs, pw, &sub.rows, &sub.cols, &mut z);
-            let nj = sub.cols.len();
-            for (i, row) in z.chunks(nj).enumerate() {
-                for (j, v) in row.iter().enumerate() {
-                    let (a, b) = (sub.rows.start + i, sub.cols.start + j);
-                    x[a * m + b] = *v;
-                    x[b * m + a] = *v;
-                }
-            }
-        }
-        x
-    }
 }
 
 /// A read-only view of the sub-blocks and the frame: what a variance needs.
@@ -1114,12 +1074,14 @@ fn update_sub<S: pulp::Simd>(
     let mut nt = 0;
     if fr.active {
         for (p, u) in bs.writes.iter().zip(&fr.ubar) {
-            if p.comp == rc && nt < MAX_TERMS {
+            if p.comp == rc {
+                assert!(nt < MAX_TERMS, "more terms than a sub-block update takes");
                 alpha[nt] = u;
                 beta[nt] = &fr.rbar[p.row * m + cr.start..p.row * m + cr.end];
                 nt += 1;
             }
-            if p.comp == cc && nt < MAX_TERMS {
+            if p.comp == cc {
+                assert!(nt < MAX_TERMS, "more terms than a sub-block update takes");
                 alpha[nt] = &fr.rbar[p.row * m + rr.start..p.row * m + rr.end];
                 beta[nt] = u;
                 nt += 1;
@@ -1128,14 +1090,14 @@ fn update_sub<S: pulp::Simd>(
     }
     for (pa, qa) in sources.iter().zip(&fr.qcbar) {
         for (pb, cb) in sources.iter().zip(&fr.cbar) {
-            if pa.comp == rc && pb.comp == cc && nt < MAX_TERMS {
+            if pa.comp == rc && pb.comp == cc {
+                assert!(nt < MAX_TERMS, "more terms than a sub-block update takes");
                 alpha[nt] = qa;
                 beta[nt] = cb;
                 nt += 1;
             }
         }
     }
-    assert!(nt < MAX_TERMS, "more terms than a sub-block update takes");
     // Reads lying in the rows' component accumulate over these columns.
     let mut wr: [&[f64]; MAX_READS] = [&[]; MAX_READS];
     let mut acc_at = [0usize; MAX_READS];
@@ -1178,25 +1140,12 @@ fn update_sub<S: pulp::Simd>(
 
 /// `Z ← Λᵉ Z Λᵉᵀ` on one sub-block, and `Ŷ ← Ŷ Λᵉᵀ` on its columns of the next reads.
 #[inline(always)]
-fn anchor_sub<S: pulp::Simd>(
-    simd: S,
-    bs: &RealBasis,
-    pw: &[c64],
-    sub: &mut Sub,
-    ynext: &mut [f64],
-) {
-    anchor_block(simd, bs, pw, &sub.rows, &sub.cols, &mut sub.z);
-    if sub.rows.end <= bs.core_end {
-        let m = bs.m;
-        for k in 0..bs.s {
-            if bs.w[k * m + sub.rows.start..k * m + sub.rows.end]
-                .iter()
-                .any(|&x| x != 0.0)
-            {
-                let row = &mut ynext[k * m + sub.cols.start..k * m + sub.cols.end];
-                bs.row_times_power_t(row, sub.cols.clone(), pw);
-            }
-        }
+fn anchor_sub(bs: &RealBasis, pw: &[c64], sub: &mut Sub, ynext: &mut [f64]) {
+    anchor_block(bs, pw, &sub.rows, &sub.cols, &mut sub.z);
+    let m = bs.m;
+    for &k in &sub.reads {
+        let row = &mut ynext[k * m + sub.cols.start..k * m + sub.cols.end];
+        bs.row_times_power_t(row, sub.cols.clone(), pw);
     }
 }
 
@@ -1204,8 +1153,7 @@ fn anchor_sub<S: pulp::Simd>(
 /// `Λᵉᵀ` as `z'_j = a_j z_j + b⁺_j z_{j+1} + b⁻_j z_{j−1}` (a pair's two coordinates mix, a real
 /// one is scaled), then pairs of rows mixed by `Λᵉ`.
 #[inline(always)]
-fn anchor_block<S: pulp::Simd>(
-    simd: S,
+fn anchor_block(
     bs: &RealBasis,
     pw: &[c64],
     rows: &Range<usize>,
@@ -1213,22 +1161,9 @@ fn anchor_block<S: pulp::Simd>(
     z: &mut [f64],
 ) {
     let nj = cols.len();
-    let (mut a, mut bp, mut bm) = (vec![0.0; nj], vec![0.0; nj], vec![0.0; nj]);
-    let mut j = cols.start;
-    while j < cols.end {
-        let (p, k) = (pw[j], j - cols.start);
-        if bs.pair_start[j] {
-            // (x, y) Λᵉᵀ = (a x + b y, −b x + a y), λᵉ = a + ib.
-            a[k] = p.re;
-            a[k + 1] = p.re;
-            bp[k] = p.im;
-            bm[k + 1] = -p.im;
-            j += 2;
-        } else {
-            a[k] = p.re;
-            j += 1;
-        }
-    }
+    let (mut a, mut bp, mut bm) = (vec![0.0; bs.m], vec![0.0; bs.m], vec![0.0; bs.m]);
+    power_coeffs(bs, pw, true, &mut a, &mut bp, &mut bm);
+    let (a, bp, bm) = (&a[cols.clone()], &bp[cols.clone()], &bm[cols.clone()]);
     // The row with a zero on either side, so the shifted reads stay inside.
     let mut tmp = vec![0.0; nj + 2];
     for row in z.chunks_mut(nj) {
@@ -1238,7 +1173,6 @@ fn anchor_block<S: pulp::Simd>(
             row[k] = bm[k].mul_add(down[k], bp[k].mul_add(up[k], a[k] * mid[k]));
         }
     }
-    let _ = simd;
     let mut i = rows.start;
     while i < rows.end {
         let p = pw[i];
@@ -1434,6 +1368,34 @@ fn sub_dispatch<S: pulp::Simd>(
         (4, 0),
         (4, 2)
     )
+}
+
+/// The coefficients `a`, `u`, `d` of a frame power `λᵖ = c + id` for [`three_term`]: the row
+/// form `x Λᵖ` mixes a pair `(x, y)` into `(c x − d y, d x + c y)`, the transposed form (`x Λᵖᵀ`,
+/// or `Λᵖ` on a column) into `(c x + d y, −d x + c y)`; a real coordinate is scaled by `c`.
+/// Over the length of `a`.
+#[inline(always)]
+fn power_coeffs(
+    bs: &RealBasis,
+    pw: &[c64],
+    transpose: bool,
+    a: &mut [f64],
+    u: &mut [f64],
+    d: &mut [f64],
+) {
+    let sign = if transpose { 1.0 } else { -1.0 };
+    for (((((a, u), dn), p), mx), my) in a
+        .iter_mut()
+        .zip(u.iter_mut())
+        .zip(d.iter_mut())
+        .zip(pw)
+        .zip(&bs.px)
+        .zip(&bs.py)
+    {
+        *a = p.re;
+        *u = sign * p.im * mx;
+        *dn = -sign * p.im * my;
+    }
 }
 
 /// `out_j = d_j x_{j−1} + a_j x_j + u_j x_{j+1}` (zero beyond the ends), through `tmp` (at least

@@ -149,34 +149,42 @@ pub fn run_control_variate(model: &Model, req: &McRequest) -> Result<CvResult, C
     let n_steps = run.n_steps();
     let every = run.output_every();
     let rows = (n_steps / every) as usize + 1;
-    // The Jacobians and output maps along the deterministic run.
+    // The Jacobians and output maps along the deterministic run: from the setup's record when
+    // it kept one, else from a second pass.
     let mut gseq = vec![0.0; n_steps as usize * r * s];
     let mut hrows: Vec<[Vec<(usize, f64)>; 7]> = Vec::with_capacity(rows);
-    let mut jac = ForceJacobian::new();
-    let mut maps: [Vec<(usize, f64)>; 7] = Default::default();
-    integrate_deterministic(model, run, &su.static_state, &mut |v: &StepView<'_>| {
-        let op = model.schedule.point(v.operating_point);
-        if v.step < n_steps {
-            let k = v.step as usize;
-            super::jacobian_block(
-                model,
-                &op,
-                v.q,
-                v.q_dot,
-                &mut jac,
-                &su.wpos,
-                &su.rpos,
-                n,
-                s,
-                &su.g_const,
-                &mut gseq[k * r * s..(k + 1) * r * s],
-            );
+    if let Some(rp) = &su.replay {
+        for (k, g) in gseq.chunks_mut(r * s).enumerate() {
+            rp.jacobian(k, &su.wpos, &su.rpos, s, &su.g_const, g);
         }
-        if v.step.is_multiple_of(every) {
-            super::output_maps(model, &op, v.q, v.q_dot, &mut maps);
-            hrows.push(maps.clone());
-        }
-    })?;
+        hrows.extend(rp.maps.iter().cloned());
+    } else {
+        let mut jac = ForceJacobian::new();
+        let mut maps: [Vec<(usize, f64)>; 7] = Default::default();
+        integrate_deterministic(model, run, &su.static_state, &mut |v: &StepView<'_>| {
+            let op = model.schedule.point(v.operating_point);
+            if v.step < n_steps {
+                let k = v.step as usize;
+                super::jacobian_block(
+                    model,
+                    &op,
+                    v.q,
+                    v.q_dot,
+                    &mut jac,
+                    &su.wpos,
+                    &su.rpos,
+                    n,
+                    s,
+                    &su.g_const,
+                    &mut gseq[k * r * s..(k + 1) * r * s],
+                );
+            }
+            if v.step.is_multiple_of(every) {
+                super::output_maps(model, &op, v.q, v.q_dot, &mut maps);
+                hrows.push(maps.clone());
+            }
+        })?;
+    }
     // The linear responses step in the real modal basis (blocked.rs); each output reads the
     // physical tangent state entries it names, as rows of the real basis.
     let real = super::blocked::RealBasis::new(map)
