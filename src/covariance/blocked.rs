@@ -762,15 +762,21 @@ impl<'a> BlockRecursion<'a> {
             #[inline(always)]
             fn with_simd<S: pulp::Simd>(self, simd: S) {
                 let rec = self.rec;
-                let (basis, q, first) = (rec.basis, rec.q, rec.steps == 0);
-                rec.frame.prepare(simd, basis, q, first, self.g, &rec.yhat);
                 let due = rec.since_anchor + 1 >= rec.anchor_every;
-                for sub in rec.subs.iter_mut() {
-                    update_sub(simd, basis, &rec.frame, sub, first, &mut rec.ynext);
-                    if due {
-                        anchor_sub(basis, &rec.frame.pw, sub, &mut rec.ynext);
-                    }
-                }
+                let share = Share {
+                    basis: rec.basis,
+                    q: rec.q,
+                    first: rec.steps == 0,
+                    g: self.g,
+                    due,
+                };
+                share.step(
+                    simd,
+                    &mut rec.frame,
+                    &rec.yhat,
+                    &mut rec.ynext,
+                    rec.subs.iter_mut(),
+                );
                 rec.end_step(due);
             }
         }
@@ -869,19 +875,19 @@ impl<'a> BlockRecursion<'a> {
                         (sh.yhat, sh.ynext)
                     };
                     let yhat = unsafe { std::slice::from_raw_parts(cur, sh.len) };
-                    self.frame
-                        .prepare(simd, self.basis, self.q, self.first, self.g, yhat);
                     let ynext = unsafe { std::slice::from_raw_parts_mut(nxt, sh.len) };
-                    for k in 0..sh.n_subs {
-                        if self.owner[k] != self.who {
-                            continue;
-                        }
-                        let sub = unsafe { &mut *sh.subs.add(k) };
-                        update_sub(simd, self.basis, self.frame, sub, self.first, ynext);
-                        if self.due {
-                            anchor_sub(self.basis, &self.frame.pw, sub, ynext);
-                        }
-                    }
+                    let (owner, who) = (self.owner, self.who);
+                    let mine = (0..sh.n_subs)
+                        .filter(|&k| owner[k] == who)
+                        .map(|k| unsafe { &mut *sh.subs.add(k) });
+                    let share = Share {
+                        basis: self.basis,
+                        q: self.q,
+                        first: self.first,
+                        g: self.g,
+                        due: self.due,
+                    };
+                    share.step(simd, self.frame, yhat, ynext, mine);
                 }
             }
             let due = since + 1 >= anchor_every;
@@ -1051,6 +1057,36 @@ impl CovView<'_> {
             h,
             scratch,
         })
+    }
+}
+
+/// One thread's share of a step (every sub-block, on one thread): the step's quantities, then
+/// the given sub-blocks' updates, anchored when due.
+struct Share<'r> {
+    basis: &'r RealBasis,
+    q: f64,
+    first: bool,
+    g: &'r [f64],
+    due: bool,
+}
+
+impl Share<'_> {
+    #[inline(always)]
+    fn step<'s, S: pulp::Simd>(
+        &self,
+        simd: S,
+        frame: &mut Frame,
+        yhat: &[f64],
+        ynext: &mut [f64],
+        subs: impl Iterator<Item = &'s mut Sub>,
+    ) {
+        frame.prepare(simd, self.basis, self.q, self.first, self.g, yhat);
+        for sub in subs {
+            update_sub(simd, self.basis, frame, sub, self.first, ynext);
+            if self.due {
+                anchor_sub(self.basis, &frame.pw, sub, ynext);
+            }
+        }
     }
 }
 
