@@ -76,6 +76,8 @@ pub struct RealBasis {
     comps: Vec<Range<usize>>,
     /// The core: the components holding the reads, `0..core_end`.
     core_end: usize,
+    /// The component each read lies in (a read is one state's, so one component's).
+    read_comp: Vec<usize>,
     /// Reads `W` (row-major `s × m`, real coordinates).
     w: Vec<f64>,
     /// The write columns of `U`, split by component.
@@ -207,6 +209,15 @@ impl RealBasis {
             let row = Self::functional(&coords, &|j| bs.w[k * m + j]);
             w[k * m..(k + 1) * m].copy_from_slice(&row);
         }
+        let read_comp = (0..s)
+            .map(|k| {
+                let row = &w[k * m..(k + 1) * m];
+                comps
+                    .iter()
+                    .position(|rg| row[rg.clone()].iter().any(|&x| x != 0.0))
+                    .unwrap_or(0)
+            })
+            .collect();
         let lambda_inv = lambda.iter().map(|l| c64::new(1.0, 0.0) / l).collect();
         let px: Vec<f64> = pair_start.iter().map(|&p| f64::from(u8::from(p))).collect();
         let py: Vec<f64> = (0..m)
@@ -222,6 +233,7 @@ impl RealBasis {
             py,
             comps,
             core_end,
+            read_comp,
             w,
             writes,
             noise,
@@ -414,126 +426,186 @@ impl Sub {
     }
 }
 
-/// The quantities of one step that every sub-block's update uses: computed from the reads `Ŷ`
-/// and `G` alone, so each thread forms its own copy, bit for bit the same.
+/// The frame's factors for every exponent `e = 0..=E` (`E` the longest stretch between
+/// anchorings): `λᵉ`, `Ŵ(e) = W Λᵉ` over the core, `Ū(e) = Λ^{−e−1} U`, `c̄(e) = Λ^{−e−1} c`
+/// and `q c̄(e)`. They depend on `e` alone, so they are formed once (by the same products, in
+/// the same order, as a step would form them) and a step only reads them.
+#[derive(Debug, Clone)]
+struct FrameTable {
+    e_max: usize,
+    /// `λᵉ` (row `e`, `m` each).
+    pw: Vec<c64>,
+    /// `Ŵ(e)` (rows `e s + k`, the core's `nc` coordinates each).
+    what: Vec<f64>,
+    /// `Ū(e)`, `c̄(e)` and `q c̄(e)` pieces (as the basis' writes and noise), each row `e` the
+    /// pieces one after another at `uoff`, `coff`.
+    ubar: Vec<f64>,
+    uoff: Vec<usize>,
+    ulen: usize,
+    cbar: Vec<f64>,
+    qcbar: Vec<f64>,
+    coff: Vec<usize>,
+    clen: usize,
+    /// `c̄(0)` and `q c̄(0)` of the first step's column.
+    start: Vec<Vec<f64>>,
+    qstart: Vec<Vec<f64>>,
+}
+
+impl FrameTable {
+    fn new(basis: &RealBasis, q: f64, e_max: usize) -> Self {
+        let (m, s) = (basis.m, basis.s);
+        let nc = basis.core_end;
+        let offsets = |pieces: &[Piece]| {
+            let mut off = Vec::with_capacity(pieces.len());
+            let mut at = 0;
+            for p in pieces {
+                off.push(at);
+                at += p.v.len();
+            }
+            (off, at)
+        };
+        let (uoff, ulen) = offsets(&basis.writes);
+        let (coff, clen) = offsets(&basis.noise);
+        let rows = e_max + 1;
+        let mut tab = Self {
+            e_max,
+            pw: vec![c64::new(1.0, 0.0); rows * m],
+            what: vec![0.0; rows * s * nc],
+            ubar: vec![0.0; rows * ulen],
+            uoff,
+            ulen,
+            cbar: vec![0.0; rows * clen],
+            qcbar: vec![0.0; rows * clen],
+            coff,
+            clen,
+            start: basis.start.iter().map(|p| p.v.clone()).collect(),
+            qstart: basis.start.iter().map(|p| p.v.clone()).collect(),
+        };
+        let (mut ca, mut cp, mut cm) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+        let mut tmp = vec![0.0; m + 2];
+        let mut pw = vec![c64::new(1.0, 0.0); m];
+        let mut ipw = vec![c64::new(1.0, 0.0); m];
+        for k in 0..s {
+            tab.what[k * nc..(k + 1) * nc].copy_from_slice(&basis.w[k * m..k * m + nc]);
+        }
+        for e in 0..rows {
+            // λ^{−e−1}: Ū(e), c̄(e) (and the first column at e = 0).
+            for (p, l) in ipw.iter_mut().zip(&basis.lambda_inv) {
+                *p *= l;
+            }
+            power_coeffs(basis, &ipw, true, &mut ca, &mut cp, &mut cm);
+            let column = |out: &mut [f64], p: &Piece, tmp: &mut [f64]| {
+                let rg = basis.comps[p.comp].clone();
+                three_term(out, &p.v, &ca[rg.clone()], &cp[rg.clone()], &cm[rg], tmp);
+            };
+            for (i, p) in basis.writes.iter().enumerate() {
+                let at = e * ulen + tab.uoff[i];
+                column(&mut tab.ubar[at..at + p.v.len()], p, &mut tmp);
+            }
+            for (i, p) in basis.noise.iter().enumerate() {
+                let at = e * clen + tab.coff[i];
+                column(&mut tab.cbar[at..at + p.v.len()], p, &mut tmp);
+                for j in at..at + p.v.len() {
+                    tab.qcbar[j] = q * tab.cbar[j];
+                }
+            }
+            if e == 0 {
+                for (i, p) in basis.start.iter().enumerate() {
+                    column(&mut tab.start[i], p, &mut tmp);
+                    for (a, b) in tab.qstart[i].iter_mut().zip(&tab.start[i]) {
+                        *a = q * b;
+                    }
+                }
+            }
+            // λ^{e+1}: the next row's powers and Ŵ(e + 1).
+            if e + 1 < rows {
+                for (p, l) in pw.iter_mut().zip(&basis.lambda) {
+                    *p *= l;
+                }
+                tab.pw[(e + 1) * m..(e + 2) * m].copy_from_slice(&pw);
+                power_coeffs(basis, &pw, false, &mut ca, &mut cp, &mut cm);
+                for k in 0..s {
+                    let at = ((e + 1) * s + k) * nc;
+                    three_term(
+                        &mut tab.what[at..at + nc],
+                        &basis.w[k * m..k * m + nc],
+                        &ca[..nc],
+                        &cp[..nc],
+                        &cm[..nc],
+                        &mut tmp,
+                    );
+                }
+            }
+        }
+        tab
+    }
+
+    fn pw(&self, m: usize, e: usize) -> &[c64] {
+        &self.pw[e * m..(e + 1) * m]
+    }
+
+    /// `Ŵ(e)` of read `k` over the core.
+    fn what(&self, s: usize, nc: usize, e: usize, k: usize) -> &[f64] {
+        &self.what[(e * s + k) * nc..(e * s + k + 1) * nc]
+    }
+
+    fn ubar(&self, e: usize, i: usize, len: usize) -> &[f64] {
+        let at = e * self.ulen + self.uoff[i];
+        &self.ubar[at..at + len]
+    }
+}
+
+/// The quantities of one step that every sub-block's update uses, besides the frame's factors:
+/// computed from the reads `Ŷ` and `G` alone, so each thread forms its own copy, bit for bit the
+/// same.
 #[derive(Debug, Clone)]
 struct Frame {
-    /// `λᵉ` and `λ^{e+1}` per coordinate.
-    pw: Vec<c64>,
-    next: Vec<c64>,
-    /// `Ŵ` of the frame the update is read in (row-major `s × m`).
-    what: Vec<f64>,
-    /// `Ū` pieces (as the basis' writes), `c̄` and `q c̄` pieces (as the step's noise column).
-    ubar: Vec<Vec<f64>>,
-    cbar: Vec<Vec<f64>>,
-    qcbar: Vec<Vec<f64>>,
+    /// The frame's exponent `e`.
+    e: usize,
     /// `R̄` (row-major `r × m`).
     rbar: Vec<f64>,
     t: Vec<f64>,
     gt: Vec<f64>,
     s_mat: Vec<f64>,
     active: bool,
-    /// Per-coordinate coefficients of `x Λᵖ` (scratch of `prepare`).
-    ca: Vec<f64>,
-    cp: Vec<f64>,
-    cm: Vec<f64>,
-    /// A row with a zero on either side (scratch of `prepare`).
-    tmp: Vec<f64>,
-    /// `λ^{−e}` and `λ^{−e−1}` per coordinate, and the coefficients of `Λ^{−e−1}` on a column
-    /// (`x'_j = a_j x_j + u_j x_{j+1} + d_j x_{j−1}`).
-    ipw: Vec<c64>,
-    inext: Vec<c64>,
-    ia: Vec<f64>,
-    iu: Vec<f64>,
-    id: Vec<f64>,
 }
 
 impl Frame {
     fn new(basis: &RealBasis) -> Self {
         let (m, r, s) = (basis.m, basis.r, basis.s);
         Self {
-            pw: vec![c64::new(1.0, 0.0); m],
-            next: vec![c64::new(1.0, 0.0); m],
-            what: basis.w.clone(),
-            ubar: basis.writes.iter().map(|p| p.v.clone()).collect(),
-            cbar: basis.start.iter().map(|p| p.v.clone()).collect(),
-            qcbar: basis.start.iter().map(|p| p.v.clone()).collect(),
+            e: 0,
             rbar: vec![0.0; r * m],
             t: vec![0.0; s * s],
             gt: vec![0.0; r * s],
             s_mat: vec![0.0; r * r],
             active: false,
-            ca: vec![0.0; m],
-            cp: vec![0.0; m],
-            cm: vec![0.0; m],
-            tmp: vec![0.0; m + 2],
-            ipw: vec![c64::new(1.0, 0.0); m],
-            inext: vec![c64::new(1.0, 0.0); m],
-            ia: vec![0.0; m],
-            iu: vec![0.0; m],
-            id: vec![0.0; m],
         }
     }
 
-    /// From the reads `yhat` of frame `e` and `g`: `T`, `S`, `Ū`, `c̄`, `R̄`; then `Ŵ` of frame
-    /// `e + 1`, in which the update's reads are taken.
+    /// From the reads `yhat` of frame `e` and `g`: `T`, `S` and `R̄`; the update then reads in
+    /// frame `e + 1`.
     #[inline(always)]
     fn prepare<S: pulp::Simd>(
         &mut self,
         simd: S,
         basis: &RealBasis,
-        q: f64,
-        first: bool,
+        tab: &FrameTable,
         g: &[f64],
         yhat: &[f64],
+        need: &[bool],
     ) {
         let (m, r, s) = (basis.m, basis.r, basis.s);
         let nc = basis.core_end;
-        for ((n, p), l) in self.next.iter_mut().zip(&self.pw).zip(&basis.lambda) {
-            *n = p * l;
-        }
-        for ((n, p), l) in self.inext.iter_mut().zip(&self.ipw).zip(&basis.lambda_inv) {
-            *n = p * l;
-        }
-        // Λ^{−e−1} on a column is the transposed row form with 1/λ^{e+1}.
-        power_coeffs(
-            basis,
-            &self.inext,
-            true,
-            &mut self.ia,
-            &mut self.iu,
-            &mut self.id,
-        );
-        let sources = if first { &basis.start } else { &basis.noise };
-        if self.cbar.len() != sources.len()
-            || self
-                .cbar
-                .iter()
-                .zip(sources)
-                .any(|(c, p)| c.len() != p.v.len())
-        {
-            self.cbar = sources.iter().map(|p| p.v.clone()).collect();
-            self.qcbar = self.cbar.clone();
-        }
-        let (ia, iu, id, tmp) = (&self.ia, &self.iu, &self.id, &mut self.tmp);
-        for ((c, qc), p) in self.cbar.iter_mut().zip(self.qcbar.iter_mut()).zip(sources) {
-            let rg = basis.comps[p.comp].clone();
-            three_term(c, &p.v, &ia[rg.clone()], &iu[rg.clone()], &id[rg], tmp);
-            for (a, b) in qc.iter_mut().zip(c.iter()) {
-                *a = q * b;
-            }
-        }
-        for (u, p) in self.ubar.iter_mut().zip(&basis.writes) {
-            let rg = basis.comps[p.comp].clone();
-            three_term(u, &p.v, &ia[rg.clone()], &iu[rg.clone()], &id[rg], tmp);
-        }
-        // T = Ŷ Ŵᵀ over the core (the reads lie in it), S = G T Gᵀ.
+        let e = self.e;
+        // T = Ŷ Ŵᵀ over each read's component (its Ŵ is zero elsewhere), S = G T Gᵀ.
         for k in 0..s {
             for l in 0..s {
+                let rg = basis.comps[basis.read_comp[l]].clone();
                 self.t[k * s + l] = dot_simd(
                     simd,
-                    &yhat[k * m..k * m + nc],
-                    &self.what[l * m..l * m + nc],
+                    &yhat[k * m + rg.start..k * m + rg.end],
+                    &tab.what(s, nc, e, l)[rg],
                 );
             }
         }
@@ -556,53 +628,32 @@ impl Frame {
             }
         }
         self.active = g.iter().any(|&v| v != 0.0);
-        // R̄_l = Σ_k G_lk Ŷ_k + ½ Σ_l' Ū_l' S_l'l.
-        self.rbar.fill(0.0);
+        // R̄_l = Σ_k G_lk Ŷ_k + ½ Σ_l' Ū_l' S_l'l, over the components this thread's sub-blocks
+        // take it on (`need`).
+        self.active = self.active && need.iter().any(|&x| x);
         if self.active {
             for l in 0..r {
-                let row = &mut self.rbar[l * m..(l + 1) * m];
-                for k in 0..s {
-                    let gv = g[l * s + k];
-                    if gv != 0.0 {
-                        axpy(gv, &yhat[k * m..(k + 1) * m], row);
+                for (c, rg) in basis.comps.iter().enumerate() {
+                    if !need[c] {
+                        continue;
                     }
-                }
-                for (p, u) in basis.writes.iter().zip(&self.ubar) {
-                    let sv = 0.5 * self.s_mat[p.row * r + l];
-                    if sv != 0.0 {
-                        axpy(sv, u, &mut row[basis.comps[p.comp].clone()]);
+                    let row = &mut self.rbar[l * m + rg.start..l * m + rg.end];
+                    row.fill(0.0);
+                    for k in 0..s {
+                        let gv = g[l * s + k];
+                        if gv != 0.0 {
+                            axpy(gv, &yhat[k * m + rg.start..k * m + rg.end], row);
+                        }
+                    }
+                    for (i, p) in basis.writes.iter().enumerate() {
+                        let sv = 0.5 * self.s_mat[p.row * r + l];
+                        if sv != 0.0 && p.comp == c {
+                            axpy(sv, tab.ubar(e, i, p.v.len()), row);
+                        }
                     }
                 }
             }
         }
-        std::mem::swap(&mut self.pw, &mut self.next);
-        std::mem::swap(&mut self.ipw, &mut self.inext);
-        // Ŵ = W Λ^{e+1} over the core (W is zero elsewhere).
-        power_coeffs(
-            basis,
-            &self.pw,
-            false,
-            &mut self.ca,
-            &mut self.cp,
-            &mut self.cm,
-        );
-        let (ca, cp, cm) = (&self.ca, &self.cp, &self.cm);
-        for k in 0..s {
-            three_term(
-                &mut self.what[k * m..k * m + nc],
-                &basis.w[k * m..k * m + nc],
-                &ca[..nc],
-                &cp[..nc],
-                &cm[..nc],
-                &mut self.tmp,
-            );
-        }
-    }
-
-    fn reset(&mut self, basis: &RealBasis) {
-        self.pw.fill(c64::new(1.0, 0.0));
-        self.ipw.fill(c64::new(1.0, 0.0));
-        self.what.copy_from_slice(&basis.w);
     }
 }
 
@@ -616,6 +667,9 @@ pub struct BlockRecursion<'a> {
     /// Noise variance per step `2π S₀ / Δt`.
     pub q: f64,
     subs: Vec<Sub>,
+    tab: FrameTable,
+    /// Every component (one thread takes `R̄` on all).
+    every_comp: Vec<bool>,
     frame: Frame,
     /// The reads `Ŷ` (row-major `s × m`) of the present frame, and the buffer the next are
     /// accumulated in.
@@ -716,10 +770,13 @@ impl<'a> BlockRecursion<'a> {
             .collect();
         let anchor_every =
             super::discrete::anchor_interval(&basis.lambda, MAX_FRAME_GROWTH, MAX_ANCHOR_EVERY);
+        let q = 2.0 * std::f64::consts::PI * s0 / dt;
         Self {
             basis,
-            q: 2.0 * std::f64::consts::PI * s0 / dt,
+            q,
             subs,
+            tab: FrameTable::new(basis, q, anchor_every),
+            every_comp: vec![true; basis.comps.len()],
             frame: Frame::new(basis),
             yhat: vec![0.0; basis.s * m],
             ynext: vec![0.0; basis.s * m],
@@ -738,6 +795,9 @@ impl<'a> BlockRecursion<'a> {
     /// from the present frame on.
     pub fn set_anchor_every(&mut self, k: usize) {
         self.anchor_every = k.max(1);
+        if self.anchor_every > self.tab.e_max {
+            self.tab = FrameTable::new(self.basis, self.q, self.anchor_every);
+        }
     }
 
     /// Steps taken.
@@ -765,7 +825,9 @@ impl<'a> BlockRecursion<'a> {
                 let due = rec.since_anchor + 1 >= rec.anchor_every;
                 let share = Share {
                     basis: rec.basis,
-                    q: rec.q,
+                    tab: &rec.tab,
+                    e: rec.since_anchor,
+                    need: &rec.every_comp,
                     first: rec.steps == 0,
                     g: self.g,
                     due,
@@ -788,7 +850,6 @@ impl<'a> BlockRecursion<'a> {
         self.steps += 1;
         self.since_anchor += 1;
         if anchored {
-            self.frame.reset(self.basis);
             self.since_anchor = 0;
         }
     }
@@ -837,6 +898,15 @@ impl<'a> BlockRecursion<'a> {
             owner[i] = t;
             load[t] += self.subs[i].cost(self.basis);
         }
+        // The components each thread's sub-blocks take R̄ on.
+        let mut need = [
+            vec![false; self.basis.comps.len()],
+            vec![false; self.basis.comps.len()],
+        ];
+        for (sub, &t) in self.subs.iter().zip(&owner) {
+            need[t][sub.rcomp] = true;
+            need[t][sub.ccomp] = true;
+        }
         let barrier = SpinBarrier::new(2);
         let shared = Shared {
             subs: self.subs.as_mut_ptr(),
@@ -845,7 +915,7 @@ impl<'a> BlockRecursion<'a> {
             ynext: self.ynext.as_mut_ptr(),
             len: self.yhat.len(),
         };
-        let (basis, q, anchor_every) = (self.basis, self.q, self.anchor_every);
+        let (basis, tab, anchor_every) = (self.basis, &self.tab, self.anchor_every);
         let (since0, steps0) = (self.since_anchor, self.steps);
         let worker_frame = self.frame.clone();
         // One thread's share of a step; `cur` selects which buffer holds the present reads.
@@ -856,7 +926,9 @@ impl<'a> BlockRecursion<'a> {
                 shared: &'r Shared,
                 owner: &'r [usize],
                 who: usize,
-                q: f64,
+                tab: &'r FrameTable,
+                e: usize,
+                need: &'r [bool],
                 first: bool,
                 g: &'r [f64],
                 due: bool,
@@ -882,7 +954,9 @@ impl<'a> BlockRecursion<'a> {
                         .map(|k| unsafe { &mut *sh.subs.add(k) });
                     let share = Share {
                         basis: self.basis,
-                        q: self.q,
+                        tab: self.tab,
+                        e: self.e,
+                        need: self.need,
                         first: self.first,
                         g: self.g,
                         due: self.due,
@@ -897,15 +971,14 @@ impl<'a> BlockRecursion<'a> {
                 shared: &shared,
                 owner: &owner,
                 who,
-                q,
+                tab,
+                e: since,
+                need: &need[who],
                 first: steps0 + i == 0,
                 g,
                 due,
                 flip,
             });
-            if due {
-                frame.reset(basis);
-            }
             if due { 0 } else { since + 1 }
         };
         let mut finished = true;
@@ -956,7 +1029,7 @@ impl<'a> BlockRecursion<'a> {
                         &CovView {
                             basis,
                             subs,
-                            pw: &main_frame.pw,
+                            pw: tab.pw(basis.m, since),
                         },
                     );
                     if !barrier.wait() {
@@ -996,7 +1069,7 @@ impl<'a> BlockRecursion<'a> {
         CovView {
             basis: self.basis,
             subs: &self.subs,
-            pw: &self.frame.pw,
+            pw: self.tab.pw(self.basis.m, self.since_anchor),
         }
     }
 
@@ -1064,7 +1137,11 @@ impl CovView<'_> {
 /// the given sub-blocks' updates, anchored when due.
 struct Share<'r> {
     basis: &'r RealBasis,
-    q: f64,
+    tab: &'r FrameTable,
+    /// The frame's exponent at the step.
+    e: usize,
+    /// The components the given sub-blocks take `R̄` on.
+    need: &'r [bool],
     first: bool,
     g: &'r [f64],
     due: bool,
@@ -1080,11 +1157,13 @@ impl Share<'_> {
         ynext: &mut [f64],
         subs: impl Iterator<Item = &'s mut Sub>,
     ) {
-        frame.prepare(simd, self.basis, self.q, self.first, self.g, yhat);
+        frame.e = self.e;
+        frame.prepare(simd, self.basis, self.tab, self.g, yhat, self.need);
+        let next = self.tab.pw(self.basis.m, self.e + 1);
         for sub in subs {
-            update_sub(simd, self.basis, frame, sub, self.first, ynext);
+            update_sub(simd, self.basis, self.tab, frame, sub, self.first, ynext);
             if self.due {
-                anchor_sub(self.basis, &frame.pw, sub, ynext);
+                anchor_sub(self.basis, next, sub, ynext);
             }
         }
     }
@@ -1096,20 +1175,40 @@ impl Share<'_> {
 fn update_sub<S: pulp::Simd>(
     simd: S,
     bs: &RealBasis,
+    tab: &FrameTable,
     fr: &Frame,
     sub: &mut Sub,
     first: bool,
     ynext: &mut [f64],
 ) {
-    let m = bs.m;
+    let (m, s, nc, e) = (bs.m, bs.s, bs.core_end, fr.e);
     let (rc, cc) = (sub.rcomp, sub.ccomp);
     let (rr, cr) = (sub.rows.clone(), sub.cols.clone());
-    let sources = if first { &bs.start } else { &bs.noise };
+    // The step's noise column: pieces, c̄ and q c̄.
+    let column = |i: usize| -> (&Piece, &[f64], &[f64]) {
+        if first {
+            (&bs.start[i], &tab.start[i], &tab.qstart[i])
+        } else {
+            let p = &bs.noise[i];
+            let at = e * tab.clen + tab.coff[i];
+            (
+                p,
+                &tab.cbar[at..at + p.v.len()],
+                &tab.qcbar[at..at + p.v.len()],
+            )
+        }
+    };
+    let n_sources = if first {
+        bs.start.len()
+    } else {
+        bs.noise.len()
+    };
     let mut alpha: [&[f64]; MAX_TERMS] = [&[]; MAX_TERMS];
     let mut beta: [&[f64]; MAX_TERMS] = [&[]; MAX_TERMS];
     let mut nt = 0;
     if fr.active {
-        for (p, u) in bs.writes.iter().zip(&fr.ubar) {
+        for (i, p) in bs.writes.iter().enumerate() {
+            let u = tab.ubar(e, i, p.v.len());
             if p.comp == rc {
                 assert!(nt < MAX_TERMS, "more terms than a sub-block update takes");
                 alpha[nt] = u;
@@ -1124,8 +1223,10 @@ fn update_sub<S: pulp::Simd>(
             }
         }
     }
-    for (pa, qa) in sources.iter().zip(&fr.qcbar) {
-        for (pb, cb) in sources.iter().zip(&fr.cbar) {
+    for ia in 0..n_sources {
+        let (pa, _, qa) = column(ia);
+        for ib in 0..n_sources {
+            let (pb, cb, _) = column(ib);
             if pa.comp == rc && pb.comp == cc {
                 assert!(nt < MAX_TERMS, "more terms than a sub-block update takes");
                 alpha[nt] = qa;
@@ -1143,7 +1244,8 @@ fn update_sub<S: pulp::Simd>(
         "more reads in a component than an update takes"
     );
     for &k in &sub.reads {
-        wr[nr] = &fr.what[k * m + rr.start..k * m + rr.end];
+        // Reads lie in the core: Ŵ(e + 1) over these rows.
+        wr[nr] = &tab.what(s, nc, e + 1, k)[rr.start..rr.end];
         acc_at[nr] = k * m + cr.start;
         nr += 1;
     }
