@@ -150,7 +150,8 @@ fn blocked_step_matches_the_dense_recursion() {
 /// re-anchors the real frame, which anchors every ~106 steps by itself, so the frame is read
 /// at `e > 0`), on one thread and on two. After every step the variance of random outputs over
 /// the components kept (axial, torsion and either bending plane) equals `gᴴ X g` of the dense
-/// `X ← Φ̃ X Φ̃ᴴ + q c̃ c̃ᴴ` within 1e-9, and the two thread counts agree bit for bit.
+/// `X ← Φ̃ X Φ̃ᴴ + q c̃ c̃ᴴ` within 1e-9, and the two thread counts agree bit for bit; so do
+/// the same steps taken as one run in pairs of steps.
 #[test]
 fn real_blocks_match_the_dense_complex_recursion() {
     use drillsim::covariance::blocked::{BlockRecursion, RealBasis};
@@ -203,6 +204,9 @@ fn real_blocks_match_the_dense_complex_recursion() {
     let g_of = |i: u64, g: &mut [f64]| g.copy_from_slice(&gs[i as usize]);
     let mut x = Mat::<c64>::zeros(m, m);
     let mut scratch = vec![0.0; m];
+    // The dense variances after each step, for the run in pairs of steps below.
+    let mut dense_at: Vec<Vec<f64>> = vec![Vec::new(); gs.len() + 1];
+    dense_at[0] = vec![0.0; outputs.len()];
     for (step, g) in gs.iter().enumerate() {
         let (phi, c) = dense_step(bs, r, s, g, step == 0);
         x = &phi * &x * phi.adjoint() + Mat::<c64>::from_fn(m, m, |i, j| c[i] * c[j].conj() * q);
@@ -225,6 +229,7 @@ fn real_blocks_match_the_dense_complex_recursion() {
                     dense += (gv[i].conj() * x[(i, j)] * gv[j]).re;
                 }
             }
+            dense_at[step + 1].push(dense);
             let (a, b) = (
                 one.variance(hr, &mut scratch),
                 two.variance(hr, &mut scratch),
@@ -236,6 +241,53 @@ fn real_blocks_match_the_dense_complex_recursion() {
             assert_eq!(a.to_bits(), b.to_bits(), "step {step}: one vs two threads");
         }
     }
+    // The same twelve steps as one run in pairs of steps (docs/model.md §19 "Pairs of steps"):
+    // singles where an output (steps 5 and 8) or an anchoring (every 3rd step) ends a pair,
+    // pairs elsewhere; the variances at the outputs and at the end equal the dense ones, on one
+    // thread and on two, bit for bit the same.
+    let mut by_threads = Vec::new();
+    for threads in [1, 2] {
+        let mut pairs = BlockRecursion::new(&real, map.dt, s0, &hreal);
+        pairs.set_anchor_every(3);
+        let mut seen = Vec::new();
+        let is_output = |i: u64| i == 5 || i == 8;
+        assert!(pairs.run(
+            gs.len() as u64,
+            threads,
+            &g_of,
+            &is_output,
+            &mut |i, view| {
+                for (k, hr) in hreal.iter().enumerate() {
+                    let v = view.variance(hr, &mut vec![0.0; m]);
+                    let dense = dense_at[i as usize][k];
+                    assert!(
+                        (v - dense).abs() <= 1e-9 * dense.abs().max(1e-300),
+                        "pairs, {threads} threads, step {i}: variance {v:e} vs {dense:e}"
+                    );
+                    seen.push((i, v.to_bits()));
+                }
+            },
+            &stop,
+        ));
+        assert_eq!(
+            seen.iter()
+                .map(|x| x.0)
+                .collect::<std::collections::BTreeSet<_>>(),
+            [5u64, 8].into_iter().collect(),
+            "the outputs were not all called"
+        );
+        for (k, hr) in hreal.iter().enumerate() {
+            let v = pairs.variance(hr, &mut scratch);
+            let dense = dense_at[gs.len()][k];
+            assert!(
+                (v - dense).abs() <= 1e-9 * dense.abs().max(1e-300),
+                "pairs, {threads} threads, end: variance {v:e} vs {dense:e}"
+            );
+            seen.push((gs.len() as u64, v.to_bits()));
+        }
+        by_threads.push(seen);
+    }
+    assert_eq!(by_threads[0], by_threads[1], "pairs: one vs two threads");
     // The cross block of the two bending planes is never formed.
     let comps = real.components();
     assert_eq!(comps.len(), 4, "{comps:?}");

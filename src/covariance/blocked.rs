@@ -387,8 +387,8 @@ const MAX_FRAME_GROWTH: f64 = 1e200;
 const MAX_ANCHOR_EVERY: usize = 128;
 
 /// Most terms of one sub-block's update, and most reads in one component.
-const MAX_TERMS: usize = 8;
-const MAX_READS: usize = 4;
+const MAX_TERMS: usize = 12;
+const MAX_READS: usize = 8;
 
 /// A kept sub-block of `Z`: the rows of one component against the columns of another.
 #[derive(Debug, Clone)]
@@ -670,9 +670,9 @@ pub struct BlockRecursion<'a> {
     tab: FrameTable,
     /// Every component (one thread takes `R̄` on all).
     every_comp: Vec<bool>,
-    frame: Frame,
-    /// The reads `Ŷ` (row-major `s × m`) of the present frame, and the buffer the next are
-    /// accumulated in.
+    lane: Lane,
+    /// The reads `Ŷ` and the look-ahead `Ŷ'` (row-major `2s × m`) of the present step, and the
+    /// buffer the next are accumulated in.
     yhat: Vec<f64>,
     ynext: Vec<f64>,
     since_anchor: usize,
@@ -775,11 +775,11 @@ impl<'a> BlockRecursion<'a> {
             basis,
             q,
             subs,
-            tab: FrameTable::new(basis, q, anchor_every),
+            tab: FrameTable::new(basis, q, anchor_every + 1),
             every_comp: vec![true; basis.comps.len()],
-            frame: Frame::new(basis),
-            yhat: vec![0.0; basis.s * m],
-            ynext: vec![0.0; basis.s * m],
+            lane: Lane::new(basis),
+            yhat: vec![0.0; 2 * basis.s * m],
+            ynext: vec![0.0; 2 * basis.s * m],
             since_anchor: 0,
             anchor_every,
             steps: 0,
@@ -795,8 +795,8 @@ impl<'a> BlockRecursion<'a> {
     /// from the present frame on.
     pub fn set_anchor_every(&mut self, k: usize) {
         self.anchor_every = k.max(1);
-        if self.anchor_every > self.tab.e_max {
-            self.tab = FrameTable::new(self.basis, self.q, self.anchor_every);
+        if self.anchor_every + 1 > self.tab.e_max {
+            self.tab = FrameTable::new(self.basis, self.q, self.anchor_every + 1);
         }
     }
 
@@ -813,53 +813,33 @@ impl<'a> BlockRecursion<'a> {
     /// One step `P ← Φ P Φᵀ + q c cᵀ` with the time-varying Jacobian `g` (row-major `r × s`,
     /// without its constant part), on this thread.
     pub fn step(&mut self, g: &[f64]) {
-        struct Op<'r, 'a> {
-            rec: &'r mut BlockRecursion<'a>,
-            g: &'r [f64],
-        }
-        impl pulp::WithSimd for Op<'_, '_> {
-            type Output = ();
-            #[inline(always)]
-            fn with_simd<S: pulp::Simd>(self, simd: S) {
-                let rec = self.rec;
-                let due = rec.since_anchor + 1 >= rec.anchor_every;
-                let share = Share {
-                    basis: rec.basis,
-                    tab: &rec.tab,
-                    e: rec.since_anchor,
-                    need: &rec.every_comp,
-                    first: rec.steps == 0,
-                    g: self.g,
-                    due,
-                };
-                share.step(
-                    simd,
-                    &mut rec.frame,
-                    &rec.yhat,
-                    &mut rec.ynext,
-                    rec.subs.iter_mut(),
-                );
-                rec.end_step(due);
-            }
-        }
-        pulp::Arch::new().dispatch(Op { rec: self, g });
-    }
-
-    fn end_step(&mut self, anchored: bool) {
+        let gl = g.len();
+        self.lane.g[..gl].copy_from_slice(g);
+        let due = self.since_anchor + 1 >= self.anchor_every;
+        let pass = Pass {
+            basis: self.basis,
+            tab: &self.tab,
+            e: self.since_anchor,
+            len: 1,
+            need: &self.every_comp,
+            first: self.steps == 0,
+            due,
+        };
+        let subs = self.subs.iter_mut();
+        pass.run(&mut self.lane, &self.yhat, &mut self.ynext, subs);
         std::mem::swap(&mut self.yhat, &mut self.ynext);
         self.steps += 1;
-        self.since_anchor += 1;
-        if anchored {
-            self.since_anchor = 0;
-        }
+        self.since_anchor = if due { 0 } else { self.since_anchor + 1 };
     }
 
     /// `n` steps, the time-varying Jacobian of step `i` written by `g_of(i, g)` (called on
-    /// every thread, so it must give the same `g` each time), on up to two threads (`threads`):
-    /// the sub-blocks are shared out by their cost, and the threads meet at a barrier after
-    /// every step. Before step `i` when `is_output(i)` (and after the last), `out(i, self)` is
-    /// called on this thread with every sub-block up to date. Stops early, returning `false`,
-    /// when `stop` is raised.
+    /// every thread, so it must give the same `g` each time), on up to two threads (`threads`).
+    /// The steps are taken two at a time (one pass over `Z` for both, docs/model.md §19 "Pairs
+    /// of steps"), one at a time before an output step and at an anchoring; the sub-blocks are
+    /// shared out by their cost, and the threads meet at a barrier after every pass. Before
+    /// step `i` when `is_output(i)` (and after the last), `out(i, view)` is called on this
+    /// thread with every sub-block up to date. Stops early, returning `false`, when `stop` is
+    /// raised.
     pub fn run(
         &mut self,
         n: u64,
@@ -870,44 +850,31 @@ impl<'a> BlockRecursion<'a> {
         stop: &std::sync::atomic::AtomicBool,
     ) -> bool {
         use std::sync::atomic::Ordering::Relaxed;
-        let gl = self.basis.r * self.basis.s;
-        if threads < 2 || self.subs.len() < 2 {
-            let mut g = vec![0.0; gl];
-            for i in 0..n {
-                if stop.load(Relaxed) {
-                    return false;
-                }
-                if is_output(i) {
-                    out(i, &self.view());
-                }
-                g_of(i, &mut g);
-                self.step(&g);
-            }
-            if is_output(n) {
-                out(n, &self.view());
-            }
-            return true;
-        }
+        let two = threads >= 2 && self.subs.len() >= 2;
+        let ncomp = self.basis.comps.len();
         // Share the sub-blocks out: largest first to the less loaded thread.
-        let mut order: Vec<usize> = (0..self.subs.len()).collect();
-        order.sort_by_key(|&i| std::cmp::Reverse(self.subs[i].cost(self.basis)));
-        let mut load = [0usize; 2];
         let mut owner = vec![0usize; self.subs.len()];
-        for i in order {
-            let t = usize::from(load[1] < load[0]);
-            owner[i] = t;
-            load[t] += self.subs[i].cost(self.basis);
+        if two {
+            let mut order: Vec<usize> = (0..self.subs.len()).collect();
+            order.sort_by_key(|&i| std::cmp::Reverse(self.subs[i].cost(self.basis)));
+            let mut load = [0usize; 2];
+            for i in order {
+                let t = usize::from(load[1] < load[0]);
+                owner[i] = t;
+                load[t] += self.subs[i].cost(self.basis);
+            }
         }
-        // The components each thread's sub-blocks take R̄ on.
-        let mut need = [
-            vec![false; self.basis.comps.len()],
-            vec![false; self.basis.comps.len()],
-        ];
+        // The components each thread takes R̄ on: its sub-blocks' and the reads'.
+        let mut need = [vec![false; ncomp], vec![false; ncomp]];
         for (sub, &t) in self.subs.iter().zip(&owner) {
             need[t][sub.rcomp] = true;
             need[t][sub.ccomp] = true;
         }
-        let barrier = SpinBarrier::new(2);
+        for nd in need.iter_mut() {
+            for &c in &self.basis.read_comp {
+                nd[c] = true;
+            }
+        }
         let shared = Shared {
             subs: self.subs.as_mut_ptr(),
             n_subs: self.subs.len(),
@@ -917,73 +884,51 @@ impl<'a> BlockRecursion<'a> {
         };
         let (basis, tab, anchor_every) = (self.basis, &self.tab, self.anchor_every);
         let (since0, steps0) = (self.since_anchor, self.steps);
-        let worker_frame = self.frame.clone();
-        // One thread's share of a step; `cur` selects which buffer holds the present reads.
-        let work = |frame: &mut Frame, who: usize, i: u64, g: &[f64], since: usize, flip: bool| {
-            struct Op<'r> {
-                frame: &'r mut Frame,
-                basis: &'r RealBasis,
-                shared: &'r Shared,
-                owner: &'r [usize],
-                who: usize,
-                tab: &'r FrameTable,
-                e: usize,
-                need: &'r [bool],
-                first: bool,
-                g: &'r [f64],
-                due: bool,
-                flip: bool,
+        let gl = basis.r * basis.s;
+        // Two steps in a pass unless the first is an anchoring or the second an output step.
+        let len_at = |i: u64, since: usize| -> usize {
+            if i + 1 < n && since + 1 < anchor_every && !is_output(i + 1) {
+                2
+            } else {
+                1
             }
-            impl pulp::WithSimd for Op<'_> {
-                type Output = ();
-                #[inline(always)]
-                fn with_simd<S: pulp::Simd>(self, simd: S) {
-                    let sh = self.shared;
-                    // SAFETY: between barriers the present reads are only read, each thread
-                    // writes the sub-blocks it owns and their ranges of the next reads.
-                    let (cur, nxt) = if self.flip {
-                        (sh.ynext, sh.yhat)
-                    } else {
-                        (sh.yhat, sh.ynext)
-                    };
-                    let yhat = unsafe { std::slice::from_raw_parts(cur, sh.len) };
-                    let ynext = unsafe { std::slice::from_raw_parts_mut(nxt, sh.len) };
-                    let (owner, who) = (self.owner, self.who);
-                    let mine = (0..sh.n_subs)
-                        .filter(|&k| owner[k] == who)
-                        .map(|k| unsafe { &mut *sh.subs.add(k) });
-                    let share = Share {
-                        basis: self.basis,
-                        tab: self.tab,
-                        e: self.e,
-                        need: self.need,
-                        first: self.first,
-                        g: self.g,
-                        due: self.due,
-                    };
-                    share.step(simd, self.frame, yhat, ynext, mine);
-                }
+        };
+        // One thread's share of the pass from step `i`; `flip` selects which buffer holds the
+        // present reads. Returns the frame's exponent after it.
+        let work = |lane: &mut Lane, who: usize, i: u64, len: usize, since: usize, flip: bool| {
+            for j in 0..len {
+                g_of(i + j as u64, &mut lane.g[j * gl..(j + 1) * gl]);
             }
-            let due = since + 1 >= anchor_every;
-            pulp::Arch::new().dispatch(Op {
-                frame,
+            let due = since + len >= anchor_every;
+            let pass = Pass {
                 basis,
-                shared: &shared,
-                owner: &owner,
-                who,
                 tab,
                 e: since,
+                len,
                 need: &need[who],
                 first: steps0 + i == 0,
-                g,
                 due,
-                flip,
-            });
-            if due { 0 } else { since + 1 }
+            };
+            let sh = &shared;
+            // SAFETY: between barriers the present reads are only read, each thread writes the
+            // sub-blocks it owns and their ranges of the next reads.
+            let (cur, nxt) = if flip {
+                (sh.ynext, sh.yhat)
+            } else {
+                (sh.yhat, sh.ynext)
+            };
+            let yhat = unsafe { std::slice::from_raw_parts(cur, sh.len) };
+            let ynext = unsafe { std::slice::from_raw_parts_mut(nxt, sh.len) };
+            let mine = (0..sh.n_subs)
+                .filter(|&k| owner[k] == who)
+                .map(|k| unsafe { &mut *sh.subs.add(k) });
+            pass.run(lane, yhat, ynext, mine);
+            if due { 0 } else { since + len }
         };
+        let barrier = SpinBarrier::new(2);
         let mut finished = true;
-        let mut main_frame = self.frame.clone();
-        let mut since_end = since0;
+        let mut main_lane = self.lane.clone();
+        let (mut since_end, mut passes) = (since0, 0u64);
         /// Releases the other thread when this one unwinds.
         struct AbortOnUnwind<'b>(&'b SpinBarrier);
         impl Drop for AbortOnUnwind<'_> {
@@ -994,27 +939,30 @@ impl<'a> BlockRecursion<'a> {
             }
         }
         std::thread::scope(|scope| {
-            let worker = scope.spawn(|| {
-                let _guard = AbortOnUnwind(&barrier);
-                let mut frame = worker_frame;
-                let mut g = vec![0.0; gl];
-                let mut since = since0;
-                for i in 0..n {
-                    // At an output step the main thread reads every sub-block first.
-                    if is_output(i) && !barrier.wait() {
-                        return;
+            let worker = two.then(|| {
+                let mut lane = self.lane.clone();
+                let (barrier, work, len_at) = (&barrier, &work, &len_at);
+                scope.spawn(move || {
+                    let _guard = AbortOnUnwind(barrier);
+                    let (mut i, mut since, mut pass) = (0u64, since0, 0u64);
+                    while i < n {
+                        // At an output step the main thread reads every sub-block first.
+                        if is_output(i) && !barrier.wait() {
+                            return;
+                        }
+                        let len = len_at(i, since);
+                        since = work(&mut lane, 1, i, len, since, pass % 2 == 1);
+                        if !barrier.wait() {
+                            return;
+                        }
+                        i += len as u64;
+                        pass += 1;
                     }
-                    g_of(i, &mut g);
-                    since = work(&mut frame, 1, i, &g, since, i % 2 == 1);
-                    if !barrier.wait() {
-                        return;
-                    }
-                }
+                })
             });
             let _guard = AbortOnUnwind(&barrier);
-            let mut g = vec![0.0; gl];
-            let mut since = since0;
-            for i in 0..n {
+            let (mut i, mut since) = (0u64, since0);
+            while i < n {
                 if stop.load(Relaxed) {
                     finished = false;
                     barrier.abort.store(true, Relaxed);
@@ -1032,30 +980,34 @@ impl<'a> BlockRecursion<'a> {
                             pw: tab.pw(basis.m, since),
                         },
                     );
-                    if !barrier.wait() {
+                    if two && !barrier.wait() {
                         finished = false;
                         break;
                     }
                 }
-                g_of(i, &mut g);
-                since = work(&mut main_frame, 0, i, &g, since, i % 2 == 1);
-                if !barrier.wait() {
+                let len = len_at(i, since);
+                since = work(&mut main_lane, 0, i, len, since, passes % 2 == 1);
+                if two && !barrier.wait() {
                     finished = false;
                     break;
                 }
+                i += len as u64;
+                passes += 1;
             }
             since_end = since;
-            if worker.join().is_err() {
+            if let Some(w) = worker
+                && w.join().is_err()
+            {
                 finished = false;
             }
         });
         if !finished {
             return false;
         }
-        if n % 2 == 1 {
+        if passes % 2 == 1 {
             std::mem::swap(&mut self.yhat, &mut self.ynext);
         }
-        self.frame = main_frame;
+        self.lane = main_lane;
         self.since_anchor = since_end;
         self.steps = steps0 + n;
         if is_output(n) {
@@ -1133,121 +1085,281 @@ impl CovView<'_> {
     }
 }
 
-/// One thread's share of a step (every sub-block, on one thread): the step's quantities, then
-/// the given sub-blocks' updates, anchored when due.
-struct Share<'r> {
-    basis: &'r RealBasis,
-    tab: &'r FrameTable,
-    /// The frame's exponent at the step.
-    e: usize,
-    /// The components the given sub-blocks take `R̄` on.
-    need: &'r [bool],
-    first: bool,
-    g: &'r [f64],
-    due: bool,
+/// One thread's working state of a pass: the quantities of its one or two steps, the second
+/// step's reads, and the Jacobians.
+#[derive(Debug, Clone)]
+struct Lane {
+    frames: [Frame; 2],
+    /// `Ŷ` of the second step of a pair (`s × m`).
+    ymid: Vec<f64>,
+    /// `G` of the pass' steps (row-major `r × s` each).
+    g: Vec<f64>,
 }
 
-impl Share<'_> {
-    #[inline(always)]
-    fn step<'s, S: pulp::Simd>(
-        &self,
-        simd: S,
-        frame: &mut Frame,
-        yhat: &[f64],
-        ynext: &mut [f64],
-        subs: impl Iterator<Item = &'s mut Sub>,
-    ) {
-        frame.e = self.e;
-        frame.prepare(simd, self.basis, self.tab, self.g, yhat, self.need);
-        let next = self.tab.pw(self.basis.m, self.e + 1);
-        for sub in subs {
-            update_sub(simd, self.basis, self.tab, frame, sub, self.first, ynext);
-            if self.due {
-                anchor_sub(self.basis, next, sub, ynext);
-            }
+impl Lane {
+    fn new(basis: &RealBasis) -> Self {
+        Self {
+            frames: [Frame::new(basis), Frame::new(basis)],
+            ymid: vec![0.0; basis.s * basis.m],
+            g: vec![0.0; 2 * basis.r * basis.s],
         }
     }
 }
 
-/// Adds the step's terms to `sub` and accumulates its rows' share of the next reads (its columns
-/// of the reads that lie in its row component).
+/// One pass of one or two steps over the given sub-blocks (docs/model.md §19 "Pairs of
+/// steps"). The reads come in two sets of `s` rows: `Ŷ_i = Ŵ(e) Z_i` and the look-ahead
+/// `Ŷ'_{i+1} = Ŵ(e+1) Z_i`. The second step's reads are the look-ahead plus the first step's
+/// terms seen through `Ŵ(e+1)`, so both steps' terms are known before the pass, which adds them
+/// and gathers the next two sets of reads in one sweep over `Z`.
+struct Pass<'r> {
+    basis: &'r RealBasis,
+    tab: &'r FrameTable,
+    /// The frame's exponent at the first step.
+    e: usize,
+    /// Steps in the pass (1 or 2).
+    len: usize,
+    /// The components the given sub-blocks take `R̄` on (and the reads').
+    need: &'r [bool],
+    /// Whether the first step is the run's step 0.
+    first: bool,
+    /// Whether the frame is anchored after the pass.
+    due: bool,
+}
+
+impl Pass<'_> {
+    fn run<'s>(
+        &self,
+        lane: &mut Lane,
+        yhat: &[f64],
+        ynext: &mut [f64],
+        subs: impl Iterator<Item = &'s mut Sub>,
+    ) {
+        struct Op<'p, 'r, 'y, I> {
+            pass: &'p Pass<'r>,
+            lane: &'y mut Lane,
+            yhat: &'y [f64],
+            ynext: &'y mut [f64],
+            subs: I,
+        }
+        impl<'s, I: Iterator<Item = &'s mut Sub>> pulp::WithSimd for Op<'_, '_, '_, I> {
+            type Output = ();
+            #[inline(always)]
+            fn with_simd<S: pulp::Simd>(self, simd: S) {
+                let p = self.pass;
+                let (bs, tab) = (p.basis, p.tab);
+                let (m, s) = (bs.m, bs.s);
+                let rs = bs.r * s;
+                let lane = self.lane;
+                let [f0, f1] = &mut lane.frames;
+                f0.e = p.e;
+                f0.prepare(simd, bs, tab, &lane.g[..rs], &self.yhat[..s * m], p.need);
+                if p.len == 2 {
+                    look_ahead(
+                        simd,
+                        bs,
+                        tab,
+                        f0,
+                        p.first,
+                        p.need,
+                        &self.yhat[s * m..2 * s * m],
+                        &mut lane.ymid,
+                    );
+                    f1.e = p.e + 1;
+                    f1.prepare(simd, bs, tab, &lane.g[rs..2 * rs], &lane.ymid, p.need);
+                }
+                let frames = &lane.frames[..p.len];
+                let end = tab.pw(m, p.e + p.len);
+                for sub in self.subs {
+                    update_sub(simd, bs, tab, frames, sub, p.first, self.ynext);
+                    if p.due {
+                        anchor_sub(bs, end, sub, self.ynext);
+                    }
+                }
+            }
+        }
+        pulp::Arch::new().dispatch(Op {
+            pass: self,
+            lane,
+            yhat,
+            ynext,
+            subs,
+        });
+    }
+}
+
+/// The second step's reads `Ŷ_{i+1} = Ŷ'_{i+1} + Ŵ(e+1) (Ū R̄ + R̄ᵀ Ūᵀ + q c̄ c̄ᵀ)` from the
+/// look-ahead `ylook` and the first step's quantities `fr` (frame `e`), over the components in
+/// `need`: `(Ŵ Ū) R̄` where a write lies in a read's component, `(Ŵ R̄ᵀ) Ūᵀ`, `(Ŵ c̄) q c̄ᵀ`.
 #[inline(always)]
-fn update_sub<S: pulp::Simd>(
+#[allow(clippy::too_many_arguments)]
+fn look_ahead<S: pulp::Simd>(
     simd: S,
     bs: &RealBasis,
     tab: &FrameTable,
     fr: &Frame,
-    sub: &mut Sub,
     first: bool,
-    ynext: &mut [f64],
+    need: &[bool],
+    ylook: &[f64],
+    ymid: &mut [f64],
 ) {
     let (m, s, nc, e) = (bs.m, bs.s, bs.core_end, fr.e);
-    let (rc, cc) = (sub.rcomp, sub.ccomp);
-    let (rr, cr) = (sub.rows.clone(), sub.cols.clone());
-    // The step's noise column: pieces, c̄ and q c̄.
-    let column = |i: usize| -> (&Piece, &[f64], &[f64]) {
-        if first {
-            (&bs.start[i], &tab.start[i], &tab.qstart[i])
-        } else {
-            let p = &bs.noise[i];
-            let at = e * tab.clen + tab.coff[i];
-            (
-                p,
-                &tab.cbar[at..at + p.v.len()],
-                &tab.qcbar[at..at + p.v.len()],
-            )
+    for k in 0..s {
+        for (c, rg) in bs.comps.iter().enumerate() {
+            if need[c] {
+                ymid[k * m + rg.start..k * m + rg.end]
+                    .copy_from_slice(&ylook[k * m + rg.start..k * m + rg.end]);
+            }
         }
-    };
+    }
     let n_sources = if first {
         bs.start.len()
     } else {
         bs.noise.len()
     };
+    let column = |i: usize| -> (&Piece, &[f64]) {
+        if first {
+            (&bs.start[i], &tab.start[i])
+        } else {
+            let p = &bs.noise[i];
+            let at = e * tab.clen + tab.coff[i];
+            (p, &tab.cbar[at..at + p.v.len()])
+        }
+    };
+    let qcolumn = |i: usize| -> &[f64] {
+        if first {
+            &tab.qstart[i]
+        } else {
+            let at = e * tab.clen + tab.coff[i];
+            &tab.qcbar[at..at + bs.noise[i].v.len()]
+        }
+    };
+    for k in 0..s {
+        let ck = bs.read_comp[k];
+        let rg = bs.comps[ck].clone();
+        let wk = &tab.what(s, nc, e + 1, k)[rg.clone()];
+        let yk = &mut ymid[k * m..(k + 1) * m];
+        if fr.active {
+            for (i, p) in bs.writes.iter().enumerate() {
+                let u = tab.ubar(e, i, p.v.len());
+                let rrow = &fr.rbar[p.row * m..(p.row + 1) * m];
+                if p.comp == ck {
+                    let cv = dot_simd(simd, wk, u);
+                    for (c, rg2) in bs.comps.iter().enumerate() {
+                        if need[c] {
+                            axpy(cv, &rrow[rg2.clone()], &mut yk[rg2.clone()]);
+                        }
+                    }
+                }
+                if need[p.comp] {
+                    let dv = dot_simd(simd, wk, &rrow[rg.clone()]);
+                    axpy(dv, u, &mut yk[bs.comps[p.comp].clone()]);
+                }
+            }
+        }
+        let mut ev = 0.0;
+        for i in 0..n_sources {
+            let (p, c) = column(i);
+            if p.comp == ck {
+                ev += dot_simd(simd, wk, c);
+            }
+        }
+        if ev != 0.0 {
+            for i in 0..n_sources {
+                let (p, _) = column(i);
+                if need[p.comp] {
+                    axpy(ev, qcolumn(i), &mut yk[bs.comps[p.comp].clone()]);
+                }
+            }
+        }
+    }
+}
+
+/// Adds the pass' terms (each step's in turn) to `sub` and accumulates its rows' share of the
+/// next two sets of reads (its columns of the reads that lie in its row component).
+#[inline(always)]
+fn update_sub<S: pulp::Simd>(
+    simd: S,
+    bs: &RealBasis,
+    tab: &FrameTable,
+    frames: &[Frame],
+    sub: &mut Sub,
+    first: bool,
+    ynext: &mut [f64],
+) {
+    let (m, s, nc) = (bs.m, bs.s, bs.core_end);
+    let (rc, cc) = (sub.rcomp, sub.ccomp);
+    let (rr, cr) = (sub.rows.clone(), sub.cols.clone());
     let mut alpha: [&[f64]; MAX_TERMS] = [&[]; MAX_TERMS];
     let mut beta: [&[f64]; MAX_TERMS] = [&[]; MAX_TERMS];
     let mut nt = 0;
-    if fr.active {
-        for (i, p) in bs.writes.iter().enumerate() {
-            let u = tab.ubar(e, i, p.v.len());
-            if p.comp == rc {
-                assert!(nt < MAX_TERMS, "more terms than a sub-block update takes");
-                alpha[nt] = u;
-                beta[nt] = &fr.rbar[p.row * m + cr.start..p.row * m + cr.end];
-                nt += 1;
+    for (j, fr) in frames.iter().enumerate() {
+        let e = fr.e;
+        let first = first && j == 0;
+        if fr.active {
+            for (i, p) in bs.writes.iter().enumerate() {
+                let u = tab.ubar(e, i, p.v.len());
+                if p.comp == rc {
+                    assert!(nt < MAX_TERMS, "more terms than a sub-block update takes");
+                    alpha[nt] = u;
+                    beta[nt] = &fr.rbar[p.row * m + cr.start..p.row * m + cr.end];
+                    nt += 1;
+                }
+                if p.comp == cc {
+                    assert!(nt < MAX_TERMS, "more terms than a sub-block update takes");
+                    alpha[nt] = &fr.rbar[p.row * m + rr.start..p.row * m + rr.end];
+                    beta[nt] = u;
+                    nt += 1;
+                }
             }
-            if p.comp == cc {
-                assert!(nt < MAX_TERMS, "more terms than a sub-block update takes");
-                alpha[nt] = &fr.rbar[p.row * m + rr.start..p.row * m + rr.end];
-                beta[nt] = u;
-                nt += 1;
+        }
+        // The step's noise column: pieces, c̄ and q c̄.
+        let column = |i: usize| -> (&Piece, &[f64], &[f64]) {
+            if first {
+                (&bs.start[i], &tab.start[i], &tab.qstart[i])
+            } else {
+                let p = &bs.noise[i];
+                let at = e * tab.clen + tab.coff[i];
+                (
+                    p,
+                    &tab.cbar[at..at + p.v.len()],
+                    &tab.qcbar[at..at + p.v.len()],
+                )
+            }
+        };
+        let n_sources = if first {
+            bs.start.len()
+        } else {
+            bs.noise.len()
+        };
+        for ia in 0..n_sources {
+            let (pa, _, qa) = column(ia);
+            for ib in 0..n_sources {
+                let (pb, cb, _) = column(ib);
+                if pa.comp == rc && pb.comp == cc {
+                    assert!(nt < MAX_TERMS, "more terms than a sub-block update takes");
+                    alpha[nt] = qa;
+                    beta[nt] = cb;
+                    nt += 1;
+                }
             }
         }
     }
-    for ia in 0..n_sources {
-        let (pa, _, qa) = column(ia);
-        for ib in 0..n_sources {
-            let (pb, cb, _) = column(ib);
-            if pa.comp == rc && pb.comp == cc {
-                assert!(nt < MAX_TERMS, "more terms than a sub-block update takes");
-                alpha[nt] = qa;
-                beta[nt] = cb;
-                nt += 1;
-            }
-        }
-    }
-    // Reads lying in the rows' component accumulate over these columns.
+    // Reads lying in the rows' component accumulate over these columns: the next reads with
+    // Ŵ(e + len), the look-ahead with Ŵ(e + len + 1).
+    let e_end = frames[0].e + frames.len();
     let mut wr: [&[f64]; MAX_READS] = [&[]; MAX_READS];
     let mut acc_at = [0usize; MAX_READS];
     let mut nr = 0;
     assert!(
-        sub.reads.len() <= MAX_READS,
+        2 * sub.reads.len() <= MAX_READS,
         "more reads in a component than an update takes"
     );
-    for &k in &sub.reads {
-        // Reads lie in the core: Ŵ(e + 1) over these rows.
-        wr[nr] = &tab.what(s, nc, e + 1, k)[rr.start..rr.end];
-        acc_at[nr] = k * m + cr.start;
-        nr += 1;
+    for set in 0..2 {
+        for &k in &sub.reads {
+            wr[nr] = &tab.what(s, nc, e_end + set, k)[rr.start..rr.end];
+            acc_at[nr] = (set * s + k) * m + cr.start;
+            nr += 1;
+        }
     }
     let mut accs: [&mut [f64]; MAX_READS] = Default::default();
     {
@@ -1276,14 +1388,18 @@ fn update_sub<S: pulp::Simd>(
     );
 }
 
-/// `Z ← Λᵉ Z Λᵉᵀ` on one sub-block, and `Ŷ ← Ŷ Λᵉᵀ` on its columns of the next reads.
+/// `Z ← Λᵉ Z Λᵉᵀ` on one sub-block, and `Ŷ ← Ŷ Λᵉᵀ` on its columns of the next two sets of
+/// reads.
 #[inline(always)]
 fn anchor_sub(bs: &RealBasis, pw: &[c64], sub: &mut Sub, ynext: &mut [f64]) {
     anchor_block(bs, pw, &sub.rows, &sub.cols, &mut sub.z);
-    let m = bs.m;
-    for &k in &sub.reads {
-        let row = &mut ynext[k * m + sub.cols.start..k * m + sub.cols.end];
-        bs.row_times_power_t(row, sub.cols.clone(), pw);
+    let (m, s) = (bs.m, bs.s);
+    for set in 0..2 {
+        for &k in &sub.reads {
+            let at = (set * s + k) * m;
+            let row = &mut ynext[at + sub.cols.start..at + sub.cols.end];
+            bs.row_times_power_t(row, sub.cols.clone(), pw);
+        }
     }
 }
 
@@ -1372,7 +1488,8 @@ fn sub_block<S: pulp::Simd, const T: usize, const R: usize>(
         let st = |p: *mut f64, v: S::f64s| std::ptr::write_unaligned(p as *mut S::f64s, v);
         let mut c = 0;
         // V vectors of columns at a time: three when the terms and reads leave the registers
-        // for it (16 vector registers: 3T + 3R + 3 + 1), else two.
+        // for it (16 vector registers: 3T + 3R + 3 + 1), two when 2T + 2R + 2 + 1 fit, else
+        // one.
         macro_rules! chunks {
             ($v:literal) => {
                 while c + $v * lanes <= nc {
@@ -1412,7 +1529,9 @@ fn sub_block<S: pulp::Simd, const T: usize, const R: usize>(
         if T + R <= 4 {
             chunks!(3);
         }
-        chunks!(2);
+        if T + R <= 6 {
+            chunks!(2);
+        }
         while c + lanes <= nc {
             let bt: [S::f64s; T] = std::array::from_fn(|t| ld(bp[t].add(c)));
             let mut ak: [S::f64s; R] = std::array::from_fn(|k| ld(cp[k].add(c)));
@@ -1468,10 +1587,19 @@ fn sub_dispatch<S: pulp::Simd>(
     w: &[&[f64]],
     acc: &mut [&mut [f64]],
 ) {
+    let wide = wide_kernel();
     macro_rules! arms {
         ($(($t:literal, $r:literal)),*) => {
             match (alpha.len(), w.len()) {
-                $(($t, $r) => sub_block::<S, $t, $r>(simd, z, nj, rows, cols, alpha, beta, w, acc),)*
+                $(($t, $r) => {
+                    #[cfg(target_arch = "x86_64")]
+                    if wide {
+                        avx512::sub_block::<$t, $r>(z, nj, rows, cols, alpha, beta, w, acc);
+                        return;
+                    }
+                    let _ = wide;
+                    sub_block::<S, $t, $r>(simd, z, nj, rows, cols, alpha, beta, w, acc)
+                })*
                 _ => {
                     for (ii, i) in rows.enumerate() {
                         let row = &mut z[i * nj + cols.start..i * nj + cols.end];
@@ -1492,19 +1620,26 @@ fn sub_dispatch<S: pulp::Simd>(
     }
     arms!(
         (0, 0),
-        (0, 1),
         (0, 2),
+        (0, 4),
         (1, 0),
-        (1, 1),
         (1, 2),
+        (1, 4),
         (2, 0),
-        (2, 1),
         (2, 2),
+        (2, 4),
         (3, 0),
-        (3, 1),
         (3, 2),
+        (3, 4),
         (4, 0),
-        (4, 2)
+        (4, 2),
+        (4, 4),
+        (5, 0),
+        (5, 2),
+        (5, 4),
+        (6, 0),
+        (6, 2),
+        (6, 4)
     )
 }
 
@@ -1580,5 +1715,234 @@ fn dot_simd<S: pulp::Simd>(simd: S, a: &[f64], b: &[f64]) -> f64 {
 fn axpy(a: f64, x: &[f64], y: &mut [f64]) {
     for (yv, xv) in y.iter_mut().zip(x) {
         *yv = a.mul_add(*xv, *yv);
+    }
+}
+
+/// Whether the sub-block kernel runs in AVX-512 (detected once; `DRILLSIM_NO_AVX512` turns it
+/// off). Its sums are the same fused multiply–adds in the same order as the AVX2 and scalar
+/// kernels', so the results are bit-identical either way.
+fn wide_kernel() -> bool {
+    static WIDE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *WIDE.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        {
+            std::arch::is_x86_feature_detected!("avx512f")
+                && std::env::var_os("DRILLSIM_NO_AVX512").is_none()
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            false
+        }
+    })
+}
+
+/// The sub-block kernel in AVX-512: 32 vector registers hold two vectors of columns of every
+/// term's `β` and every read's accumulator, and the broadcasts of `α` and `ŵ` fold into the
+/// multiply–adds, so a pair of steps (four terms and four reads) takes about a third of the
+/// instructions of the AVX2 kernel per multiply–add.
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+    use std::ops::Range;
+
+    /// [`super::sub_block`] in AVX-512 (the same sums in the same order).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn sub_block<const T: usize, const R: usize>(
+        z: &mut [f64],
+        nj: usize,
+        rows: Range<usize>,
+        cols: Range<usize>,
+        alpha: &[&[f64]],
+        beta: &[&[f64]],
+        w: &[&[f64]],
+        acc: &mut [&mut [f64]],
+    ) {
+        let (nr, nc) = (rows.len(), cols.len());
+        assert!(rows.end.saturating_sub(1) * nj + cols.end <= z.len() && cols.end <= nj);
+        assert!(alpha.len() == T && beta.len() == T && w.len() == R && acc.len() == R);
+        assert!(alpha.iter().all(|a| a.len() >= nr) && beta.iter().all(|b| b.len() >= nc));
+        assert!(w.iter().all(|a| a.len() >= nr) && acc.iter().all(|b| b.len() >= nc));
+        assert!(std::arch::is_x86_feature_detected!("avx512f"));
+        let ap: [*const f64; T] = std::array::from_fn(|t| alpha[t].as_ptr());
+        let bp: [*const f64; T] = std::array::from_fn(|t| beta[t].as_ptr());
+        let wp: [*const f64; R] = std::array::from_fn(|k| w[k].as_ptr());
+        let cp: [*mut f64; R] = {
+            let mut it = acc.iter_mut();
+            std::array::from_fn(|_| it.next().expect("one accumulator per read").as_mut_ptr())
+        };
+        let z0 = z.as_mut_ptr();
+        // SAFETY: AVX-512F is present (checked above); every access stays inside the slices
+        // checked above (rows `< nr`, columns `< nc`, the last chunk masked to them).
+        unsafe {
+            let base = z0.add(rows.start * nj + cols.start);
+            let mut c = 0;
+            while c + 16 <= nc {
+                chunk::<T, R, 2>(base, nj, nr, c, [0xff, 0xff], &ap, &bp, &wp, &cp);
+                c += 16;
+            }
+            while c < nc {
+                let rem = (nc - c).min(8);
+                let mask = if rem == 8 { 0xff } else { (1u8 << rem) - 1 };
+                chunk::<T, R, 1>(base, nj, nr, c, [mask], &ap, &bp, &wp, &cp);
+                c += rem;
+            }
+        }
+    }
+
+    /// `V` vectors of columns from `c` down all `nr` rows, the lanes masked by `masks`.
+    #[target_feature(enable = "avx512f")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn chunk<const T: usize, const R: usize, const V: usize>(
+        base: *mut f64,
+        nj: usize,
+        nr: usize,
+        c: usize,
+        masks: [u8; V],
+        ap: &[*const f64; T],
+        bp: &[*const f64; T],
+        wp: &[*const f64; R],
+        cp: &[*mut f64; R],
+    ) {
+        unsafe {
+            let ld = |p: *const f64, v: usize| _mm512_maskz_loadu_pd(masks[v], p.add(c + 8 * v));
+            let bt: [[__m512d; V]; T] =
+                std::array::from_fn(|t| std::array::from_fn(|v| ld(bp[t], v)));
+            let mut ak: [[__m512d; V]; R] =
+                std::array::from_fn(|k| std::array::from_fn(|v| ld(cp[k], v)));
+            let mut p = base.add(c);
+            for ii in 0..nr {
+                let mut zv: [__m512d; V] =
+                    std::array::from_fn(|v| _mm512_maskz_loadu_pd(masks[v], p.add(8 * v)));
+                for t in 0..T {
+                    let a = _mm512_set1_pd(*ap[t].add(ii));
+                    for v in 0..V {
+                        zv[v] = _mm512_fmadd_pd(a, bt[t][v], zv[v]);
+                    }
+                }
+                for v in 0..V {
+                    _mm512_mask_storeu_pd(p.add(8 * v), masks[v], zv[v]);
+                }
+                for k in 0..R {
+                    let wv = _mm512_set1_pd(*wp[k].add(ii));
+                    for v in 0..V {
+                        ak[k][v] = _mm512_fmadd_pd(wv, zv[v], ak[k][v]);
+                    }
+                }
+                p = p.add(nj);
+            }
+            for k in 0..R {
+                for v in 0..V {
+                    _mm512_mask_storeu_pd(cp[k].add(c + 8 * v), masks[v], ak[k][v]);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The sub-block kernels against the loop that defines them (each entry: its terms added in
+    /// order by fused multiply–adds, then each read's accumulator by one more): the AVX2 kernel
+    /// and, where the machine has it, the AVX-512 kernel, bit for bit, for every term and read
+    /// count the dispatch lists and column counts that leave every tail.
+    #[test]
+    fn kernels_match_the_defining_loop_bit_for_bit() {
+        let mut seed = 11u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let wide = cfg!(target_arch = "x86_64") && std::arch::is_x86_feature_detected!("avx512f");
+        for &(t, r) in &[(0, 0), (2, 4), (3, 2), (4, 4), (6, 4), (4, 0), (1, 2)] {
+            for &(nr, nc, nj) in &[(7, 5, 9), (13, 37, 40), (5, 96, 96), (3, 17, 20)] {
+                let z0: Vec<f64> = (0..(nr + 1) * nj).map(|_| rnd()).collect();
+                let alpha: Vec<Vec<f64>> =
+                    (0..t).map(|_| (0..nr).map(|_| rnd()).collect()).collect();
+                let beta: Vec<Vec<f64>> =
+                    (0..t).map(|_| (0..nc).map(|_| rnd()).collect()).collect();
+                let w: Vec<Vec<f64>> = (0..r).map(|_| (0..nr).map(|_| rnd()).collect()).collect();
+                let acc0: Vec<Vec<f64>> =
+                    (0..r).map(|_| (0..nc).map(|_| rnd()).collect()).collect();
+                // Rows 1..=nr, columns 2..2+nc of a wider block.
+                let (rows, cols) = (1..nr + 1, 2..2 + nc.min(nj - 2));
+                let nc = cols.len();
+                let mut want = z0.clone();
+                let mut want_acc = acc0.clone();
+                for (ii, i) in rows.clone().enumerate() {
+                    for c in 0..nc {
+                        let mut v = want[i * nj + cols.start + c];
+                        for k in 0..t {
+                            v = alpha[k][ii].mul_add(beta[k][c], v);
+                        }
+                        want[i * nj + cols.start + c] = v;
+                        for k in 0..r {
+                            want_acc[k][c] = w[k][ii].mul_add(v, want_acc[k][c]);
+                        }
+                    }
+                }
+                fn refs(v: &[Vec<f64>]) -> Vec<&[f64]> {
+                    v.iter().map(|x| x.as_slice()).collect()
+                }
+                let (a, b, ww) = (refs(&alpha), refs(&beta), refs(&w));
+                for kernel in 0..2 {
+                    if kernel == 1 && !wide {
+                        continue;
+                    }
+                    let mut z = z0.clone();
+                    let mut acc = acc0.clone();
+                    let mut accs: Vec<&mut [f64]> = acc.iter_mut().map(|x| &mut x[..nc]).collect();
+                    struct Op<'a> {
+                        kernel: usize,
+                        z: &'a mut [f64],
+                        nj: usize,
+                        rows: Range<usize>,
+                        cols: Range<usize>,
+                        a: &'a [&'a [f64]],
+                        b: &'a [&'a [f64]],
+                        w: &'a [&'a [f64]],
+                        acc: &'a mut [&'a mut [f64]],
+                    }
+                    impl pulp::WithSimd for Op<'_> {
+                        type Output = ();
+                        #[inline(always)]
+                        fn with_simd<S: pulp::Simd>(self, simd: S) {
+                            macro_rules! go {
+                                ($(($t:literal, $r:literal)),*) => {
+                                    match (self.a.len(), self.w.len(), self.kernel) {
+                                        $(($t, $r, 0) => sub_block::<S, $t, $r>(simd, self.z, self.nj, self.rows, self.cols, self.a, self.b, self.w, self.acc),
+                                        #[cfg(target_arch = "x86_64")]
+                                        ($t, $r, _) => avx512::sub_block::<$t, $r>(self.z, self.nj, self.rows, self.cols, self.a, self.b, self.w, self.acc),)*
+                                        _ => unreachable!(),
+                                    }
+                                };
+                            }
+                            go!((0, 0), (2, 4), (3, 2), (4, 4), (6, 4), (4, 0), (1, 2))
+                        }
+                    }
+                    pulp::Arch::new().dispatch(Op {
+                        kernel,
+                        z: &mut z,
+                        nj,
+                        rows: rows.clone(),
+                        cols: cols.clone(),
+                        a: &a,
+                        b: &b,
+                        w: &ww,
+                        acc: &mut accs,
+                    });
+                    assert_eq!(
+                        z, want,
+                        "kernel {kernel}, {t} terms, {r} reads, {nr} × {nc}"
+                    );
+                    for k in 0..r {
+                        assert_eq!(acc[k][..nc], want_acc[k][..nc], "kernel {kernel} read {k}");
+                    }
+                }
+            }
+        }
     }
 }
