@@ -1776,6 +1776,13 @@ mod avx512 {
         unsafe {
             let base = z0.add(rows.start * nj + cols.start);
             let mut c = 0;
+            // Three vectors where 3T + 3R + 3 + 1 registers fit in 32, else two.
+            if T + R <= 9 {
+                while c + 24 <= nc {
+                    chunk::<T, R, 3>(base, nj, nr, c, [0xff; 3], &ap, &bp, &wp, &cp);
+                    c += 24;
+                }
+            }
             while c + 16 <= nc {
                 chunk::<T, R, 2>(base, nj, nr, c, [0xff, 0xff], &ap, &bp, &wp, &cp);
                 c += 16;
