@@ -101,26 +101,15 @@ use drillsim::case::validate::MAX_SAMPLES;
 
 /// Parses `--samples`: a whole number from 2 to [`MAX_SAMPLES`].
 fn parse_samples(s: &str) -> Result<u64, String> {
-    match s.trim().parse::<i128>() {
-        Ok(n) if (2..=MAX_SAMPLES as i128).contains(&n) => Ok(n as u64),
-        _ => Err(format!(
+    super::whole_count(s, 2, MAX_SAMPLES).ok_or_else(|| {
+        format!(
             "--samples = {s}: must be a whole number from 2 (a standard deviation needs two \
              samples) to {MAX_SAMPLES} (2^53, the largest count exact in double precision)"
-        )),
-    }
+        )
+    })
 }
 
-/// Parses `K/P`.
-fn parse_part(s: &str) -> Result<(u64, u64), String> {
-    let bad = || format!("part `{s}` must be written K/P with 1 ≤ K ≤ P, e.g. 2/4");
-    let (k, p) = s.split_once('/').ok_or_else(bad)?;
-    let k: u64 = k.trim().parse().map_err(|_| bad())?;
-    let p: u64 = p.trim().parse().map_err(|_| bad())?;
-    if k == 0 || k > p {
-        return Err(bad());
-    }
-    Ok((k, p))
-}
+use super::parse_part;
 
 /// Reports merged samples: a bar on a terminal (with the rate), plain lines every few seconds
 /// otherwise ([`super::progress::LineProgress`]).
@@ -818,6 +807,29 @@ pub fn print_control_variate(cv: &drillsim::covariance::control::CvSummary) {
                 c.std_linear,
                 100.0 * c.plain_vs_linear,
                 c.variance_reduction
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Sample counts: whole numbers, in scientific notation too when exact; the rule's bounds.
+    #[test]
+    fn sample_counts_take_whole_numbers_in_either_notation() {
+        assert_eq!(parse_samples("100"), Ok(100));
+        assert_eq!(parse_samples(" 1e3 "), Ok(1000));
+        assert_eq!(parse_samples("2.5E4"), Ok(25_000));
+        assert_eq!(parse_samples("9007199254740992"), Ok(MAX_SAMPLES));
+        for bad in [
+            "1", "0", "-5", "1.5e0", "2.5", "1e-3", "1e300", "inf", "NaN", "ten", "",
+        ] {
+            let err = parse_samples(bad).unwrap_err();
+            assert!(
+                err.contains("--samples") && err.contains("whole number"),
+                "{bad}: {err}"
             );
         }
     }

@@ -481,3 +481,30 @@ pub fn main_with(cli: Cli) -> Result<(), CliError> {
         Command::UqMerge(args) => uq::run_merge(args),
     }
 }
+
+/// A count given on the command line: a whole number from `min` to `max`, also in scientific
+/// notation when it is one exactly ("1e3", "2.5E4").
+pub(crate) fn whole_count(s: &str, min: u64, max: u64) -> Option<u64> {
+    let t = s.trim();
+    let n = t.parse::<i128>().ok().or_else(|| {
+        let x = t.parse::<f64>().ok()?;
+        let scientific = t.contains(['e', 'E']);
+        (scientific && x.is_finite() && x.fract() == 0.0 && x.abs() <= max as f64)
+            .then_some(x as i128)
+    })?;
+    (i128::from(min)..=i128::from(max))
+        .contains(&n)
+        .then_some(n as u64)
+}
+
+/// Parses `--part K/P`.
+pub(crate) fn parse_part(s: &str) -> Result<(u64, u64), String> {
+    let bad = || format!("part `{s}` must be written K/P with 1 ≤ K ≤ P, e.g. 2/4");
+    let (k, p) = s.split_once('/').ok_or_else(bad)?;
+    let k: u64 = k.trim().parse().map_err(|_| bad())?;
+    let p: u64 = p.trim().parse().map_err(|_| bad())?;
+    if k == 0 || k > p {
+        return Err(bad());
+    }
+    Ok((k, p))
+}

@@ -77,24 +77,11 @@ pub struct UqMergeArgs {
 }
 
 fn parse_samples(s: &str) -> Result<u64, String> {
-    match s.trim().parse::<i128>() {
-        Ok(n) if (2..=10_000_000).contains(&n) => Ok(n as u64),
-        _ => Err(format!(
-            "--samples = {s}: must be a whole number from 2 to 10000000"
-        )),
-    }
+    super::whole_count(s, 2, 10_000_000)
+        .ok_or_else(|| format!("--samples = {s}: must be a whole number from 2 to 10000000"))
 }
 
-fn parse_part(s: &str) -> Result<(u64, u64), String> {
-    let bad = || format!("part `{s}` must be written K/P with 1 ≤ K ≤ P, e.g. 2/4");
-    let (k, p) = s.split_once('/').ok_or_else(bad)?;
-    let k: u64 = k.trim().parse().map_err(|_| bad())?;
-    let p: u64 = p.trim().parse().map_err(|_| bad())?;
-    if k == 0 || k > p {
-        return Err(bad());
-    }
-    Ok((k, p))
-}
+use super::parse_part;
 
 fn sha256_hex(text: &str) -> String {
     use sha2::{Digest, Sha256};
