@@ -1448,6 +1448,44 @@ fn anchor_block(
     }
 }
 
+/// The checks every sub-block kernel makes before its raw loops (`z` holds the rows and columns,
+/// one `α`, `β` per term and one `ŵ`, accumulator per read, each long enough), and the
+/// pointers the loops read through.
+struct KernelPointers<const T: usize, const R: usize> {
+    ap: [*const f64; T],
+    bp: [*const f64; T],
+    wp: [*const f64; R],
+    cp: [*mut f64; R],
+}
+
+impl<const T: usize, const R: usize> KernelPointers<T, R> {
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn checked(
+        z: &[f64],
+        nj: usize,
+        rows: &Range<usize>,
+        cols: &Range<usize>,
+        alpha: &[&[f64]],
+        beta: &[&[f64]],
+        w: &[&[f64]],
+        acc: &mut [&mut [f64]],
+    ) -> Self {
+        let (nr, nc) = (rows.len(), cols.len());
+        assert!(rows.end.saturating_sub(1) * nj + cols.end <= z.len() && cols.end <= nj);
+        assert!(alpha.len() == T && beta.len() == T && w.len() == R && acc.len() == R);
+        assert!(alpha.iter().all(|a| a.len() >= nr) && beta.iter().all(|b| b.len() >= nc));
+        assert!(w.iter().all(|a| a.len() >= nr) && acc.iter().all(|b| b.len() >= nc));
+        let mut it = acc.iter_mut();
+        Self {
+            ap: std::array::from_fn(|t| alpha[t].as_ptr()),
+            bp: std::array::from_fn(|t| beta[t].as_ptr()),
+            wp: std::array::from_fn(|k| w[k].as_ptr()),
+            cp: std::array::from_fn(|_| it.next().expect("one accumulator per read").as_mut_ptr()),
+        }
+    }
+}
+
 /// One sub-block's update with its fused reads: `z_i += Σ_t α_t[i] β_t` for each row `i`
 /// (the terms added in order), then `acc_k += ŵ_k[i] z_i` (rows in order). The columns are
 /// taken three vectors at a time (two when the terms and reads need the registers) down all the
@@ -1467,19 +1505,10 @@ fn sub_block<S: pulp::Simd, const T: usize, const R: usize>(
     acc: &mut [&mut [f64]],
 ) {
     let (nr, nc) = (rows.len(), cols.len());
-    assert!(rows.end.saturating_sub(1) * nj + cols.end <= z.len() && cols.end <= nj);
-    assert!(alpha.len() == T && beta.len() == T && w.len() == R && acc.len() == R);
-    assert!(alpha.iter().all(|a| a.len() >= nr) && beta.iter().all(|b| b.len() >= nc));
-    assert!(w.iter().all(|a| a.len() >= nr) && acc.iter().all(|b| b.len() >= nc));
+    let KernelPointers { ap, bp, wp, cp } =
+        KernelPointers::<T, R>::checked(z, nj, &rows, &cols, alpha, beta, w, acc);
     let lanes = std::mem::size_of::<S::f64s>() / std::mem::size_of::<f64>();
     let zp = z.as_mut_ptr();
-    let ap: [*const f64; T] = std::array::from_fn(|t| alpha[t].as_ptr());
-    let bp: [*const f64; T] = std::array::from_fn(|t| beta[t].as_ptr());
-    let wp: [*const f64; R] = std::array::from_fn(|k| w[k].as_ptr());
-    let cp: [*mut f64; R] = {
-        let mut it = acc.iter_mut();
-        std::array::from_fn(|_| it.next().expect("one accumulator per read").as_mut_ptr())
-    };
     // SAFETY: every pointer below stays inside the slices checked above: rows
     // `rows.start + ii < rows.end`, columns `cols.start + c + j < cols.end` (the vector chunks
     // end at or before `nc`), `α`, `ŵ` indexed by `ii < nr`, `β`, `acc` by columns `< nc`.
@@ -1758,18 +1787,9 @@ mod avx512 {
         acc: &mut [&mut [f64]],
     ) {
         let (nr, nc) = (rows.len(), cols.len());
-        assert!(rows.end.saturating_sub(1) * nj + cols.end <= z.len() && cols.end <= nj);
-        assert!(alpha.len() == T && beta.len() == T && w.len() == R && acc.len() == R);
-        assert!(alpha.iter().all(|a| a.len() >= nr) && beta.iter().all(|b| b.len() >= nc));
-        assert!(w.iter().all(|a| a.len() >= nr) && acc.iter().all(|b| b.len() >= nc));
         assert!(std::arch::is_x86_feature_detected!("avx512f"));
-        let ap: [*const f64; T] = std::array::from_fn(|t| alpha[t].as_ptr());
-        let bp: [*const f64; T] = std::array::from_fn(|t| beta[t].as_ptr());
-        let wp: [*const f64; R] = std::array::from_fn(|k| w[k].as_ptr());
-        let cp: [*mut f64; R] = {
-            let mut it = acc.iter_mut();
-            std::array::from_fn(|_| it.next().expect("one accumulator per read").as_mut_ptr())
-        };
+        let super::KernelPointers { ap, bp, wp, cp } =
+            super::KernelPointers::<T, R>::checked(z, nj, &rows, &cols, alpha, beta, w, acc);
         let z0 = z.as_mut_ptr();
         // SAFETY: AVX-512F is present (checked above); every access stays inside the slices
         // checked above (rows `< nr`, columns `< nc`, the last chunk masked to them).
