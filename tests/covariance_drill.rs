@@ -218,6 +218,61 @@ fn drillsim(args: &[&str]) -> std::process::Output {
         .expect("drillsim runs")
 }
 
+/// Without the deterministic pass' record (`DRILLSIM_REPLAY_LIMIT_BYTES=0`, as for a run whose
+/// record would pass 512 MB) the run is integrated again beside the recursion, one lone step at
+/// a time: every σ of `stats.csv` equals the recorded path's (in pairs of steps, on two
+/// threads) within 1e-8 relative.
+#[test]
+fn the_path_without_a_record_gives_the_same_sigma() {
+    let base = std::env::temp_dir().join(format!("drillsim-cov-norec-{}", std::process::id()));
+    let read = |dir: &std::path::Path| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(dir.join("stats.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect()
+    };
+    let mut runs = Vec::new();
+    for limit in [None, Some("0")] {
+        let dir = base.join(if limit.is_some() { "none" } else { "record" });
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_drillsim"));
+        cmd.args([
+            "covariance",
+            "--duration",
+            "0.3",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        if let Some(l) = limit {
+            cmd.env("DRILLSIM_REPLAY_LIMIT_BYTES", l);
+        }
+        let o = cmd.output().expect("drillsim runs");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        runs.push(read(&dir));
+    }
+    assert_eq!(runs[0].len(), runs[1].len());
+    let mut compared = 0;
+    for (a, b) in runs[0].iter().zip(&runs[1]) {
+        for ch in 0..7 {
+            let (x, y) = (a[1 + 4 * ch + 1], b[1 + 4 * ch + 1]);
+            // The top speed before the torsional wave reaches it is rounding (about 3e-8 of
+            // its later σ): left out, as in the refinement tests.
+            if ch == 1 && a[0] < 0.25 {
+                continue;
+            }
+            assert!(
+                (x - y).abs() <= 1e-8 * x.abs().max(1e-300),
+                "t = {} channel {ch}: {x:e} with the record, {y:e} without",
+                a[0]
+            );
+            compared += usize::from(x != 0.0);
+        }
+    }
+    assert!(compared > 100, "{compared} nonzero σ compared");
+    let _ = std::fs::remove_dir_all(&base);
+}
+
 /// `drillsim covariance` writes `stats.csv` in the Monte Carlo's columns (standard errors 0) and a
 /// `summary.json` with `"method": "linear-covariance"` and the validity; `plot` reads the folder
 /// as a Monte Carlo's.

@@ -678,6 +678,8 @@ pub struct BlockRecursion<'a> {
     since_anchor: usize,
     anchor_every: usize,
     steps: u64,
+    /// Whether the look-ahead reads are up to date (lone steps leave them out).
+    look_valid: bool,
 }
 
 /// Which sub-blocks, reads and buffers a step touches: the shared state of the two threads of
@@ -783,6 +785,7 @@ impl<'a> BlockRecursion<'a> {
             since_anchor: 0,
             anchor_every,
             steps: 0,
+            look_valid: true,
         }
     }
 
@@ -811,7 +814,8 @@ impl<'a> BlockRecursion<'a> {
     }
 
     /// One step `P ← Φ P Φᵀ + q c cᵀ` with the time-varying Jacobian `g` (row-major `r × s`,
-    /// without its constant part), on this thread.
+    /// without its constant part), on this thread: a lone step, without the look-ahead (a
+    /// following [`Self::run`] starts with one step to gather it).
     pub fn step(&mut self, g: &[f64]) {
         let gl = g.len();
         self.lane.g[..gl].copy_from_slice(g);
@@ -824,10 +828,12 @@ impl<'a> BlockRecursion<'a> {
             need: &self.every_comp,
             first: self.steps == 0,
             due,
+            look: false,
         };
         let subs = self.subs.iter_mut();
         pass.run(&mut self.lane, &self.yhat, &mut self.ynext, subs);
         std::mem::swap(&mut self.yhat, &mut self.ynext);
+        self.look_valid = false;
         self.steps += 1;
         self.since_anchor = if due { 0 } else { self.since_anchor + 1 };
     }
@@ -885,9 +891,11 @@ impl<'a> BlockRecursion<'a> {
         let (basis, tab, anchor_every) = (self.basis, &self.tab, self.anchor_every);
         let (since0, steps0) = (self.since_anchor, self.steps);
         let gl = basis.r * basis.s;
-        // Two steps in a pass unless the first is an anchoring or the second an output step.
+        // Two steps in a pass unless the first is an anchoring or the second an output step (or
+        // the look-ahead is stale after lone steps: then one step first, which gathers it).
+        let look0 = self.look_valid;
         let len_at = |i: u64, since: usize| -> usize {
-            if i + 1 < n && since + 1 < anchor_every && !is_output(i + 1) {
+            if (i > 0 || look0) && i + 1 < n && since + 1 < anchor_every && !is_output(i + 1) {
                 2
             } else {
                 1
@@ -908,6 +916,7 @@ impl<'a> BlockRecursion<'a> {
                 need: &need[who],
                 first: steps0 + i == 0,
                 due,
+                look: true,
             };
             let sh = &shared;
             // SAFETY: between barriers the present reads are only read, each thread writes the
@@ -1008,6 +1017,7 @@ impl<'a> BlockRecursion<'a> {
             std::mem::swap(&mut self.yhat, &mut self.ynext);
         }
         self.lane = main_lane;
+        self.look_valid = true;
         self.since_anchor = since_end;
         self.steps = steps0 + n;
         if is_output(n) {
@@ -1124,6 +1134,8 @@ struct Pass<'r> {
     first: bool,
     /// Whether the frame is anchored after the pass.
     due: bool,
+    /// Whether the pass gathers the look-ahead (a lone step, which no pair follows, need not).
+    look: bool,
 }
 
 impl Pass<'_> {
@@ -1170,9 +1182,9 @@ impl Pass<'_> {
                 let frames = &lane.frames[..p.len];
                 let end = tab.pw(m, p.e + p.len);
                 for sub in self.subs {
-                    update_sub(simd, bs, tab, frames, sub, p.first, self.ynext);
+                    update_sub(simd, bs, tab, frames, sub, p.first, p.look, self.ynext);
                     if p.due {
-                        anchor_sub(bs, end, sub, self.ynext);
+                        anchor_sub(bs, end, sub, p.look, self.ynext);
                     }
                 }
             }
@@ -1277,6 +1289,7 @@ fn look_ahead<S: pulp::Simd>(
 /// Adds the pass' terms (each step's in turn) to `sub` and accumulates its rows' share of the
 /// next two sets of reads (its columns of the reads that lie in its row component).
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn update_sub<S: pulp::Simd>(
     simd: S,
     bs: &RealBasis,
@@ -1284,6 +1297,7 @@ fn update_sub<S: pulp::Simd>(
     frames: &[Frame],
     sub: &mut Sub,
     first: bool,
+    look: bool,
     ynext: &mut [f64],
 ) {
     let (m, s, nc) = (bs.m, bs.s, bs.core_end);
@@ -1354,7 +1368,7 @@ fn update_sub<S: pulp::Simd>(
         2 * sub.reads.len() <= MAX_READS,
         "more reads in a component than an update takes"
     );
-    for set in 0..2 {
+    for set in 0..1 + usize::from(look) {
         for &k in &sub.reads {
             wr[nr] = &tab.what(s, nc, e_end + set, k)[rr.start..rr.end];
             acc_at[nr] = (set * s + k) * m + cr.start;
@@ -1391,10 +1405,10 @@ fn update_sub<S: pulp::Simd>(
 /// `Z ← Λᵉ Z Λᵉᵀ` on one sub-block, and `Ŷ ← Ŷ Λᵉᵀ` on its columns of the next two sets of
 /// reads.
 #[inline(always)]
-fn anchor_sub(bs: &RealBasis, pw: &[c64], sub: &mut Sub, ynext: &mut [f64]) {
+fn anchor_sub(bs: &RealBasis, pw: &[c64], sub: &mut Sub, look: bool, ynext: &mut [f64]) {
     anchor_block(bs, pw, &sub.rows, &sub.cols, &mut sub.z);
     let (m, s) = (bs.m, bs.s);
-    for set in 0..2 {
+    for set in 0..1 + usize::from(look) {
         for &k in &sub.reads {
             let at = (set * s + k) * m;
             let row = &mut ynext[at + sub.cols.start..at + sub.cols.end];

@@ -392,6 +392,15 @@ pub struct Setup {
 /// integrated a second time alongside the recursion).
 pub const REPLAY_LIMIT_BYTES: usize = 1 << 29;
 
+/// [`REPLAY_LIMIT_BYTES`], or `DRILLSIM_REPLAY_LIMIT_BYTES` when set (for tests of the path
+/// without a record).
+fn replay_limit_bytes() -> usize {
+    std::env::var("DRILLSIM_REPLAY_LIMIT_BYTES")
+        .ok()
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(REPLAY_LIMIT_BYTES)
+}
+
 /// The force Jacobians of every step and the output maps of every output row, as the
 /// deterministic pass found them.
 #[derive(Debug, Clone, Default)]
@@ -514,6 +523,7 @@ pub fn setup_until(
     let mut jac = ForceJacobian::new();
     let mut g_const_bit = (0.0, 0.0);
     let mut replay = Some(Replay::default());
+    let replay_limit = replay_limit_bytes();
     let mut out_maps: ChannelMaps = Default::default();
     integrate(&mut |v: &StepView<'_>| {
         let mut wall = false;
@@ -565,7 +575,7 @@ pub fn setup_until(
             let bytes = rp.entries.len() * std::mem::size_of::<(u32, u32, f64)>()
                 + rp.offsets.len() * 8
                 + rp.maps.len() * 7 * 64;
-            if bytes > REPLAY_LIMIT_BYTES {
+            if bytes > replay_limit {
                 replay = None;
             }
         }
