@@ -549,6 +549,37 @@ impl FrameTable {
         &self.what[(e * s + k) * nc..(e * s + k + 1) * nc]
     }
 
+    /// Pieces of the step's noise column: the first step's column at the run's step 0, else
+    /// the noise's.
+    fn columns(&self, bs: &RealBasis, first: bool) -> usize {
+        if first {
+            bs.start.len()
+        } else {
+            bs.noise.len()
+        }
+    }
+
+    /// Piece `i` of the step's noise column in frame `e`: the piece, `c̄(e)` and `q c̄(e)` on it.
+    fn column<'t>(
+        &'t self,
+        bs: &'t RealBasis,
+        first: bool,
+        e: usize,
+        i: usize,
+    ) -> (&'t Piece, &'t [f64], &'t [f64]) {
+        if first {
+            (&bs.start[i], &self.start[i], &self.qstart[i])
+        } else {
+            let p = &bs.noise[i];
+            let at = e * self.clen + self.coff[i];
+            (
+                p,
+                &self.cbar[at..at + p.v.len()],
+                &self.qcbar[at..at + p.v.len()],
+            )
+        }
+    }
+
     fn ubar(&self, e: usize, i: usize, len: usize) -> &[f64] {
         let at = e * self.ulen + self.uoff[i];
         &self.ubar[at..at + len]
@@ -1223,28 +1254,7 @@ fn look_ahead<S: pulp::Simd>(
             }
         }
     }
-    let n_sources = if first {
-        bs.start.len()
-    } else {
-        bs.noise.len()
-    };
-    let column = |i: usize| -> (&Piece, &[f64]) {
-        if first {
-            (&bs.start[i], &tab.start[i])
-        } else {
-            let p = &bs.noise[i];
-            let at = e * tab.clen + tab.coff[i];
-            (p, &tab.cbar[at..at + p.v.len()])
-        }
-    };
-    let qcolumn = |i: usize| -> &[f64] {
-        if first {
-            &tab.qstart[i]
-        } else {
-            let at = e * tab.clen + tab.coff[i];
-            &tab.qcbar[at..at + bs.noise[i].v.len()]
-        }
-    };
+    let n_sources = tab.columns(bs, first);
     for k in 0..s {
         let ck = bs.read_comp[k];
         let rg = bs.comps[ck].clone();
@@ -1270,16 +1280,16 @@ fn look_ahead<S: pulp::Simd>(
         }
         let mut ev = 0.0;
         for i in 0..n_sources {
-            let (p, c) = column(i);
+            let (p, c, _) = tab.column(bs, first, e, i);
             if p.comp == ck {
                 ev += dot_simd(simd, wk, c);
             }
         }
         if ev != 0.0 {
             for i in 0..n_sources {
-                let (p, _) = column(i);
+                let (p, _, qc) = tab.column(bs, first, e, i);
                 if need[p.comp] {
-                    axpy(ev, qcolumn(i), &mut yk[bs.comps[p.comp].clone()]);
+                    axpy(ev, qc, &mut yk[bs.comps[p.comp].clone()]);
                 }
             }
         }
@@ -1326,29 +1336,12 @@ fn update_sub<S: pulp::Simd>(
                 }
             }
         }
-        // The step's noise column: pieces, c̄ and q c̄.
-        let column = |i: usize| -> (&Piece, &[f64], &[f64]) {
-            if first {
-                (&bs.start[i], &tab.start[i], &tab.qstart[i])
-            } else {
-                let p = &bs.noise[i];
-                let at = e * tab.clen + tab.coff[i];
-                (
-                    p,
-                    &tab.cbar[at..at + p.v.len()],
-                    &tab.qcbar[at..at + p.v.len()],
-                )
-            }
-        };
-        let n_sources = if first {
-            bs.start.len()
-        } else {
-            bs.noise.len()
-        };
+        // The step's noise column.
+        let n_sources = tab.columns(bs, first);
         for ia in 0..n_sources {
-            let (pa, _, qa) = column(ia);
+            let (pa, _, qa) = tab.column(bs, first, e, ia);
             for ib in 0..n_sources {
-                let (pb, cb, _) = column(ib);
+                let (pb, cb, _) = tab.column(bs, first, e, ib);
                 if pa.comp == rc && pb.comp == cc {
                     assert!(nt < MAX_TERMS, "more terms than a sub-block update takes");
                     alpha[nt] = qa;
