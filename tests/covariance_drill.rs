@@ -273,6 +273,40 @@ fn the_path_without_a_record_gives_the_same_sigma() {
     let _ = std::fs::remove_dir_all(&base);
 }
 
+/// On two threads the recursion starts beside the deterministic pass, on one thread after it
+/// (docs/model.md §19 "The deterministic pass beside the recursion"): `stats.csv` is
+/// byte-identical, wherever the pass ended relative to the recursion (2 s of the paper case:
+/// five parts of the record, the recursion paused on one thread and taken up on two).
+#[test]
+fn the_recursion_beside_the_pass_gives_the_bits_of_the_one_after_it() {
+    let base = std::env::temp_dir().join(format!("drillsim-cov-beside-{}", std::process::id()));
+    let mut runs = Vec::new();
+    for threads in ["1", "2", "2"] {
+        let dir = base.join(format!("t{threads}-{}", runs.len()));
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_drillsim"))
+            .args([
+                "covariance",
+                "--duration",
+                "2",
+                "--out",
+                dir.to_str().unwrap(),
+            ])
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .expect("drillsim runs");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(&format!("{threads} threads")), "{err}");
+        runs.push(std::fs::read(dir.join("stats.csv")).unwrap());
+    }
+    assert!(runs[0].len() > 1000);
+    assert!(
+        runs[0] == runs[1] && runs[1] == runs[2],
+        "stats.csv differs with the thread count"
+    );
+    let _ = std::fs::remove_dir_all(&base);
+}
+
 /// `drillsim covariance` writes `stats.csv` in the Monte Carlo's columns (standard errors 0) and a
 /// `summary.json` with `"method": "linear-covariance"` and the validity; `plot` reads the folder
 /// as a Monte Carlo's.

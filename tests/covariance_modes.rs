@@ -288,6 +288,38 @@ fn real_blocks_match_the_dense_complex_recursion() {
         by_threads.push(seen);
     }
     assert_eq!(by_threads[0], by_threads[1], "pairs: one vs two threads");
+    // Paused on one thread before step k and taken up again on two (as the recursion beside
+    // the deterministic pass does, docs/model.md §19): the same outputs, bit for bit, wherever
+    // the pause falls, for the passes do not depend on it.
+    use drillsim::covariance::blocked::RunUntil;
+    for k in 0..=gs.len() as u64 {
+        let mut split = BlockRecursion::new(&real, map.dt, s0, &hreal);
+        split.set_anchor_every(3);
+        let mut seen = Vec::new();
+        let is_output = |i: u64| i == 5 || i == 8;
+        let mut out = |i: u64, view: &drillsim::covariance::blocked::CovView<'_>| {
+            for hr in &hreal {
+                seen.push((i, view.variance(hr, &mut vec![0.0; m]).to_bits()));
+            }
+        };
+        let end = gs.len() as u64;
+        let first = split.run_until(end, 1, &g_of, &is_output, &mut out, &stop, &|i| i >= k);
+        // A pause is asked only where a pass starts: at k itself or at the next pass' start.
+        assert!(
+            first == RunUntil::Paused && split.steps() >= k && split.steps() <= k + 1
+                || first == RunUntil::Finished && k >= end - 1,
+            "pause at {k}: {first:?} at step {}",
+            split.steps()
+        );
+        if first == RunUntil::Paused {
+            let rest = split.run_until(end, 2, &g_of, &is_output, &mut out, &stop, &|_| true);
+            assert_eq!(rest, RunUntil::Finished, "two threads are not paused");
+        }
+        for hr in &hreal {
+            seen.push((end, split.variance(hr, &mut scratch).to_bits()));
+        }
+        assert_eq!(seen, by_threads[0], "paused before step {k}");
+    }
     // The cross block of the two bending planes is never formed.
     let comps = real.components();
     assert_eq!(comps.len(), 4, "{comps:?}");

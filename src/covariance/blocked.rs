@@ -713,6 +713,17 @@ pub struct BlockRecursion<'a> {
     look_valid: bool,
 }
 
+/// How [`BlockRecursion::run_until`] ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunUntil {
+    /// At its end step.
+    Finished,
+    /// Where `pause` asked it to.
+    Paused,
+    /// Stopped (`stop` raised, or a thread panicked); the recursion is not to be used again.
+    Stopped,
+}
+
 /// Which sub-blocks, reads and buffers a step touches: the shared state of the two threads of
 /// [`BlockRecursion::run`], behind raw pointers whose use the barriers order.
 struct Shared {
@@ -876,7 +887,7 @@ impl<'a> BlockRecursion<'a> {
     /// shared out by their cost, and the threads meet at a barrier after every pass. Before
     /// step `i` when `is_output(i)` (and after the last), `out(i, view)` is called on this
     /// thread with every sub-block up to date. Stops early, returning `false`, when `stop` is
-    /// raised.
+    /// raised. The step indices are counted from the recursion's present step.
     pub fn run(
         &mut self,
         n: u64,
@@ -886,7 +897,40 @@ impl<'a> BlockRecursion<'a> {
         out: &mut dyn FnMut(u64, &CovView<'_>),
         stop: &std::sync::atomic::AtomicBool,
     ) -> bool {
+        let s0 = self.steps;
+        let end = self.run_until(
+            s0 + n,
+            threads,
+            &|i, g| g_of(i - s0, g),
+            &|i| is_output(i - s0),
+            &mut |i, view| out(i - s0, view),
+            stop,
+            &|_| false,
+        );
+        end == RunUntil::Finished
+    }
+
+    /// [`Self::run`] up to step `end`, with the step indices counted from the start of the
+    /// recursion, on one thread that can be paused: before every pass (at step `i`) `pause(i)`
+    /// is asked, and `true` ends the call there ([`RunUntil::Paused`]), the recursion at step
+    /// `i` with its look-ahead gathered. The passes do not depend on where the calls start or
+    /// pause (a pass is the same whichever call takes it: its length follows from `i`, `end`
+    /// and the anchoring alone), so a run paused and taken up again with the same `end`, on
+    /// any number of threads, gives the bits of one uninterrupted run. Pausing is for one
+    /// thread only: with two, `pause` is not asked.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_until(
+        &mut self,
+        end: u64,
+        threads: usize,
+        g_of: &(dyn Fn(u64, &mut [f64]) + Sync),
+        is_output: &(dyn Fn(u64) -> bool + Sync),
+        out: &mut dyn FnMut(u64, &CovView<'_>),
+        stop: &std::sync::atomic::AtomicBool,
+        pause: &dyn Fn(u64) -> bool,
+    ) -> RunUntil {
         use std::sync::atomic::Ordering::Relaxed;
+        let n = end;
         let two = threads >= 2 && self.subs.len() >= 2;
         let ncomp = self.basis.comps.len();
         // Share the sub-blocks out: largest first to the less loaded thread.
@@ -926,7 +970,7 @@ impl<'a> BlockRecursion<'a> {
         // the look-ahead is stale after lone steps: then one step first, which gathers it).
         let look0 = self.look_valid;
         let len_at = |i: u64, since: usize| -> usize {
-            if (i > 0 || look0) && i + 1 < n && since + 1 < anchor_every && !is_output(i + 1) {
+            if (i > steps0 || look0) && i + 1 < n && since + 1 < anchor_every && !is_output(i + 1) {
                 2
             } else {
                 1
@@ -945,7 +989,7 @@ impl<'a> BlockRecursion<'a> {
                 e: since,
                 len,
                 need: &need[who],
-                first: steps0 + i == 0,
+                first: i == 0,
                 due,
                 look: true,
             };
@@ -969,6 +1013,7 @@ impl<'a> BlockRecursion<'a> {
         let mut finished = true;
         let mut main_lane = self.lane.clone();
         let (mut since_end, mut passes) = (since0, 0u64);
+        let mut paused_at = None;
         /// Releases the other thread when this one unwinds.
         struct AbortOnUnwind<'b>(&'b SpinBarrier);
         impl Drop for AbortOnUnwind<'_> {
@@ -984,7 +1029,7 @@ impl<'a> BlockRecursion<'a> {
                 let (barrier, work, len_at) = (&barrier, &work, &len_at);
                 scope.spawn(move || {
                     let _guard = AbortOnUnwind(barrier);
-                    let (mut i, mut since, mut pass) = (0u64, since0, 0u64);
+                    let (mut i, mut since, mut pass) = (steps0, since0, 0u64);
                     while i < n {
                         // At an output step the main thread reads every sub-block first.
                         if is_output(i) && !barrier.wait() {
@@ -1001,11 +1046,15 @@ impl<'a> BlockRecursion<'a> {
                 })
             });
             let _guard = AbortOnUnwind(&barrier);
-            let (mut i, mut since) = (0u64, since0);
+            let (mut i, mut since) = (steps0, since0);
             while i < n {
                 if stop.load(Relaxed) {
                     finished = false;
                     barrier.abort.store(true, Relaxed);
+                    break;
+                }
+                if !two && pause(i) {
+                    paused_at = Some(i);
                     break;
                 }
                 if is_output(i) {
@@ -1042,19 +1091,24 @@ impl<'a> BlockRecursion<'a> {
             }
         });
         if !finished {
-            return false;
+            return RunUntil::Stopped;
         }
         if passes % 2 == 1 {
             std::mem::swap(&mut self.yhat, &mut self.ynext);
         }
         self.lane = main_lane;
-        self.look_valid = true;
+        // A run that took no pass leaves the look-ahead as it found it.
+        self.look_valid = self.look_valid || passes > 0;
         self.since_anchor = since_end;
-        self.steps = steps0 + n;
+        if let Some(i) = paused_at {
+            self.steps = i;
+            return RunUntil::Paused;
+        }
+        self.steps = n.max(steps0);
         if is_output(n) {
             out(n, &self.view());
         }
-        true
+        RunUntil::Finished
     }
 
     /// A read-only view for variances.
@@ -1375,7 +1429,6 @@ fn update_sub<S: pulp::Simd>(
         for (slot, &at) in accs.iter_mut().zip(&acc_at[..nr]) {
             let (_, tail) = rest.split_at_mut(at - offset);
             let (mine, tail2) = tail.split_at_mut(cr.len());
-            mine.fill(0.0);
             *slot = mine;
             rest = tail2;
             offset = at + cr.len();
@@ -1494,7 +1547,8 @@ impl<const T: usize, const R: usize> KernelPointers<T, R> {
 }
 
 /// One sub-block's update with its fused reads: `z_i += Σ_t α_t[i] β_t` for each row `i`
-/// (the terms added in order), then `acc_k += ŵ_k[i] z_i` (rows in order). The columns are
+/// (the terms added in order), then `acc_k = Σ_i ŵ_k[i] z_i` (rows in order, from `+0` in the
+/// registers: the accumulators are written, not read, so they need no clearing beforehand). The columns are
 /// taken three vectors at a time (two when the terms and reads need the registers) down all the
 /// rows, so `β` and the read accumulators stay in registers; each entry is loaded and stored
 /// once.
@@ -1531,8 +1585,7 @@ fn sub_block<S: pulp::Simd, const T: usize, const R: usize>(
                 while c + $v * lanes <= nc {
                     let bt: [[S::f64s; $v]; T] =
                         std::array::from_fn(|t| std::array::from_fn(|j| ld(bp[t].add(c + j * lanes))));
-                    let mut ak: [[S::f64s; $v]; R] =
-                        std::array::from_fn(|k| std::array::from_fn(|j| ld(cp[k].add(c + j * lanes))));
+                    let mut ak: [[S::f64s; $v]; R] = [[simd.splat_f64s(0.0); $v]; R];
                     let mut p = zp.add(rows.start * nj + cols.start + c);
                     for ii in 0..nr {
                         let mut zv: [S::f64s; $v] = std::array::from_fn(|j| ld(p.add(j * lanes)));
@@ -1570,7 +1623,7 @@ fn sub_block<S: pulp::Simd, const T: usize, const R: usize>(
         }
         while c + lanes <= nc {
             let bt: [S::f64s; T] = std::array::from_fn(|t| ld(bp[t].add(c)));
-            let mut ak: [S::f64s; R] = std::array::from_fn(|k| ld(cp[k].add(c)));
+            let mut ak: [S::f64s; R] = [simd.splat_f64s(0.0); R];
             for ii in 0..nr {
                 let p = zp.add((rows.start + ii) * nj + cols.start + c);
                 let mut z0 = ld(p);
@@ -1589,7 +1642,7 @@ fn sub_block<S: pulp::Simd, const T: usize, const R: usize>(
         }
         while c < nc {
             let bt: [f64; T] = std::array::from_fn(|t| *bp[t].add(c));
-            let mut ak: [f64; R] = std::array::from_fn(|k| *cp[k].add(c));
+            let mut ak: [f64; R] = [0.0; R];
             for ii in 0..nr {
                 let p = zp.add((rows.start + ii) * nj + cols.start + c);
                 let mut v = *p;
@@ -1637,6 +1690,9 @@ fn sub_dispatch<S: pulp::Simd>(
                     sub_block::<S, $t, $r>(simd, z, nj, rows, cols, alpha, beta, w, acc)
                 })*
                 _ => {
+                    for ak in acc.iter_mut() {
+                        ak[..cols.len()].fill(0.0);
+                    }
                     for (ii, i) in rows.enumerate() {
                         let row = &mut z[i * nj + cols.start..i * nj + cols.end];
                         for c in 0..row.len() {
@@ -1841,8 +1897,7 @@ mod avx512 {
             let ld = |p: *const f64, v: usize| _mm512_maskz_loadu_pd(masks[v], p.add(c + 8 * v));
             let bt: [[__m512d; V]; T] =
                 std::array::from_fn(|t| std::array::from_fn(|v| ld(bp[t], v)));
-            let mut ak: [[__m512d; V]; R] =
-                std::array::from_fn(|k| std::array::from_fn(|v| ld(cp[k], v)));
+            let mut ak: [[__m512d; V]; R] = [[_mm512_setzero_pd(); V]; R];
             let mut p = base.add(c);
             for ii in 0..nr {
                 let mut zv: [__m512d; V] =
@@ -1905,7 +1960,8 @@ mod tests {
                 let (rows, cols) = (1..nr + 1, 2..2 + nc.min(nj - 2));
                 let nc = cols.len();
                 let mut want = z0.clone();
-                let mut want_acc = acc0.clone();
+                // The kernels write the accumulators (their old contents are not read).
+                let mut want_acc = vec![vec![0.0; nc]; r];
                 for (ii, i) in rows.clone().enumerate() {
                     for c in 0..nc {
                         let mut v = want[i * nj + cols.start + c];

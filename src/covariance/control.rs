@@ -157,7 +157,7 @@ pub fn run_control_variate(model: &Model, req: &McRequest) -> Result<CvResult, C
         for (k, g) in gseq.chunks_mut(r * s).enumerate() {
             rp.jacobian(k, &su.wpos, &su.rpos, s, &su.g_const, g);
         }
-        hrows.extend(rp.maps.iter().cloned());
+        hrows.extend(rp.all_maps().cloned());
     } else {
         let mut jac = ForceJacobian::new();
         let mut maps: [Vec<(usize, f64)>; 7] = Default::default();

@@ -402,19 +402,71 @@ fn replay_limit_bytes() -> usize {
 }
 
 /// The force Jacobians of every step and the output maps of every output row, as the
-/// deterministic pass found them.
-#[derive(Debug, Clone, Default)]
+/// deterministic pass found them, in parts of a whole number of output intervals: each part is
+/// set once, when the pass has gone through it, so a recursion on another thread can follow the
+/// pass part by part (docs/model.md §19 "The deterministic pass beside the recursion").
+#[derive(Debug, Clone)]
 pub struct Replay {
+    /// Steps per part (a multiple of the output interval).
+    part_steps: usize,
+    /// Steps between output rows.
+    every: usize,
+    parts: Vec<std::sync::OnceLock<ReplayPart>>,
+}
+
+/// The record of steps `k · part_steps ..` up to the next part.
+#[derive(Debug, Clone, Default)]
+struct ReplayPart {
     /// Start of each step's entries in `entries` (one more than the steps).
     offsets: Vec<usize>,
     /// `(DOF written, tangent-state entry read, value)`: the displacement derivatives of a step
     /// then its rate derivatives, as [`jacobian::force_jacobian`] lists them.
     entries: Vec<(u32, u32, f64)>,
-    /// The output maps of each output row.
+    /// The output maps of the part's output rows.
     maps: Vec<ChannelMaps>,
 }
 
+impl ReplayPart {
+    fn bytes(&self) -> usize {
+        self.entries.len() * std::mem::size_of::<(u32, u32, f64)>()
+            + self.offsets.len() * 8
+            + self.maps.len() * 7 * 64
+    }
+}
+
+/// Steps per part of the record, about (rounded up to whole output intervals).
+const REPLAY_PART_STEPS: usize = 2048;
+
 impl Replay {
+    /// An empty record for `n_steps` steps with an output row every `every` steps.
+    fn new(n_steps: u64, every: u64) -> Self {
+        let every = every.max(1) as usize;
+        let part_steps = REPLAY_PART_STEPS.div_ceil(every) * every;
+        let parts = (0..n_steps as usize / part_steps + 1)
+            .map(|_| std::sync::OnceLock::new())
+            .collect();
+        Self {
+            part_steps,
+            every,
+            parts,
+        }
+    }
+
+    /// The part holding step `i`.
+    fn part(&self, i: usize) -> &ReplayPart {
+        self.parts[i / self.part_steps]
+            .get()
+            .expect("the deterministic pass has recorded this step")
+    }
+
+    /// Whether the pass has recorded the part holding step `i` (its Jacobian and, at an output
+    /// step, its output maps).
+    fn has(&self, i: u64) -> bool {
+        self.parts
+            .get(i as usize / self.part_steps)
+            .is_some_and(|p| p.get().is_some())
+    }
+
     /// `G` of step `i` (row-major `writes × reads`, without the constant part): the same sums
     /// as [`jacobian_block`].
     fn jacobian(
@@ -430,9 +482,23 @@ impl Replay {
         for v in g.iter_mut() {
             *v = -*v;
         }
-        for &(a, b, val) in &self.entries[self.offsets[i]..self.offsets[i + 1]] {
+        let (part, k) = (self.part(i), i % self.part_steps);
+        for &(a, b, val) in &part.entries[part.offsets[k]..part.offsets[k + 1]] {
             g[wpos[a as usize] * s + rpos[b as usize]] += val;
         }
+    }
+
+    /// The output maps of output row `row`.
+    fn maps(&self, row: usize) -> &ChannelMaps {
+        let i = row * self.every;
+        &self.part(i).maps[(i % self.part_steps) / self.every]
+    }
+
+    /// Every output row's maps in order.
+    fn all_maps(&self) -> impl Iterator<Item = &ChannelMaps> {
+        self.parts
+            .iter()
+            .flat_map(|p| p.get().expect("the record is complete").maps.iter())
     }
 }
 
@@ -495,6 +561,98 @@ pub fn setup_until(
     run: &RunRequest,
     stop: &AtomicBool,
 ) -> Result<Setup, CovarianceError> {
+    let record = Replay::new(run.n_steps(), run.output_every());
+    let (mut setup, kept, _) = deterministic_pass(model, run, stop, &record, &mut |_| {})?;
+    setup.replay = kept.then_some(record);
+    Ok(setup)
+}
+
+/// Which force-law entries the time-varying Jacobian has: the DOFs it writes, the tangent-state
+/// entries it reads (always the bit's `u`, `θ` and their rates first), and the constant part of
+/// the bit's `∂WOB/∂u`, `∂WOB/∂u̇` folded into the map.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Pattern {
+    writes: Vec<usize>,
+    reads: Vec<usize>,
+    g_const_bit: (f64, f64),
+}
+
+impl Pattern {
+    fn new(
+        model: &Model,
+        entries: &std::collections::BTreeSet<(usize, usize)>,
+        g_const_bit: (f64, f64),
+    ) -> Self {
+        let (n, d) = (model.n_dofs(), model.dofs);
+        let mut writes: Vec<usize> = vec![d.bit_u, d.bit_theta];
+        let mut reads: Vec<usize> =
+            vec![d.bit_u, 2 * n + d.bit_u, d.bit_theta, 2 * n + d.bit_theta];
+        for &(i, j) in entries {
+            if !writes.contains(&i) {
+                writes.push(i);
+            }
+            if !reads.contains(&j) {
+                reads.push(j);
+            }
+        }
+        Self {
+            writes,
+            reads,
+            g_const_bit,
+        }
+    }
+
+    /// The tangent map with this pattern, and the positions of its writes and reads in `G` and
+    /// `G`'s constant part.
+    fn tangent_map(
+        &self,
+        model: &Model,
+        run: &RunRequest,
+    ) -> Result<(TangentMap, Vec<usize>, Vec<usize>, Vec<f64>), CovarianceError> {
+        let (n, d) = (model.n_dofs(), model.dofs);
+        let (writes, reads) = (&self.writes, &self.reads);
+        let (r, s) = (writes.len(), reads.len());
+        let mut wpos = vec![usize::MAX; n];
+        for (k, &w) in writes.iter().enumerate() {
+            wpos[w] = k;
+        }
+        let mut rpos = vec![usize::MAX; 3 * n + 2];
+        for (k, &x) in reads.iter().enumerate() {
+            rpos[x] = k;
+        }
+        let mut g_const = vec![0.0; r * s];
+        g_const[wpos[d.bit_u] * s + rpos[d.bit_u]] = self.g_const_bit.0;
+        g_const[wpos[d.bit_u] * s + rpos[2 * n + d.bit_u]] = self.g_const_bit.1;
+        let k_g = if model.geometric.is_off() {
+            Vec::new()
+        } else {
+            static_geometric_stiffness(model, model.schedule.initial().static_wob)
+        };
+        let map = TangentMap::new(
+            model,
+            run.dt,
+            writes.clone(),
+            reads.clone(),
+            g_const.clone(),
+            &k_g,
+        )?;
+        Ok((map, wpos, rpos, g_const))
+    }
+}
+
+/// The deterministic pass (pass 1): the response, its switching, the pattern of the
+/// Jacobians and the tangent map, recording every step's Jacobian and every output row's maps
+/// into `record` part by part while they fit in [`REPLAY_LIMIT_BYTES`] (the returned flag says
+/// whether all did). `on_first` is given the pattern of step 0's Jacobian as soon as the pass
+/// has it, so a recursion can start on it before the pass ends (the pattern of the whole pass,
+/// in `Setup::map`, can only be larger).
+fn deterministic_pass(
+    model: &Model,
+    run: &RunRequest,
+    stop: &AtomicBool,
+    record: &Replay,
+    on_first: &mut dyn FnMut(&Pattern),
+) -> Result<(Setup, bool, Pattern), CovarianceError> {
     check_covariance_request(model, run)?;
     let limits = check_request(model, run)?;
     let static_state = solve_static(model, model.schedule.initial())
@@ -510,10 +668,6 @@ pub fn setup_until(
         .iter()
         .map(|w| model.schedule.at(w.t1).desired_speed)
         .collect();
-    let integrate = |observer: &mut dyn FnMut(&StepView<'_>)| {
-        integrate_deterministic_until(model, run, &static_state, observer, stop)
-    };
-    // Pass 1: the deterministic response, its switching, and the pattern of the Jacobians.
     let start = Instant::now();
     let mut mean = vec![0.0; rows * 7];
     let mut touched = vec![false; model.lateral_nodes.len()];
@@ -522,115 +676,109 @@ pub fn setup_until(
     let mut seen: Vec<(usize, usize)> = Vec::new();
     let mut jac = ForceJacobian::new();
     let mut g_const_bit = (0.0, 0.0);
-    let mut replay = Some(Replay::default());
     let replay_limit = replay_limit_bytes();
+    let part_steps = record.part_steps as u64;
+    let (mut part, mut published_bytes, mut recording) = (ReplayPart::default(), 0usize, true);
+    let publish = |part: &mut ReplayPart, k: usize| {
+        let mut done = std::mem::take(part);
+        done.offsets.push(done.entries.len());
+        record.parts[k]
+            .set(done)
+            .expect("each part of the record is set once");
+    };
     let mut out_maps: ChannelMaps = Default::default();
-    integrate(&mut |v: &StepView<'_>| {
-        let mut wall = false;
-        for (k, l) in model.lateral_nodes.iter().enumerate() {
-            if v.q[l.v].hypot(v.q[l.w]) >= clearance {
-                touched[k] = true;
-                wall = true;
-            }
-        }
-        for (i, w) in run.windows.iter().enumerate() {
-            let eps = 1e-9 * run.dt;
-            if v.time >= w.t0 - eps && v.time <= w.t1 + eps {
-                let c = &mut counts[i];
-                c.steps += 1;
-                c.stick += u64::from(v.q_dot[d.bit_theta] < 0.1 * omega_end[i]);
-                c.bounce += u64::from(v.forces.wob == 0.0);
-                c.wall += u64::from(wall);
-            }
-        }
-        let op = model.schedule.point(v.operating_point);
-        force_jacobian(model, &op, v.q, v.q_dot, &mut jac);
-        // The pattern rarely changes from step to step: look before inserting.
-        for &(i, j, _) in &jac.dq {
-            if !seen.contains(&(i, j)) {
-                seen.push((i, j));
-                pattern.insert((i, j));
-            }
-        }
-        for &(i, j, _) in &jac.dv {
-            if !seen.contains(&(i, 2 * n + j)) {
-                seen.push((i, 2 * n + j));
-                pattern.insert((i, 2 * n + j));
-            }
-        }
-        if let Some(rp) = replay.as_mut() {
-            if v.step < n_steps {
-                rp.offsets.push(rp.entries.len());
-                for &(i, j, val) in &jac.dq {
-                    rp.entries.push((i as u32, j as u32, val));
+    integrate_deterministic_until(
+        model,
+        run,
+        &static_state,
+        &mut |v: &StepView<'_>| {
+            let mut wall = false;
+            for (k, l) in model.lateral_nodes.iter().enumerate() {
+                if v.q[l.v].hypot(v.q[l.w]) >= clearance {
+                    touched[k] = true;
+                    wall = true;
                 }
-                for &(i, j, val) in &jac.dv {
-                    rp.entries.push((i as u32, (2 * n + j) as u32, val));
+            }
+            for (i, w) in run.windows.iter().enumerate() {
+                let eps = 1e-9 * run.dt;
+                if v.time >= w.t0 - eps && v.time <= w.t1 + eps {
+                    let c = &mut counts[i];
+                    c.steps += 1;
+                    c.stick += u64::from(v.q_dot[d.bit_theta] < 0.1 * omega_end[i]);
+                    c.bounce += u64::from(v.forces.wob == 0.0);
+                    c.wall += u64::from(wall);
                 }
+            }
+            let op = model.schedule.point(v.operating_point);
+            force_jacobian(model, &op, v.q, v.q_dot, &mut jac);
+            // The pattern rarely changes from step to step: look before inserting.
+            for &(i, j, _) in &jac.dq {
+                if !seen.contains(&(i, j)) {
+                    seen.push((i, j));
+                    pattern.insert((i, j));
+                }
+            }
+            for &(i, j, _) in &jac.dv {
+                if !seen.contains(&(i, 2 * n + j)) {
+                    seen.push((i, 2 * n + j));
+                    pattern.insert((i, 2 * n + j));
+                }
+            }
+            if recording {
+                if v.step > 0 && v.step.is_multiple_of(part_steps) {
+                    published_bytes += part.bytes();
+                    publish(&mut part, (v.step / part_steps - 1) as usize);
+                }
+                if v.step < n_steps {
+                    part.offsets.push(part.entries.len());
+                    for &(i, j, val) in &jac.dq {
+                        part.entries.push((i as u32, j as u32, val));
+                    }
+                    for &(i, j, val) in &jac.dv {
+                        part.entries.push((i as u32, (2 * n + j) as u32, val));
+                    }
+                }
+                if v.step.is_multiple_of(every) {
+                    output_maps(model, &op, v.q, v.q_dot, &mut out_maps);
+                    part.maps.push(out_maps.clone());
+                }
+                if published_bytes + part.bytes() > replay_limit {
+                    recording = false;
+                    part = ReplayPart::default();
+                }
+            }
+            if v.step == 0 {
+                let g = bit_rock_gradient(model, &op, v.q[d.bit_u], v.q_dot[d.bit_u], 0.0, 0.0);
+                if g.in_contact && !op.off_bottom {
+                    g_const_bit = (-model.rock.stiffness, -model.rock.damping);
+                }
+                on_first(&Pattern::new(model, &pattern, g_const_bit));
             }
             if v.step.is_multiple_of(every) {
-                output_maps(model, &op, v.q, v.q_dot, &mut out_maps);
-                rp.maps.push(out_maps.clone());
+                let r = (v.step / every) as usize;
+                let (bv, bw) = d.bit_lateral.map_or((0.0, 0.0), |(a, b)| (v.q[a], v.q[b]));
+                mean[r * 7..(r + 1) * 7].copy_from_slice(&[
+                    v.q_dot[d.bit_theta],
+                    d.top_theta.map_or(0.0, |t| v.q_dot[t]),
+                    v.q[d.bit_u],
+                    bv,
+                    bw,
+                    v.forces.wob,
+                    v.forces.tob,
+                ]);
             }
-            let bytes = rp.entries.len() * std::mem::size_of::<(u32, u32, f64)>()
-                + rp.offsets.len() * 8
-                + rp.maps.len() * 7 * 64;
-            if bytes > replay_limit {
-                replay = None;
-            }
-        }
-        if v.step == 0 {
-            let g = bit_rock_gradient(model, &op, v.q[d.bit_u], v.q_dot[d.bit_u], 0.0, 0.0);
-            if g.in_contact && !op.off_bottom {
-                g_const_bit = (-model.rock.stiffness, -model.rock.damping);
-            }
-        }
-        if v.step.is_multiple_of(every) {
-            let r = (v.step / every) as usize;
-            let (bv, bw) = d.bit_lateral.map_or((0.0, 0.0), |(a, b)| (v.q[a], v.q[b]));
-            mean[r * 7..(r + 1) * 7].copy_from_slice(&[
-                v.q_dot[d.bit_theta],
-                d.top_theta.map_or(0.0, |t| v.q_dot[t]),
-                v.q[d.bit_u],
-                bv,
-                bw,
-                v.forces.wob,
-                v.forces.tob,
-            ]);
-        }
-    })?;
+        },
+        stop,
+    )?;
+    if recording {
+        publish(&mut part, (n_steps / part_steps) as usize);
+    }
     let deterministic_time_s = start.elapsed().as_secs_f64();
 
     // The tangent map: writes and reads of the time-varying Jacobian (always the bit's u, θ).
-    let mut writes: Vec<usize> = vec![d.bit_u, d.bit_theta];
-    let mut reads: Vec<usize> = vec![d.bit_u, 2 * n + d.bit_u, d.bit_theta, 2 * n + d.bit_theta];
-    for &(i, j) in &pattern {
-        if !writes.contains(&i) {
-            writes.push(i);
-        }
-        if !reads.contains(&j) {
-            reads.push(j);
-        }
-    }
-    let (r, s) = (writes.len(), reads.len());
-    let mut wpos = vec![usize::MAX; n];
-    for (k, &w) in writes.iter().enumerate() {
-        wpos[w] = k;
-    }
-    let mut rpos = vec![usize::MAX; 3 * n + 2];
-    for (k, &x) in reads.iter().enumerate() {
-        rpos[x] = k;
-    }
-    let mut g_const = vec![0.0; r * s];
-    g_const[wpos[d.bit_u] * s + rpos[d.bit_u]] = g_const_bit.0;
-    g_const[wpos[d.bit_u] * s + rpos[2 * n + d.bit_u]] = g_const_bit.1;
-    let k_g = if model.geometric.is_off() {
-        Vec::new()
-    } else {
-        static_geometric_stiffness(model, model.schedule.initial().static_wob)
-    };
-    let map = TangentMap::new(model, run.dt, writes, reads, g_const.clone(), &k_g)?;
-    Ok(Setup {
+    let pattern = Pattern::new(model, &pattern, g_const_bit);
+    let (map, wpos, rpos, g_const) = pattern.tangent_map(model, run)?;
+    let setup = Setup {
         static_state,
         limits,
         mean,
@@ -640,11 +788,123 @@ pub fn setup_until(
         rpos,
         g_const,
         deterministic_time_s,
-        replay: replay.map(|mut r| {
-            r.offsets.push(r.entries.len());
-            r
-        }),
-    })
+        replay: None,
+    };
+    Ok((setup, recording, pattern))
+}
+
+/// How the recursion beside the deterministic pass ended.
+enum Beside {
+    /// σ of every output row and channel.
+    Done(Vec<f64>),
+    /// Stopped (`stop` raised) after this many steps.
+    Stopped(u64),
+    /// Not taken (one thread, or the record or the pattern of step 0 did not hold): the
+    /// recursion is to run after the pass.
+    GaveUp,
+}
+
+/// The deterministic pass with the transient recursion beside it (docs/model.md §19 "The
+/// deterministic pass beside the recursion"): a second thread builds the tangent map on the
+/// pattern of step 0 and steps the recursion alone, a pass at a time as the record's parts
+/// arrive; when the pass ends with the same pattern and a whole record, the recursion goes on
+/// from there on two threads. The passes are the same as in one run after the pass, so σ is
+/// bit-identical to it. Where the pattern grew (a node reached the wall after step 0) or the
+/// record outgrew its limit, the recursion's work is dropped and `GaveUp` returned.
+fn pass_beside_recursion(
+    model: &Model,
+    req: &CovarianceRequest,
+    stop: &AtomicBool,
+) -> Result<(Setup, Beside, f64), CovarianceError> {
+    use std::sync::OnceLock;
+    use std::time::Duration;
+    let run = &req.run;
+    let n_steps = run.n_steps();
+    let every = run.output_every();
+    let rows = (n_steps / every) as usize + 1;
+    let record = Replay::new(n_steps, every);
+    let first: OnceLock<Pattern> = OnceLock::new();
+    let (pass_done, give_up) = (AtomicBool::new(false), AtomicBool::new(false));
+    let nap = Duration::from_micros(50);
+    let (pass, outcome, beside_time_s) = std::thread::scope(|scope| {
+        let (record, first, pass_done, give_up) = (&record, &first, &pass_done, &give_up);
+        let beside = scope.spawn(move || -> Beside {
+            let pattern = loop {
+                if let Some(p) = first.get() {
+                    break p;
+                }
+                if give_up.load(AtomicOrdering::Acquire) {
+                    return Beside::GaveUp;
+                }
+                std::thread::sleep(nap);
+            };
+            let Ok((map, wpos, rpos, g_const)) = pattern.tangent_map(model, run) else {
+                return Beside::GaveUp;
+            };
+            let (m, s) = (map.m, map.reads.len());
+            let Ok(basis) = blocked::RealBasis::new(&map) else {
+                return Beside::GaveUp;
+            };
+            let structure = structural_outputs(model, &basis);
+            let mut brec = blocked::BlockRecursion::new(&basis, run.dt, req.s0, &structure);
+            let mut std = vec![0.0; rows * 7];
+            let (mut hreal, mut scratch) = (vec![0.0; m], vec![0.0; m]);
+            let g_of =
+                |i: u64, g: &mut [f64]| record.jacobian(i as usize, &wpos, &rpos, s, &g_const, g);
+            let is_output = |i: u64| i.is_multiple_of(every);
+            let mut out = |i: u64, view: &blocked::CovView<'_>| {
+                let row = (i / every) as usize;
+                let maps = record.maps(row);
+                for ch in 0..7 {
+                    basis.project_output(&maps[ch], &mut hreal);
+                    std[row * 7 + ch] = view.variance(&hreal, &mut scratch).sqrt();
+                }
+            };
+            // On this thread while the pass runs: a pass (steps i, i + 1 and the output maps of
+            // step i) once the record has it; paused when the deterministic pass ends.
+            let pause = |i: u64| loop {
+                if give_up.load(AtomicOrdering::Acquire) || pass_done.load(AtomicOrdering::Acquire)
+                {
+                    return true;
+                }
+                if record.has(i) && record.has((i + 1).min(n_steps)) {
+                    return false;
+                }
+                std::thread::sleep(nap);
+            };
+            use blocked::RunUntil;
+            let mut end = brec.run_until(n_steps, 1, &g_of, &is_output, &mut out, stop, &pause);
+            if end == RunUntil::Paused {
+                if give_up.load(AtomicOrdering::Acquire) {
+                    return Beside::GaveUp;
+                }
+                // The rest on two threads, as after the pass.
+                end = brec.run_until(n_steps, 2, &g_of, &is_output, &mut out, stop, &|_| false);
+            }
+            match end {
+                RunUntil::Finished => Beside::Done(std),
+                _ => Beside::Stopped(brec.steps()),
+            }
+        });
+        let pass = deterministic_pass(model, run, stop, record, &mut |p| {
+            let _ = first.set(p.clone());
+        });
+        let after_pass = Instant::now();
+        let held = matches!(&pass, Ok((_, true, p)) if first.get() == Some(p));
+        if held {
+            pass_done.store(true, AtomicOrdering::Release);
+        } else {
+            give_up.store(true, AtomicOrdering::Release);
+        }
+        let outcome = beside.join().unwrap_or(Beside::GaveUp);
+        let outcome = if held { outcome } else { Beside::GaveUp };
+        (pass, outcome, after_pass.elapsed().as_secs_f64())
+    });
+    let (mut setup, kept, _) = pass?;
+    if kept {
+        setup.replay = Some(record);
+    }
+    Ok((setup, outcome, beside_time_s))
 }
 
 /// Runs the linear covariance of `model` (docs/model.md §19): the exact covariance recursion of
@@ -683,6 +943,12 @@ fn run_covariance_impl(
     reference: bool,
 ) -> Result<CovarianceResult, CovarianceError> {
     let run = &req.run;
+    let blocked_path = !req.stationary && !reference && matches!(req.modes, Modes::All);
+    let (setup, beside, beside_time_s) = if blocked_path && rayon::current_num_threads() >= 2 {
+        pass_beside_recursion(model, req, stop)?
+    } else {
+        (setup_until(model, run, stop)?, Beside::GaveUp, 0.0)
+    };
     let Setup {
         static_state,
         limits,
@@ -694,7 +960,7 @@ fn run_covariance_impl(
         g_const,
         deterministic_time_s,
         replay,
-    } = setup_until(model, run, stop)?;
+    } = setup;
     let start = Instant::now();
     let integrate = |observer: &mut dyn FnMut(&StepView<'_>)| {
         integrate_deterministic_until(model, run, &static_state, observer, stop)
@@ -726,7 +992,16 @@ fn run_covariance_impl(
     let first = n_steps - per_rev;
     let mut deflated = Vec::new();
 
-    if !req.stationary && !reference && matches!(req.modes, Modes::All) {
+    if let Beside::Stopped(steps) = beside {
+        return Err(RunError::Interrupted {
+            time_s: steps as f64 * run.dt,
+        }
+        .into());
+    }
+    if let Beside::Done(sigma) = beside {
+        // The recursion ran beside the deterministic pass.
+        std = sigma;
+    } else if blocked_path {
         // Pass 2: the recursion along the deterministic run, in the real modal basis by blocks
         // (blocked.rs; the same recursion as `Recursion`, fewer terms).
         let basis =
@@ -751,7 +1026,7 @@ fn run_covariance_impl(
                 &|i| i.is_multiple_of(every),
                 &mut |i, view| {
                     let row = (i / every) as usize;
-                    record(row, &rp.maps[row], view);
+                    record(row, rp.maps(row), view);
                 },
                 stop,
             );
@@ -878,7 +1153,7 @@ fn run_covariance_impl(
             std[row * 7..row * 7 + 7].copy_from_slice(&best);
         }
     }
-    let covariance_time_s = start.elapsed().as_secs_f64();
+    let covariance_time_s = start.elapsed().as_secs_f64() + beside_time_s;
 
     let times: Vec<f64> = (0..rows)
         .map(|row| (row as u64 * every) as f64 * run.dt)
