@@ -276,34 +276,53 @@ fn the_path_without_a_record_gives_the_same_sigma() {
 /// On two threads the recursion starts beside the deterministic pass, on one thread after it
 /// (docs/model.md §19 "The deterministic pass beside the recursion"): `stats.csv` is
 /// byte-identical, wherever the pass ended relative to the recursion (2 s of the paper case:
-/// five parts of the record, the recursion paused on one thread and taken up on two).
+/// five parts of the record, the recursion paused on one thread and taken up on two). With a
+/// clearance of 1 mm the string reaches the wall after step 0, so the pattern the recursion
+/// started on is short of the wall's columns: its work is dropped and the recursion runs after
+/// the pass, again with the bits of one thread.
 #[test]
 fn the_recursion_beside_the_pass_gives_the_bits_of_the_one_after_it() {
     let base = std::env::temp_dir().join(format!("drillsim-cov-beside-{}", std::process::id()));
-    let mut runs = Vec::new();
-    for threads in ["1", "2", "2"] {
-        let dir = base.join(format!("t{threads}-{}", runs.len()));
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_drillsim"))
-            .args([
-                "covariance",
-                "--duration",
-                "2",
-                "--out",
-                dir.to_str().unwrap(),
-            ])
-            .env("RAYON_NUM_THREADS", threads)
-            .output()
-            .expect("drillsim runs");
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(err.contains(&format!("{threads} threads")), "{err}");
-        runs.push(std::fs::read(dir.join("stats.csv")).unwrap());
+    std::fs::create_dir_all(&base).unwrap();
+    let tight = base.join("tight.toml");
+    let paper = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/qiu-yang-2013/mc-s0-200.toml"
+    ))
+    .unwrap();
+    assert!(paper.contains("\nclearance_m = 0.05\n"));
+    std::fs::write(
+        &tight,
+        paper.replace("\nclearance_m = 0.05\n", "\nclearance_m = 0.001\n"),
+    )
+    .unwrap();
+    for (case, wall) in [(None, false), (Some(&tight), true)] {
+        let mut runs = Vec::new();
+        for threads in ["1", "2", "2"] {
+            let dir = base.join(format!("{wall}-t{threads}-{}", runs.len()));
+            let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_drillsim"));
+            cmd.arg("covariance");
+            if let Some(c) = case {
+                cmd.arg(c);
+            }
+            let o = cmd
+                .args(["--duration", "2", "--out", dir.to_str().unwrap()])
+                .env("RAYON_NUM_THREADS", threads)
+                .output()
+                .expect("drillsim runs");
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(o.status.success(), "{err}");
+            assert!(err.contains(&format!("{threads} threads")), "{err}");
+            let summary = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+            assert_eq!(summary.contains("touches the wall"), wall, "{summary}");
+            runs.push(std::fs::read(dir.join("stats.csv")).unwrap());
+        }
+        assert!(runs[0].len() > 1000);
+        assert!(
+            runs[0] == runs[1] && runs[1] == runs[2],
+            "stats.csv differs with the thread count (wall contact: {wall})"
+        );
     }
-    assert!(runs[0].len() > 1000);
-    assert!(
-        runs[0] == runs[1] && runs[1] == runs[2],
-        "stats.csv differs with the thread count"
-    );
     let _ = std::fs::remove_dir_all(&base);
 }
 
