@@ -567,6 +567,10 @@ pub fn setup_until(
     Ok(setup)
 }
 
+/// A tangent map with the rows of its writes (`wpos`, per DOF) and columns of its reads (`rpos`,
+/// per tangent-state entry) in `G`, and `G`'s constant part.
+type TangentParts = (TangentMap, Vec<usize>, Vec<usize>, Vec<f64>);
+
 /// Which force-law entries the time-varying Jacobian has: the DOFs it writes, the tangent-state
 /// entries it reads (always the bit's `u`, `θ` and their rates first), and the constant part of
 /// the bit's `∂WOB/∂u`, `∂WOB/∂u̇` folded into the map.
@@ -608,7 +612,7 @@ impl Pattern {
         &self,
         model: &Model,
         run: &RunRequest,
-    ) -> Result<(TangentMap, Vec<usize>, Vec<usize>, Vec<f64>), CovarianceError> {
+    ) -> Result<TangentParts, CovarianceError> {
         let (n, d) = (model.n_dofs(), model.dofs);
         let (writes, reads) = (&self.writes, &self.reads);
         let (r, s) = (writes.len(), reads.len());
