@@ -21,7 +21,7 @@ use super::jacobian::ForceJacobian;
 use super::{CovarianceError, CovarianceRequest, Setup, integrate_deterministic, run_covariance};
 use crate::model::Model;
 use crate::monte_carlo::noise::WhiteNoise;
-use crate::monte_carlo::{MC_CHANNELS, McRequest, rows_in_window};
+use crate::monte_carlo::{DrillStringProbe, MC_CHANNELS, McRequest, Probe, rows_in_window};
 use crate::simulation::{RunError, initial_velocity};
 use crate::solvers::{FixedStep, StepView};
 #[cfg(test)]
@@ -202,7 +202,7 @@ pub fn run_control_variate(model: &Model, req: &McRequest) -> Result<CvResult, C
         }
     }
     let q_dot0 = initial_velocity(model);
-    let d = model.dofs;
+    let probe = DrillStringProbe::new(model);
     // Each sample: 7 nonlinear then 7 linear channel values per row.
     let one = |sample: u64| -> Result<Vec<f64>, CovarianceError> {
         let mut out = vec![0.0; rows * 14];
@@ -211,16 +211,7 @@ pub fn run_control_variate(model: &Model, req: &McRequest) -> Result<CvResult, C
         let mut obs = |v: &StepView<'_>| {
             if v.step.is_multiple_of(every) {
                 let row = (v.step / every) as usize;
-                let (bv, bw) = d.bit_lateral.map_or((0.0, 0.0), |(a, b)| (v.q[a], v.q[b]));
-                out[row * 14..row * 14 + 7].copy_from_slice(&[
-                    v.q_dot[d.bit_theta],
-                    d.top_theta.map_or(0.0, |t| v.q_dot[t]),
-                    v.q[d.bit_u],
-                    bv,
-                    bw,
-                    v.forces.wob,
-                    v.forces.tob,
-                ]);
+                probe.record(v, &mut out[row * 14..row * 14 + 7]);
                 for ch in 0..7 {
                     let mut y = 0.0;
                     for &(idx, c) in &hrows[row][ch] {

@@ -34,7 +34,7 @@ pub mod ltv;
 
 use crate::case::{GeometricStiffness, IntegratorKind};
 use crate::model::Model;
-use crate::monte_carlo::{McWindow, rows_in_window};
+use crate::monte_carlo::{DrillStringProbe, McWindow, Probe, rows_in_window};
 use crate::output::Window;
 use crate::simulation::{RunError, RunRequest, check_request, initial_velocity};
 use crate::solvers::stability::StabilityLimits;
@@ -691,6 +691,7 @@ fn deterministic_pass(
             .expect("each part of the record is set once");
     };
     let mut out_maps: ChannelMaps = Default::default();
+    let probe = DrillStringProbe::new(model);
     integrate_deterministic_until(
         model,
         run,
@@ -760,16 +761,7 @@ fn deterministic_pass(
             }
             if v.step.is_multiple_of(every) {
                 let r = (v.step / every) as usize;
-                let (bv, bw) = d.bit_lateral.map_or((0.0, 0.0), |(a, b)| (v.q[a], v.q[b]));
-                mean[r * 7..(r + 1) * 7].copy_from_slice(&[
-                    v.q_dot[d.bit_theta],
-                    d.top_theta.map_or(0.0, |t| v.q_dot[t]),
-                    v.q[d.bit_u],
-                    bv,
-                    bw,
-                    v.forces.wob,
-                    v.forces.tob,
-                ]);
+                probe.record(v, &mut mean[r * 7..(r + 1) * 7]);
             }
         },
         stop,
