@@ -504,13 +504,16 @@ impl Model {
         if op.off_bottom {
             return BitRockForces::default();
         }
-        let wob = self.rock.weight_on_bit(x, x_dot, phi, phi_dot);
-        let tob = self.bit.torque_on_bit(wob, phi_dot, op.cutting_term);
-        let (dwob_dx_dot, dwob_dphi_dot) = self
-            .rock
-            .weight_on_bit_rate_derivatives(x, x_dot, phi, phi_dot);
+        // The surface phase and the friction once for all the laws that read them (the same
+        // values, and `tob` the same product, as `weight_on_bit` and `torque_on_bit` form).
+        let phase = self.rock.surface_phase(phi);
+        let wob = self.rock.weight_on_bit_on(x, x_dot, phase, phi_dot);
         let friction = self.bit.friction(phi_dot) + op.cutting_term;
         let r = self.bit.radius;
+        let tob = wob * r * friction;
+        let (dwob_dx_dot, dwob_dphi_dot) = self
+            .rock
+            .weight_on_bit_rate_derivatives_on(x, x_dot, phase, phi_dot);
         BitRockForces {
             wob,
             tob,

@@ -36,7 +36,25 @@ impl RockContact {
     /// with `s = s₀ sin(n_b φ)`, `ṡ = s₀ n_b cos(n_b φ) φ̇`. `x`, `ẋ` are the bit's `u`, `u̇`.
     #[inline]
     pub fn weight_on_bit(&self, x: f64, x_dot: f64, phi: f64, phi_dot: f64) -> f64 {
-        let (sin, cos) = (self.lobes * phi).sin_cos();
+        self.weight_on_bit_on(x, x_dot, self.surface_phase(phi), phi_dot)
+    }
+
+    /// `(sin n_b φ, cos n_b φ)`: the phase of the formation surface under the bit, for the `_on`
+    /// variants (one evaluation where several laws read the same `φ`).
+    #[inline]
+    pub fn surface_phase(&self, phi: f64) -> (f64, f64) {
+        (self.lobes * phi).sin_cos()
+    }
+
+    /// [`Self::weight_on_bit`] with the surface phase `(sin, cos)` of [`Self::surface_phase`].
+    #[inline]
+    pub fn weight_on_bit_on(
+        &self,
+        x: f64,
+        x_dot: f64,
+        (sin, cos): (f64, f64),
+        phi_dot: f64,
+    ) -> f64 {
         let s = self.surface_amplitude * sin;
         if x < s {
             return 0.0;
@@ -55,7 +73,19 @@ impl RockContact {
         phi: f64,
         phi_dot: f64,
     ) -> (f64, f64) {
-        let (sin, cos) = (self.lobes * phi).sin_cos();
+        self.weight_on_bit_rate_derivatives_on(x, x_dot, self.surface_phase(phi), phi_dot)
+    }
+
+    /// [`Self::weight_on_bit_rate_derivatives`] with the surface phase of
+    /// [`Self::surface_phase`].
+    #[inline]
+    pub fn weight_on_bit_rate_derivatives_on(
+        &self,
+        x: f64,
+        x_dot: f64,
+        (sin, cos): (f64, f64),
+        phi_dot: f64,
+    ) -> (f64, f64) {
         let s = self.surface_amplitude * sin;
         let s_dot = self.surface_amplitude * self.lobes * cos * phi_dot;
         if x < s || self.stiffness * (x - s) + self.damping * (x_dot - s_dot) <= 0.0 {

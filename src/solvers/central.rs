@@ -561,9 +561,52 @@ fn solve_dense_in_place(a: &mut [f64], b: &mut [f64], k: usize) -> bool {
     solve_dense_in_place_dyn(a, b, k)
 }
 
+/// [`solve_dense_in_place_dyn`] for `K` unknowns on copies in registers: the same pivots (the
+/// last of equal largest `|a_ic|`, as `max_by` picks), the same eliminations and the same
+/// substitution, so the same bits, without the slices' bounds checks and index arithmetic.
 #[inline(always)]
 fn solve_dense_in_place_of<const K: usize>(a: &mut [f64], b: &mut [f64]) -> bool {
-    solve_dense_in_place_dyn(&mut a[..K * K], &mut b[..K], K)
+    let (a, b) = (&mut a[..K * K], &mut b[..K]);
+    let mut m: [[f64; K]; K] = std::array::from_fn(|r| std::array::from_fn(|c| a[r * K + c]));
+    let mut y: [f64; K] = std::array::from_fn(|r| b[r]);
+    let mut ok = true;
+    for c in 0..K {
+        let mut p = c;
+        for i in c + 1..K {
+            if m[i][c].abs().total_cmp(&m[p][c].abs()) != std::cmp::Ordering::Less {
+                p = i;
+            }
+        }
+        if m[p][c] == 0.0 || !m[p][c].is_finite() {
+            ok = false;
+            break;
+        }
+        if p != c {
+            m.swap(p, c);
+            y.swap(p, c);
+        }
+        for r in c + 1..K {
+            let factor = m[r][c] / m[c][c];
+            for j in c..K {
+                m[r][j] -= factor * m[c][j];
+            }
+            y[r] -= factor * y[c];
+        }
+    }
+    if ok {
+        for c in (0..K).rev() {
+            let mut s = y[c];
+            for j in c + 1..K {
+                s -= m[c][j] * y[j];
+            }
+            y[c] = s / m[c][c];
+        }
+    }
+    for r in 0..K {
+        a[r * K..(r + 1) * K].copy_from_slice(&m[r]);
+        b[r] = y[r];
+    }
+    ok
 }
 
 #[inline(always)]
@@ -601,7 +644,56 @@ fn solve_dense_in_place_dyn(a: &mut [f64], b: &mut [f64], k: usize) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::solve_dense_in_place;
+    use super::{solve_dense_in_place, solve_dense_in_place_dyn, solve_dense_in_place_of};
+
+    /// The 3-unknown solve in registers against the general one, bit for bit (factors, solution
+    /// and verdict), on random systems with ties between pivot candidates, zero and non-finite
+    /// pivots.
+    #[test]
+    fn sized_dense_solve_is_the_general_one_bit_for_bit() {
+        let mut seed = 5u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        for case in 0..4000 {
+            let mut a: Vec<f64> = (0..9).map(|_| rnd()).collect();
+            let mut b: Vec<f64> = (0..3).map(|_| rnd()).collect();
+            match case % 8 {
+                // Equal magnitudes in the first column (the last of the largest is the pivot).
+                1 => {
+                    a[3] = -a[0];
+                    a[6] = a[0];
+                }
+                2 => a[0] = 0.0,
+                3 => {
+                    a[0] = 0.0;
+                    a[3] = 0.0;
+                    a[6] = 0.0;
+                }
+                4 => a[4] = f64::NAN,
+                5 => a[8] = f64::INFINITY,
+                6 => {
+                    // A singular matrix: the third row the sum of the first two.
+                    for j in 0..3 {
+                        a[6 + j] = a[j] + a[3 + j];
+                    }
+                }
+                _ => {}
+            }
+            let (mut a1, mut b1) = (a.clone(), b.clone());
+            let ok1 = solve_dense_in_place_dyn(&mut a1, &mut b1, 3);
+            let ok2 = solve_dense_in_place_of::<3>(&mut a, &mut b);
+            assert_eq!(ok1, ok2, "case {case}");
+            if ok1 {
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&a1), bits(&a), "case {case}: factors");
+                assert_eq!(bits(&b1), bits(&b), "case {case}: solution");
+            }
+        }
+    }
 
     #[test]
     fn dense_solve_with_pivoting() {

@@ -605,6 +605,35 @@ impl PaperScheme {
     }
 }
 
+/// Partial sums of [`finite_sum`]: the entries of `q` taken round-robin into this many sums, so
+/// the additions form that many independent chains (and vectorise) instead of one.
+pub(crate) const CHECK_SUMS: usize = 8;
+
+/// The sum whose finiteness [`check_finite`] tests: `q`'s entries `i ≡ k (mod 8)` summed in
+/// order into `s_k`, then `((s₀ + s₁) + (s₂ + s₃)) + ((s₄ + s₅) + (s₆ + s₇))`. Any association
+/// is finite only if every term is; this one costs an eighth of the latency of one chain.
+#[inline(always)]
+pub(crate) fn finite_sum(q: &[f64]) -> f64 {
+    let mut s = [0.0f64; CHECK_SUMS];
+    let chunks = q.chunks_exact(CHECK_SUMS);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..CHECK_SUMS {
+            s[k] += c[k];
+        }
+    }
+    for (k, &x) in rest.iter().enumerate() {
+        s[k] += x;
+    }
+    combine_sums(&s)
+}
+
+/// The fixed pairing of the partial sums of [`finite_sum`].
+#[inline(always)]
+pub(crate) fn combine_sums(s: &[f64; CHECK_SUMS]) -> f64 {
+    ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]))
+}
+
 /// Detects NaN/Inf: a sum is finite only if every term is, so the full scan runs only on failure.
 #[inline]
 pub(crate) fn check_finite(
@@ -616,7 +645,7 @@ pub(crate) fn check_finite(
     current: f64,
     report: &ForceReport,
 ) -> Result<(), Divergence> {
-    let sum: f64 = q.iter().sum::<f64>() + current + report.wob + report.tob;
+    let sum: f64 = finite_sum(q) + current + report.wob + report.tob;
     if sum.is_finite() {
         return Ok(());
     }
@@ -633,4 +662,33 @@ pub(crate) fn check_finite(
         "the solution (overflow)".to_string()
     };
     Err(Divergence { step, time, what })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The finiteness sum: exact on small integers (every association agrees there), the
+    /// defining order on rounding-sensitive values, and non-finite whenever one entry is.
+    #[test]
+    fn finite_sum_is_its_definition_and_catches_every_bad_entry() {
+        for n in [0usize, 1, 7, 8, 9, 106, 213] {
+            let q: Vec<f64> = (1..=n).map(|i| i as f64).collect();
+            assert_eq!(finite_sum(&q), (n * (n + 1) / 2) as f64, "n = {n}");
+            let r: Vec<f64> = (0..n).map(|i| 1.0 / (i as f64 + 0.3)).collect();
+            let mut s = [0.0; CHECK_SUMS];
+            for (i, &x) in r.iter().enumerate() {
+                s[i % CHECK_SUMS] += x;
+            }
+            let want = ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
+            assert_eq!(finite_sum(&r).to_bits(), want.to_bits(), "n = {n}");
+            for at in 0..n {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    let mut b = r.clone();
+                    b[at] = bad;
+                    assert!(!finite_sum(&b).is_finite(), "n = {n}, {bad} at {at}");
+                }
+            }
+        }
+    }
 }

@@ -12,7 +12,8 @@
 //! any x86-64.
 
 use super::central_difference::{
-    Divergence, Dynamics, NoiseSource, PaperScheme, StepView, check_finite,
+    CHECK_SUMS, Divergence, Dynamics, NoiseSource, PaperScheme, StepView, check_finite,
+    combine_sums,
 };
 use crate::linalg::{BandedCholesky, BandedMatrix, Ordering};
 use crate::model::{ForceReport, Lanes};
@@ -153,14 +154,17 @@ fn check_lanes<S: Dynamics, const W: usize>(
     outcome: &mut [Result<(), Divergence>],
     lane_q: &mut [f64],
 ) {
-    let mut sum = [0.0; W];
-    for row in q {
+    // Lane by lane the partial sums of `finite_sum`, in its order.
+    let mut part = [[0.0; W]; CHECK_SUMS];
+    for (i, row) in q.iter().enumerate() {
+        let s = &mut part[i % CHECK_SUMS];
         for l in 0..W {
-            sum[l] += row[l];
+            s[l] += row[l];
         }
     }
     for l in 0..W {
-        let total = sum[l] + current[l] + report[l].wob + report[l].tob;
+        let sum = combine_sums(&std::array::from_fn(|k| part[k][l]));
+        let total = sum + current[l] + report[l].wob + report[l].tob;
         if running[l] && !total.is_finite() {
             for (x, row) in lane_q.iter_mut().zip(q) {
                 *x = row[l];
