@@ -399,49 +399,242 @@ pub fn run_map_jobs(
         .map_err(|e| MapError::Settings(format!("cannot start {} threads: {e}", req.threads)))?;
     let total = jobs.len();
     let done = AtomicUsize::new(0);
-    pool.install(|| {
-        jobs.par_iter()
-            .map(|(speed, ratio, gains, model, run)| {
-                let wob_static_n = model.schedule.initial().static_wob;
-                let interrupted = |time_s| MapError::Run {
-                    speed: *speed,
-                    ratio: *ratio,
-                    source: RunError::Interrupted { time_s },
-                };
-                if stop.load(Ordering::Relaxed) {
-                    return Err(interrupted(0.0));
-                }
-                let r = simulate_streaming(
-                    model,
-                    run,
-                    &mut crate::solvers::NoNoise,
-                    NoRows,
-                    |_| {},
-                    stop,
-                )
-                .map(|(r, _)| r)
-                .map_err(|source| MapError::Run {
-                    speed: *speed,
-                    ratio: *ratio,
-                    source,
-                })?;
-                let (status, metrics) = match r.status {
-                    RunStatus::Ok => ("ok".to_string(), r.windows.into_iter().next()),
-                    RunStatus::Diverged(_) => ("diverged".to_string(), None),
-                };
+    let width = batch_width(jobs.len(), req.threads);
+    let groups = batches(jobs, req, width);
+    let run_group = |group: &Vec<usize>| -> Result<Vec<MapPoint>, MapError> {
+        if group.len() > 1 {
+            let points = if width == 8 {
+                run_batch::<8>(jobs, group, req, stop)?
+            } else {
+                run_batch::<4>(jobs, group, req, stop)?
+            };
+            for _ in group {
                 progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
-                Ok(MapPoint {
-                    desired_speed_rad_s: *speed,
-                    hook_load_ratio: *ratio,
-                    wob_static_n,
-                    status,
-                    metrics,
-                    kp_nm_s_rad: gains.map(|g| g.0),
-                    ki_nm_rad: gains.map(|g| g.1),
-                })
+            }
+            return Ok(points);
+        }
+        let one = &jobs[group[0]];
+        run_single(one, stop)
+            .inspect(|_| {
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
             })
-            .collect()
+            .map(|p| vec![p])
+    };
+    pool.install(|| {
+        groups
+            .par_iter()
+            .map(run_group)
+            .collect::<Result<Vec<_>, _>>()
+            .map(|g| g.into_iter().flatten().collect())
     })
+}
+
+/// Points side by side in a batch: 8, or 4 where that shares `points` out more evenly over
+/// `threads` (a batch costs about the same however many of its lanes are used, and one of 8
+/// lanes about 1.76 times one of 4, measured on the README's 8 × 5 map with one thread).
+fn batch_width(points: usize, threads: usize) -> usize {
+    let t = threads.max(1);
+    let rounds = |w: usize| points.div_ceil(w).div_ceil(t) as f64;
+    if rounds(8) * 1.76 <= rounds(4) { 8 } else { 4 }
+}
+
+/// The points run side by side ([`crate::solvers::CentralScheme::run_lanes_each`]): runs of
+/// consecutive points (grid order) of up to `width` that `central` integrates with the same
+/// step and the same matrices (a map over set points; a gain map or another integrator runs point
+/// by point). Each point's results are bit-identical either way.
+fn batches(jobs: &[MapJob], req: &MapRequest, width: usize) -> Vec<Vec<usize>> {
+    use crate::solvers::Dynamics;
+    let batchable = req.integrator == IntegratorKind::Central && req.gains.is_none();
+    let same = |a: &MapJob, b: &MapJob| {
+        let (ma, mb) = (&a.3, &b.3);
+        a.4.dt.to_bits() == b.4.dt.to_bits()
+            && a.4.n_steps() == b.4.n_steps()
+            && ma.mass().same_bits(mb.mass())
+            && ma.stiffness().same_bits(mb.stiffness())
+            && ma.damping().same_bits(mb.damping())
+            && ma.top_drive == mb.top_drive
+            && ma.implicit_dofs() == mb.implicit_dofs()
+            && ma.explicit_rate_dofs() == mb.explicit_rate_dofs()
+    };
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    for (i, job) in jobs.iter().enumerate() {
+        match groups.last_mut() {
+            Some(g) if batchable && g.len() < width && same(&jobs[g[0]], job) => g.push(i),
+            _ => groups.push(vec![i]),
+        }
+    }
+    groups
+}
+
+/// One point on its own.
+fn run_single(job: &MapJob, stop: &AtomicBool) -> Result<MapPoint, MapError> {
+    let (speed, ratio, gains, model, run) = job;
+    let fail = |source| MapError::Run {
+        speed: *speed,
+        ratio: *ratio,
+        source,
+    };
+    if stop.load(Ordering::Relaxed) {
+        return Err(fail(RunError::Interrupted { time_s: 0.0 }));
+    }
+    let r = simulate_streaming(
+        model,
+        run,
+        &mut crate::solvers::NoNoise,
+        NoRows,
+        |_| {},
+        stop,
+    )
+    .map(|(r, _)| r)
+    .map_err(fail)?;
+    let (status, metrics) = match r.status {
+        RunStatus::Ok => ("ok".to_string(), r.windows.into_iter().next()),
+        RunStatus::Diverged(_) => ("diverged".to_string(), None),
+    };
+    Ok(MapPoint {
+        desired_speed_rad_s: *speed,
+        hook_load_ratio: *ratio,
+        wob_static_n: model.schedule.initial().static_wob,
+        status,
+        metrics,
+        kp_nm_s_rad: gains.map(|g| g.0),
+        ki_nm_rad: gains.map(|g| g.1),
+    })
+}
+
+/// The window metrics of each lane of a batch, pushed as a single run's observer pushes them.
+struct MapLanes<'a> {
+    accs: Vec<crate::output::metrics::WindowAccumulator>,
+    window: Window,
+    dt: f64,
+    bit_theta: usize,
+    bit_lateral: Option<(usize, usize)>,
+    kept: usize,
+    stop: &'a AtomicBool,
+    last_time: f64,
+    /// The bit's twist and lateral DOFs: all the metrics read.
+    reads: Vec<usize>,
+}
+
+impl crate::solvers::lanes::LaneObserver for MapLanes<'_> {
+    fn wants(&mut self, step: u64) -> bool {
+        // The window's steps alone (the accumulator takes no other).
+        let time = step as f64 * self.dt;
+        self.last_time = time;
+        let eps = 1e-3 * self.dt;
+        time >= self.window.t0 - eps && time <= self.window.t1 + eps
+    }
+
+    fn observe(&mut self, lane: usize, v: &crate::solvers::StepView<'_>) {
+        let lateral = self.bit_lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b]));
+        self.accs[lane].push(
+            v.time,
+            v.q_dot[self.bit_theta],
+            v.forces.wob,
+            v.forces.tob,
+            lateral,
+        );
+    }
+
+    fn stop(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+    }
+
+    fn lanes_kept(&self) -> usize {
+        self.kept
+    }
+
+    fn reads(&self) -> Option<&[usize]> {
+        Some(&self.reads)
+    }
+}
+
+/// The points `group` of `jobs` in one batch of `W` lanes (padded with its last point, whose
+/// copies are not kept).
+fn run_batch<const W: usize>(
+    jobs: &[MapJob],
+    group: &[usize],
+    req: &MapRequest,
+    stop: &AtomicBool,
+) -> Result<Vec<MapPoint>, MapError> {
+    use crate::simulation::initial_velocity;
+    use crate::solvers::{CentralScheme, NoNoise, solve_static};
+    let lane_job = |l: usize| &jobs[group[l.min(group.len() - 1)]];
+    let fail = |l: usize, source: RunError| {
+        let j = lane_job(l);
+        MapError::Run {
+            speed: j.0,
+            ratio: j.1,
+            source,
+        }
+    };
+    let mut starts = Vec::with_capacity(W);
+    for l in 0..W {
+        let model = &lane_job(l).3;
+        let st = solve_static(model, model.schedule.initial())
+            .map_err(|e| fail(l, RunError::Numerical(e.to_string())))?;
+        starts.push((st.q0, initial_velocity(model)));
+    }
+    let (first, run) = (&lane_job(0).3, &lane_job(0).4);
+    let mut scheme = CentralScheme::new(first, run.dt)
+        .map_err(|e| fail(0, RunError::Numerical(e.to_string())))?;
+    let systems: [&Model; W] = std::array::from_fn(|l| &lane_job(l).3);
+    let start_refs: [(&[f64], &[f64]); W] =
+        std::array::from_fn(|l| (starts[l].0.as_slice(), starts[l].1.as_slice()));
+    let mut observer = MapLanes {
+        accs: (0..W)
+            .map(|_| crate::output::metrics::WindowAccumulator::new(req.window, run.dt))
+            .collect(),
+        window: req.window,
+        dt: run.dt,
+        bit_theta: first.dofs.bit_theta,
+        bit_lateral: first.dofs.bit_lateral,
+        kept: group.len(),
+        stop,
+        last_time: 0.0,
+        reads: std::iter::once(first.dofs.bit_theta)
+            .chain(first.dofs.bit_lateral.into_iter().flat_map(|(a, b)| [a, b]))
+            .collect(),
+    };
+    let mut noises = [NoNoise; W];
+    let outcome = scheme.run_lanes_each(
+        &systems,
+        &start_refs,
+        run.n_steps(),
+        &mut noises,
+        &mut observer,
+    );
+    if outcome.stopped {
+        return Err(fail(
+            0,
+            RunError::Interrupted {
+                time_s: observer.last_time,
+            },
+        ));
+    }
+    Ok(group
+        .iter()
+        .enumerate()
+        .map(|(l, &i)| {
+            let (speed, ratio, gains, model, _) = &jobs[i];
+            let (status, metrics) = match &outcome.lanes[l] {
+                Ok(()) => (
+                    "ok".to_string(),
+                    Some(observer.accs[l].finish(model.schedule.at(req.window.t1).desired_speed)),
+                ),
+                Err(_) => ("diverged".to_string(), None),
+            };
+            MapPoint {
+                desired_speed_rad_s: *speed,
+                hook_load_ratio: *ratio,
+                wob_static_n: model.schedule.initial().static_wob,
+                status,
+                metrics,
+                kp_nm_s_rad: gains.map(|g| g.0),
+                ki_nm_rad: gains.map(|g| g.1),
+            }
+        })
+        .collect())
 }
 
 /// `n` evenly spaced values from `a` to `b` inclusive (`n = 1` gives `a`).

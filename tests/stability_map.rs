@@ -323,3 +323,60 @@ fn map_checks_its_grid_and_output_folder_before_any_work() {
         .collect();
     assert!(leftovers.is_empty());
 }
+
+/// The points of a `central` map over set points run side by side, up to eight in a batch
+/// (`CentralScheme::run_lanes_each`, docs/model.md §14): every point's metrics equal, to the
+/// last bit, those of the same point run on its own (`drillsim::simulation::simulate`), for
+/// five points (one batch, padded) on one thread and on two (batches of four and one).
+#[test]
+fn batched_map_points_equal_single_runs_bit_for_bit() {
+    use drillsim::model::Model;
+    use drillsim::simulation::{RunRequest, resolve_auto_step, simulate_streaming};
+    use drillsim::stability_map::case_at;
+    let case = common::example_case("stick-slip-15.toml");
+    let mut req = request(1);
+    req.speeds = vec![8.0, 15.0, 22.0, 30.0, 45.0];
+    req.duration = 6.0;
+    req.window = Window { t0: 3.0, t1: 6.0 };
+    let one = run_map(&case, &req).unwrap();
+    req.threads = 2;
+    let two = run_map(&case, &req).unwrap();
+    assert_eq!(one, two);
+    assert_eq!(one.len(), 5);
+    let bits = |m: &drillsim::output::WindowMetrics| format!("{:?}", serde_json::to_value(m));
+    for p in &one {
+        let c = case_at(
+            &case,
+            p.desired_speed_rad_s,
+            p.hook_load_ratio,
+            req.duration,
+        );
+        let model = Model::new(&c).unwrap();
+        let mut run = RunRequest::from_model(&model);
+        run.integrator = IntegratorKind::Central;
+        run.dt = resolve_auto_step(&model, IntegratorKind::Central).unwrap();
+        run.duration = req.duration;
+        run.windows = vec![req.window];
+        struct NoRows;
+        impl drillsim::output::RowSink for NoRows {
+            fn row(&mut self, _: &[f64]) -> std::io::Result<()> {
+                Ok(())
+            }
+        }
+        let (single, _) = simulate_streaming(
+            &model,
+            &run,
+            &mut drillsim::solvers::NoNoise,
+            NoRows,
+            |_| {},
+            &std::sync::atomic::AtomicBool::new(false),
+        )
+        .unwrap();
+        let want = &single.windows[0];
+        let got = p.metrics.as_ref().expect("the point ran");
+        assert_eq!(got, want, "ω_d = {}", p.desired_speed_rad_s);
+        assert_eq!(bits(got), bits(want), "ω_d = {}", p.desired_speed_rad_s);
+        let (a, b) = (got.bit_speed.mean, want.bit_speed.mean);
+        assert_eq!(a.to_bits(), b.to_bits());
+    }
+}

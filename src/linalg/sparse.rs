@@ -89,6 +89,19 @@ impl CsrMatrix {
         self.n
     }
 
+    /// The same pattern and the same bits in every entry (`==` would take `−0` for `+0`).
+    pub fn same_bits(&self, other: &Self) -> bool {
+        self.n == other.n
+            && self.row_ptr == other.row_ptr
+            && self.col_idx == other.col_idx
+            && self.values.len() == other.values.len()
+            && self
+                .values
+                .iter()
+                .zip(&other.values)
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+    }
+
     /// Number of stored entries.
     pub fn nnz(&self) -> usize {
         self.values.len()

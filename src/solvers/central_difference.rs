@@ -150,7 +150,7 @@ pub trait Dynamics {
 /// node-major order in `scratch` (at least `3n` long), `force(lane, q, q̇, f)` called, and `f`
 /// scattered back into the lanes' numbering.
 #[inline]
-fn each_lane<const W: usize>(
+pub(super) fn each_lane<const W: usize>(
     q: Lanes<'_, W>,
     q_dot: Lanes<'_, W>,
     f: &mut [[f64; W]],

@@ -36,6 +36,13 @@ pub trait LaneObserver {
     fn lanes_kept(&self) -> usize {
         usize::MAX
     }
+
+    /// The DOFs whose `q` and `q̇` the observer reads, when it reads only a few: the views it is
+    /// shown then hold just those (the other entries are left as they were and mean nothing),
+    /// so showing a lane costs a few copies instead of two whole vectors. `None`: all.
+    fn reads(&self) -> Option<&[usize]> {
+        None
+    }
 }
 
 /// How a batched run ended, lane by lane.
@@ -115,14 +122,26 @@ impl<const W: usize> LaneState<'_, W> {
         observer: &mut impl LaneObserver,
         step: u64,
         time: f64,
-        operating_point: usize,
+        operating_points: &[usize; W],
         q_nat: &mut [f64],
         q_dot_nat: &mut [f64],
     ) {
         for l in (0..W).filter(|&l| self.running[l]) {
-            for (d, &r) in self.map.iter().enumerate() {
-                q_nat[d] = self.q[r][l];
-                q_dot_nat[d] = self.q_dot[r][l];
+            let operating_point = operating_points[l];
+            match observer.reads() {
+                Some(dofs) => {
+                    for &d in dofs {
+                        let r = self.map[d];
+                        q_nat[d] = self.q[r][l];
+                        q_dot_nat[d] = self.q_dot[r][l];
+                    }
+                }
+                None => {
+                    for (d, &r) in self.map.iter().enumerate() {
+                        q_nat[d] = self.q[r][l];
+                        q_dot_nat[d] = self.q_dot[r][l];
+                    }
+                }
             }
             let view = StepView {
                 step,
@@ -314,7 +333,14 @@ impl super::dispatch::LaneLoop for PaperScheme {
                     noise_torque: &noise_torque,
                     running: &running,
                 };
-                state.show(observer, step, time, op_index, &mut q_nat, &mut q_dot_nat);
+                state.show(
+                    observer,
+                    step,
+                    time,
+                    &[op_index; W],
+                    &mut q_nat,
+                    &mut q_dot_nat,
+                );
             }
             if step == n_steps {
                 break;
@@ -421,6 +447,55 @@ impl super::CentralScheme {
     ) -> LaneOutcome {
         super::dispatch::run_lanes(self, model, q0, q_dot0, n_steps, noises, observer)
     }
+
+    /// [`Self::run_lanes`] with a system and a start of its own for each lane: lane `l` is
+    /// bit-identical to `run` of `systems[l]` from `starts[l] = (q(0), q̇(0))` with `noises[l]`
+    /// (e.g. the points of a stability map, each at its own set point). The systems must share
+    /// the scheme's matrices (the scheme is built from one of them), motor and implicit DOFs;
+    /// their operating points, command voltages and force laws may differ. Where every lane has
+    /// the same system and start the force laws run over the lanes at once, as in
+    /// [`Self::run_lanes`]; otherwise lane by lane.
+    pub fn run_lanes_each<S: Dynamics, N: NoiseSource, const W: usize>(
+        &mut self,
+        systems: &[&S; W],
+        starts: &[(&[f64], &[f64]); W],
+        n_steps: u64,
+        noises: &mut [N; W],
+        observer: &mut impl LaneObserver,
+    ) -> LaneOutcome {
+        struct Each<'a, S, N, O, const W: usize> {
+            scheme: &'a super::CentralScheme,
+            systems: &'a [&'a S; W],
+            starts: &'a [(&'a [f64], &'a [f64]); W],
+            n_steps: u64,
+            noises: &'a mut [N; W],
+            observer: &'a mut O,
+        }
+        impl<S: Dynamics, N: NoiseSource, O: LaneObserver, const W: usize> pulp::WithSimd
+            for Each<'_, S, N, O, W>
+        {
+            type Output = LaneOutcome;
+            #[inline(always)]
+            fn with_simd<Sm: pulp::Simd>(self, simd: Sm) -> LaneOutcome {
+                self.scheme.run_lanes_each_body(
+                    simd,
+                    self.systems,
+                    self.starts,
+                    self.n_steps,
+                    self.noises,
+                    self.observer,
+                )
+            }
+        }
+        pulp::Arch::new().dispatch(Each {
+            scheme: self,
+            systems,
+            starts,
+            n_steps,
+            noises,
+            observer,
+        })
+    }
 }
 
 impl super::dispatch::LaneLoop for super::CentralScheme {
@@ -435,8 +510,37 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
         noises: &mut [N; W],
         observer: &mut impl LaneObserver,
     ) -> LaneOutcome {
+        self.run_lanes_each_body(
+            simd,
+            &[system; W],
+            &[(q0, q_dot0); W],
+            n_steps,
+            noises,
+            observer,
+        )
+    }
+}
+
+impl super::CentralScheme {
+    #[inline(always)]
+    fn run_lanes_each_body<Sm: pulp::Simd, S: Dynamics, N: NoiseSource, const W: usize>(
+        &self,
+        simd: Sm,
+        systems: &[&S; W],
+        starts: &[(&[f64], &[f64]); W],
+        n_steps: u64,
+        noises: &mut [N; W],
+        observer: &mut impl LaneObserver,
+    ) -> LaneOutcome {
         use super::central::{DriveHistory, NewtonWork};
         use crate::linalg::PaddedVector;
+        let system = systems[0];
+        let (q0, q_dot0) = starts[0];
+        // One system and one start for every lane (an ensemble): the force laws over the lanes.
+        let uniform = systems.iter().all(|s| std::ptr::eq(*s, system))
+            && starts
+                .iter()
+                .all(|s| std::ptr::eq(s.0, q0) && std::ptr::eq(s.1, q_dot0));
         let n = q0.len();
         let b = self.b_current.bandwidth();
         let (h, h2) = (self.dt, self.dt * self.dt);
@@ -447,9 +551,10 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
         let map = ord.old_to_new();
         let top_row = motor.and_then(|(_, d)| d).map(|d| map[d]);
 
-        // The start is the same for every lane (no noise at t = 0): the single run's, broadcast.
+        // The start (no noise at t = 0): the single run's, broadcast when every lane has the
+        // same, else each lane's own.
         let current0 = motor.map_or(0.0, |(td, _)| td.initial_state());
-        let op0 = system.set_point_at_step(0, h);
+        let op0: [usize; W] = std::array::from_fn(|l| systems[l].set_point_at_step(0, h));
         let mut q = padded::<W>(n, b);
         let mut q_prev = padded::<W>(n, b);
         let mut q_prev2 = padded::<W>(n, b);
@@ -457,12 +562,19 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
         let mut vel = padded::<W>(n, b);
         {
             let mut start = [(); 3].map(|_| PaddedVector::zeros(n, b));
-            let [qs, qp, qpp] = &mut start;
-            self.start(system, q0, q_dot0, qs, qp, qpp);
-            for r in 0..n {
-                q[r + b] = [qs.inner()[r]; W];
-                q_prev[r + b] = [qp.inner()[r]; W];
-                q_prev2[r + b] = [qpp.inner()[r]; W];
+            for l in 0..if uniform { 1 } else { W } {
+                let [qs, qp, qpp] = &mut start;
+                let (ql, vl) = starts[l];
+                assert_eq!(ql.len(), n, "every lane's start has the scheme's DOFs");
+                self.start(systems[l], ql, vl, qs, qp, qpp);
+                let lanes = if uniform { 0..W } else { l..l + 1 };
+                for r in 0..n {
+                    for k in lanes.clone() {
+                        q[r + b][k] = qs.inner()[r];
+                        q_prev[r + b][k] = qp.inner()[r];
+                        q_prev2[r + b][k] = qpp.inner()[r];
+                    }
+                }
             }
         }
         let mut f = vec![[0.0; W]; n];
@@ -472,12 +584,12 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
         let mut fu = vec![vec![0.0; kk]; W];
         let mut v0 = vec![0.0; kk];
         let mut newton_work = NewtonWork::new(kk, ns);
-        let mut drive = [DriveHistory {
+        let mut drive: [DriveHistory; W] = std::array::from_fn(|l| DriveHistory {
             current_prev: current0,
-            top_speed_prev: motor.and_then(|(_, d)| d).map_or(0.0, |d| q_dot0[d]),
-            voltage_prev: system.command_voltage(op0),
+            top_speed_prev: motor.and_then(|(_, d)| d).map_or(0.0, |d| starts[l].1[d]),
+            voltage_prev: systems[l].command_voltage(op0[l]),
             frozen_prev: false,
-        }; W];
+        });
         let mut current = [current0; W];
         let mut report = [ForceReport::default(); W];
         let mut noise_torque = [0.0; W];
@@ -492,7 +604,11 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
                 };
             }
             let time = step as f64 * h;
-            let op = system.set_point_at_step(step, h);
+            let op: [usize; W] = if uniform {
+                [system.set_point_at_step(step, h); W]
+            } else {
+                std::array::from_fn(|l| systems[l].set_point_at_step(step, h))
+            };
             // Explicit forces at (q_i, BDF2 velocity).
             let bdf2 = |r: usize, vel: &mut [[f64; W]]| {
                 for l in 0..W {
@@ -507,8 +623,7 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
             for (t, noise) in noise_torque.iter_mut().zip(noises.iter_mut()) {
                 *t = noise.next_torque();
             }
-            system.explicit_forces_lanes(
-                op,
+            let (lq, lv) = (
                 Lanes {
                     map: &map,
                     rows: &q[b..b + n],
@@ -517,10 +632,20 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
                     map: &map,
                     rows: &vel[b..b + n],
                 },
-                &noise_torque,
-                &mut f,
-                &mut scratch,
             );
+            if uniform {
+                system.explicit_forces_lanes(op[0], lq, lv, &noise_torque, &mut f, &mut scratch);
+            } else {
+                super::central_difference::each_lane(
+                    lq,
+                    lv,
+                    &mut f,
+                    &mut scratch,
+                    |l, qn, vn, fl| {
+                        systems[l].explicit_forces(op[l], qn, vn, noise_torque[l], fl);
+                    },
+                );
+            }
             displacement_update(
                 simd,
                 [&self.b_current, &self.b_previous],
@@ -532,7 +657,11 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
             );
 
             // Each lane's Newton on its implicit forces f_u.
-            let voltage = system.command_voltage(op);
+            let voltage: [f64; W] = if uniform {
+                [system.command_voltage(op[0]); W]
+            } else {
+                std::array::from_fn(|l| systems[l].command_voltage(op[l]))
+            };
             let mut drive_torque = [0.0; W];
             for l in 0..W {
                 if !running[l] {
@@ -548,14 +677,14 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
                 let solved = self.newton(
                     &motor,
                     step,
-                    voltage,
+                    voltage[l],
                     current0,
                     &drive[l],
                     &v0,
                     &mut fu[l],
                     &mut newton_work,
                     |vu, g, dg| {
-                        system.implicit_forces_lane(op, lanes_q, l, vu, g, dg, &mut scratch)
+                        systems[l].implicit_forces_lane(op[l], lanes_q, l, vu, g, dg, &mut scratch)
                     },
                 );
                 match solved {
@@ -626,7 +755,7 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
                     noise_torque: &noise_torque,
                     running: &running,
                 };
-                state.show(observer, step, time, op, &mut q_nat, &mut v_nat);
+                state.show(observer, step, time, &op, &mut q_nat, &mut v_nat);
             }
             // Advance.
             for l in 0..W {
@@ -636,9 +765,9 @@ impl super::dispatch::LaneLoop for super::CentralScheme {
                 d.top_speed_prev =
                     top_row.map_or(0.0, |r| (q_next[r + b][l] - q_prev[r + b][l]) / two_h);
                 if let Some(pi) = motor.as_ref().and_then(|(td, _)| td.speed_control.as_ref()) {
-                    d.frozen_prev = pi.frozen(current[l], voltage - d.top_speed_prev);
+                    d.frozen_prev = pi.frozen(current[l], voltage[l] - d.top_speed_prev);
                 }
-                d.voltage_prev = voltage;
+                d.voltage_prev = voltage[l];
             }
             std::mem::swap(&mut q_prev2, &mut q_prev);
             std::mem::swap(&mut q_prev, &mut q);
