@@ -313,6 +313,9 @@ fn the_recursion_beside_the_pass_gives_the_bits_of_the_one_after_it() {
             let err = String::from_utf8_lossy(&o.stderr);
             assert!(o.status.success(), "{err}");
             assert!(err.contains(&format!("{threads} threads")), "{err}");
+            // The recursion begun on step 0's pattern stops where the pass finds it grew,
+            // before it reads a step it cannot map (no panic caught and swallowed).
+            assert!(!err.contains("panicked"), "{err}");
             let summary = std::fs::read_to_string(dir.join("summary.json")).unwrap();
             assert_eq!(summary.contains("touches the wall"), wall, "{summary}");
             runs.push(std::fs::read(dir.join("stats.csv")).unwrap());

@@ -562,7 +562,7 @@ pub fn setup_until(
     stop: &AtomicBool,
 ) -> Result<Setup, CovarianceError> {
     let record = Replay::new(run.n_steps(), run.output_every());
-    let (mut setup, kept, _) = deterministic_pass(model, run, stop, &record, &mut |_| {})?;
+    let (mut setup, kept, _) = deterministic_pass(model, run, stop, &record, &mut |_| {}, &|| {})?;
     setup.replay = kept.then_some(record);
     Ok(setup)
 }
@@ -649,13 +649,15 @@ impl Pattern {
 /// into `record` part by part while they fit in [`REPLAY_LIMIT_BYTES`] (the returned flag says
 /// whether all did). `on_first` is given the pattern of step 0's Jacobian as soon as the pass
 /// has it, so a recursion can start on it before the pass ends (the pattern of the whole pass,
-/// in `Setup::map`, can only be larger).
+/// in `Setup::map`, can only be larger). `on_grow` is called when a later step's Jacobian has an
+/// entry step 0's had not, before the part holding that step is published.
 fn deterministic_pass(
     model: &Model,
     run: &RunRequest,
     stop: &AtomicBool,
     record: &Replay,
     on_first: &mut dyn FnMut(&Pattern),
+    on_grow: &dyn Fn(),
 ) -> Result<(Setup, bool, Pattern), CovarianceError> {
     check_covariance_request(model, run)?;
     let limits = check_request(model, run)?;
@@ -717,6 +719,7 @@ fn deterministic_pass(
             let op = model.schedule.point(v.operating_point);
             force_jacobian(model, &op, v.q, v.q_dot, &mut jac);
             // The pattern rarely changes from step to step: look before inserting.
+            let known = seen.len();
             for &(i, j, _) in &jac.dq {
                 if !seen.contains(&(i, j)) {
                     seen.push((i, j));
@@ -728,6 +731,9 @@ fn deterministic_pass(
                     seen.push((i, 2 * n + j));
                     pattern.insert((i, 2 * n + j));
                 }
+            }
+            if v.step > 0 && seen.len() > known {
+                on_grow();
             }
             if recording {
                 if v.step > 0 && v.step.is_multiple_of(part_steps) {
@@ -829,7 +835,7 @@ fn pass_beside_recursion(
                 if let Some(p) = first.get() {
                     break p;
                 }
-                if give_up.load(AtomicOrdering::Acquire) {
+                if give_up.load(AtomicOrdering::Acquire) || stop.load(AtomicOrdering::Relaxed) {
                     return Beside::GaveUp;
                 }
                 std::thread::sleep(nap);
@@ -856,15 +862,19 @@ fn pass_beside_recursion(
                     std[row * 7 + ch] = view.variance(&hreal, &mut scratch).sqrt();
                 }
             };
-            // On this thread while the pass runs: a pass (steps i, i + 1 and the output maps of
-            // step i) once the record has it; paused when the deterministic pass ends.
+            // On this thread while the pass runs: a pass (steps i, i + 1, the output maps of
+            // step i and, after the last pass, those of the end) once the record has it; paused
+            // when the deterministic pass ends, or given up when the pattern grew (the pass
+            // says so before it publishes the part where it grew, so a part seen here with the
+            // flag down holds no entry outside step 0's pattern) or `stop` was raised.
             let pause = |i: u64| loop {
-                if give_up.load(AtomicOrdering::Acquire) || pass_done.load(AtomicOrdering::Acquire)
-                {
+                let quit =
+                    || give_up.load(AtomicOrdering::Acquire) || stop.load(AtomicOrdering::Relaxed);
+                if quit() || pass_done.load(AtomicOrdering::Acquire) {
                     return true;
                 }
-                if record.has(i) && record.has((i + 1).min(n_steps)) {
-                    return false;
+                if record.has(i) && record.has((i + 2).min(n_steps)) {
+                    return quit();
                 }
                 std::thread::sleep(nap);
             };
@@ -882,11 +892,31 @@ fn pass_beside_recursion(
                 _ => Beside::Stopped(brec.steps()),
             }
         });
-        let pass = deterministic_pass(model, run, stop, record, &mut |p| {
-            let _ = first.set(p.clone());
-        });
+        /// Releases the recursion beside the pass if the pass unwinds (a panic would otherwise
+        /// leave it waiting for parts that never come, and the scope waiting for it).
+        struct GiveUpOnUnwind<'g>(&'g AtomicBool);
+        impl Drop for GiveUpOnUnwind<'_> {
+            fn drop(&mut self) {
+                if std::thread::panicking() {
+                    self.0.store(true, AtomicOrdering::Release);
+                }
+            }
+        }
+        let guard = GiveUpOnUnwind(give_up);
+        let pass = deterministic_pass(
+            model,
+            run,
+            stop,
+            record,
+            &mut |p| {
+                let _ = first.set(p.clone());
+            },
+            &|| give_up.store(true, AtomicOrdering::Release),
+        );
+        drop(guard);
         let after_pass = Instant::now();
-        let held = matches!(&pass, Ok((_, true, p)) if first.get() == Some(p));
+        let held = !give_up.load(AtomicOrdering::Acquire)
+            && matches!(&pass, Ok((_, true, p)) if first.get() == Some(p));
         if held {
             pass_done.store(true, AtomicOrdering::Release);
         } else {
