@@ -468,7 +468,7 @@ fn batches(jobs: &[MapJob], req: &MapRequest, width: usize) -> Vec<Vec<usize>> {
 
 /// One point on its own.
 fn run_single(job: &MapJob, stop: &AtomicBool) -> Result<MapPoint, MapError> {
-    let (speed, ratio, gains, model, run) = job;
+    let (speed, ratio, _, model, run) = job;
     let fail = |source| MapError::Run {
         speed: *speed,
         ratio: *ratio,
@@ -487,19 +487,27 @@ fn run_single(job: &MapJob, stop: &AtomicBool) -> Result<MapPoint, MapError> {
     )
     .map(|(r, _)| r)
     .map_err(fail)?;
-    let (status, metrics) = match r.status {
-        RunStatus::Ok => ("ok".to_string(), r.windows.into_iter().next()),
-        RunStatus::Diverged(_) => ("diverged".to_string(), None),
-    };
-    Ok(MapPoint {
+    Ok(map_point(
+        job,
+        match r.status {
+            RunStatus::Ok => r.windows.into_iter().next(),
+            RunStatus::Diverged(_) => None,
+        },
+    ))
+}
+
+/// The point of `job` with the metrics of its window (`None`: the run diverged).
+fn map_point(job: &MapJob, metrics: Option<WindowMetrics>) -> MapPoint {
+    let (speed, ratio, gains, model, _) = job;
+    MapPoint {
         desired_speed_rad_s: *speed,
         hook_load_ratio: *ratio,
         wob_static_n: model.schedule.initial().static_wob,
-        status,
+        status: if metrics.is_some() { "ok" } else { "diverged" }.to_string(),
         metrics,
         kp_nm_s_rad: gains.map(|g| g.0),
         ki_nm_rad: gains.map(|g| g.1),
-    })
+    }
 }
 
 /// The window metrics of each lane of a batch, pushed as a single run's observer pushes them.
@@ -616,23 +624,11 @@ fn run_batch<const W: usize>(
         .iter()
         .enumerate()
         .map(|(l, &i)| {
-            let (speed, ratio, gains, model, _) = &jobs[i];
-            let (status, metrics) = match &outcome.lanes[l] {
-                Ok(()) => (
-                    "ok".to_string(),
-                    Some(observer.accs[l].finish(model.schedule.at(req.window.t1).desired_speed)),
-                ),
-                Err(_) => ("diverged".to_string(), None),
-            };
-            MapPoint {
-                desired_speed_rad_s: *speed,
-                hook_load_ratio: *ratio,
-                wob_static_n: model.schedule.initial().static_wob,
-                status,
-                metrics,
-                kp_nm_s_rad: gains.map(|g| g.0),
-                ki_nm_rad: gains.map(|g| g.1),
-            }
+            let model = &jobs[i].3;
+            let metrics = outcome.lanes[l]
+                .is_ok()
+                .then(|| observer.accs[l].finish(model.schedule.at(req.window.t1).desired_speed));
+            map_point(&jobs[i], metrics)
         })
         .collect())
 }
