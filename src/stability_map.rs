@@ -513,7 +513,6 @@ fn map_point(job: &MapJob, metrics: Option<WindowMetrics>) -> MapPoint {
 /// The window metrics of each lane of a batch, pushed as a single run's observer pushes them.
 struct MapLanes<'a> {
     accs: Vec<crate::output::metrics::WindowAccumulator>,
-    window: Window,
     dt: f64,
     bit_theta: usize,
     bit_lateral: Option<(usize, usize)>,
@@ -526,11 +525,10 @@ struct MapLanes<'a> {
 
 impl crate::solvers::lanes::LaneObserver for MapLanes<'_> {
     fn wants(&mut self, step: u64) -> bool {
-        // The window's steps alone (the accumulator takes no other).
+        // The window's steps alone (the accumulators take no other).
         let time = step as f64 * self.dt;
         self.last_time = time;
-        let eps = 1e-3 * self.dt;
-        time >= self.window.t0 - eps && time <= self.window.t1 + eps
+        self.accs[0].covers(time)
     }
 
     fn observe(&mut self, lane: usize, v: &crate::solvers::StepView<'_>) {
@@ -576,8 +574,9 @@ fn run_batch<const W: usize>(
             source,
         }
     };
-    let mut starts = Vec::with_capacity(W);
-    for l in 0..W {
+    // The points' own starts; the padding lanes share the last one's.
+    let mut starts = Vec::with_capacity(group.len());
+    for l in 0..group.len() {
         let model = &lane_job(l).3;
         let st = solve_static(model, model.schedule.initial())
             .map_err(|e| fail(l, RunError::Numerical(e.to_string())))?;
@@ -587,13 +586,14 @@ fn run_batch<const W: usize>(
     let mut scheme = CentralScheme::new(first, run.dt)
         .map_err(|e| fail(0, RunError::Numerical(e.to_string())))?;
     let systems: [&Model; W] = std::array::from_fn(|l| &lane_job(l).3);
-    let start_refs: [(&[f64], &[f64]); W] =
-        std::array::from_fn(|l| (starts[l].0.as_slice(), starts[l].1.as_slice()));
+    let start_refs: [(&[f64], &[f64]); W] = std::array::from_fn(|l| {
+        let (q0, v0) = &starts[l.min(group.len() - 1)];
+        (q0.as_slice(), v0.as_slice())
+    });
     let mut observer = MapLanes {
         accs: (0..W)
             .map(|_| crate::output::metrics::WindowAccumulator::new(req.window, run.dt))
             .collect(),
-        window: req.window,
         dt: run.dt,
         bit_theta: first.dofs.bit_theta,
         bit_lateral: first.dofs.bit_lateral,

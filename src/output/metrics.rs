@@ -256,8 +256,7 @@ impl WindowAccumulator {
     /// a step for the end points).
     #[inline]
     pub fn push(&mut self, time: f64, bit_speed: f64, wob: f64, tob: f64, lateral: f64) {
-        let eps = 1e-3 * self.dt;
-        if time < self.window.t0 - eps || time > self.window.t1 + eps {
+        if !self.covers(time) {
             return;
         }
         self.bins.push(self.steps, bit_speed);
@@ -269,6 +268,14 @@ impl WindowAccumulator {
             self.bounce += 1;
         }
         self.max_lateral = self.max_lateral.max(lateral);
+    }
+
+    /// Whether [`Self::push`] takes a step at `time`: inside the window, to a thousandth of a
+    /// step.
+    #[inline]
+    pub fn covers(&self, time: f64) -> bool {
+        let eps = 1e-3 * self.dt;
+        time >= self.window.t0 - eps && time <= self.window.t1 + eps
     }
 
     /// Final metrics; `desired_speed_at_end` is ω_d in force at `t1`.

@@ -453,8 +453,8 @@ impl super::CentralScheme {
     /// (e.g. the points of a stability map, each at its own set point). The systems must share
     /// the scheme's matrices (the scheme is built from one of them), motor and implicit DOFs;
     /// their operating points, command voltages and force laws may differ. Where every lane has
-    /// the same system and start the force laws run over the lanes at once, as in
-    /// [`Self::run_lanes`]; otherwise lane by lane.
+    /// the same system the force laws run over the lanes at once, as in [`Self::run_lanes`];
+    /// otherwise lane by lane.
     pub fn run_lanes_each<S: Dynamics, N: NoiseSource, const W: usize>(
         &mut self,
         systems: &[&S; W],
@@ -535,13 +535,9 @@ impl super::CentralScheme {
         use super::central::{DriveHistory, NewtonWork};
         use crate::linalg::PaddedVector;
         let system = systems[0];
-        let (q0, q_dot0) = starts[0];
-        // One system and one start for every lane (an ensemble): the force laws over the lanes.
-        let uniform = systems.iter().all(|s| std::ptr::eq(*s, system))
-            && starts
-                .iter()
-                .all(|s| std::ptr::eq(s.0, q0) && std::ptr::eq(s.1, q_dot0));
-        let n = q0.len();
+        // One system for every lane (an ensemble): the force laws over the lanes at once.
+        let uniform = systems.iter().all(|s| std::ptr::eq(*s, system));
+        let n = starts[0].0.len();
         let b = self.b_current.bandwidth();
         let (h, h2) = (self.dt, self.dt * self.dt);
         let kk = self.unknowns.len();
@@ -551,8 +547,7 @@ impl super::CentralScheme {
         let map = ord.old_to_new();
         let top_row = motor.and_then(|(_, d)| d).map(|d| map[d]);
 
-        // The start (no noise at t = 0): the single run's, broadcast when every lane has the
-        // same, else each lane's own.
+        // Each lane's start (no noise at t = 0): its single run's.
         let current0 = motor.map_or(0.0, |(td, _)| td.initial_state());
         let op0: [usize; W] = std::array::from_fn(|l| systems[l].set_point_at_step(0, h));
         let mut q = padded::<W>(n, b);
@@ -562,18 +557,15 @@ impl super::CentralScheme {
         let mut vel = padded::<W>(n, b);
         {
             let mut start = [(); 3].map(|_| PaddedVector::zeros(n, b));
-            for l in 0..if uniform { 1 } else { W } {
+            for l in 0..W {
                 let [qs, qp, qpp] = &mut start;
                 let (ql, vl) = starts[l];
                 assert_eq!(ql.len(), n, "every lane's start has the scheme's DOFs");
                 self.start(systems[l], ql, vl, qs, qp, qpp);
-                let lanes = if uniform { 0..W } else { l..l + 1 };
                 for r in 0..n {
-                    for k in lanes.clone() {
-                        q[r + b][k] = qs.inner()[r];
-                        q_prev[r + b][k] = qp.inner()[r];
-                        q_prev2[r + b][k] = qpp.inner()[r];
-                    }
+                    q[r + b][l] = qs.inner()[r];
+                    q_prev[r + b][l] = qp.inner()[r];
+                    q_prev2[r + b][l] = qpp.inner()[r];
                 }
             }
         }
