@@ -602,24 +602,34 @@ struct Lanes {
 
 const LANES: usize = 4;
 
-/// One substitution sweep (forward or backward, by the order of `steps`) of half-bandwidth 3 over
-/// the lanes: row `i` becomes `x_i / L_ii − Σ_p c[i,p] w_p` with `w` the lane's three previous
-/// unknowns (farthest first), carried in registers.
+/// The forward and the backward substitution sweep of half-bandwidth 3 over the lanes: row `i`
+/// becomes `x_i / L_ii − Σ_p c[i,p] w_p` with `w` the lane's three previous unknowns (farthest
+/// first), carried in registers. The forward sweep gathers its rows from `body` and leaves them
+/// in `stage[k]` (the lanes' rows side by side), where the backward sweep reads them before it
+/// scatters its own back to `body`: one gather and one scatter per row, not two of each.
 #[inline(always)]
-fn sweep_lanes(
-    body: &mut [f64],
-    coeffs: &[[[f64; LANES]; 3]],
-    inv: &[[f64; LANES]],
-    lane_rows: &[usize],
-    steps: impl Iterator<Item = usize>,
-) {
+fn sweep_lanes_staged(body: &mut [f64], lanes: &Lanes, stage: &mut [[f64; LANES]]) {
+    let stage = &mut stage[..lanes.len];
     let (mut w0, mut w1, mut w2) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
-    for k in steps {
-        let rows: &[usize; LANES] = lane_rows[k * LANES..(k + 1) * LANES]
+    for (k, out) in stage.iter_mut().enumerate() {
+        let rows: &[usize; LANES] = lanes.rows[k * LANES..(k + 1) * LANES]
             .try_into()
             .expect("LANES rows");
-        let (r, d) = (&coeffs[k], &inv[k]);
+        let (r, d) = (&lanes.fwd[k], &lanes.inv[k]);
         let x: [f64; LANES] = std::array::from_fn(|l| body[rows[l]]);
+        let mut s = [0.0f64; LANES];
+        for l in 0..LANES {
+            s[l] = x[l] * d[l] - r[0][l] * w0[l] - r[1][l] * w1[l] - r[2][l] * w2[l];
+        }
+        *out = s;
+        (w0, w1, w2) = (w1, w2, s);
+    }
+    let (mut w0, mut w1, mut w2) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
+    for (k, x) in stage.iter().enumerate().rev() {
+        let rows: &[usize; LANES] = lanes.rows[k * LANES..(k + 1) * LANES]
+            .try_into()
+            .expect("LANES rows");
+        let (r, d) = (&lanes.bwd[k], &lanes.inv[k]);
         let mut s = [0.0f64; LANES];
         for l in 0..LANES {
             s[l] = x[l] * d[l] - r[0][l] * w0[l] - r[1][l] * w1[l] - r[2][l] * w2[l];
@@ -629,6 +639,13 @@ fn sweep_lanes(
         }
         (w0, w1, w2) = (w1, w2, s);
     }
+}
+
+/// Workspace of [`BandedCholesky::solve_padded_with`] (made by [`BandedCholesky::solve_work`]),
+/// so a step loop's solves allocate nothing.
+#[derive(Debug, Clone, Default)]
+pub struct SolveWork {
+    stage: Vec<[f64; LANES]>,
 }
 
 impl Lanes {
@@ -799,8 +816,21 @@ impl BandedCholesky {
     }
 
     /// Overwrites the vector with `A⁻¹ x`; `x` is padded by exactly `b` zeros at each end.
-    #[inline(always)]
+    /// Allocates its workspace; a step loop uses [`Self::solve_padded_with`].
     pub fn solve_padded(&self, x: &mut PaddedVector) {
+        self.solve_padded_with(x, &mut self.solve_work());
+    }
+
+    /// The workspace of [`Self::solve_padded_with`] for this factor.
+    pub fn solve_work(&self) -> SolveWork {
+        SolveWork {
+            stage: vec![[0.0; LANES]; self.lanes.as_ref().map_or(0, |l| l.len)],
+        }
+    }
+
+    /// [`Self::solve_padded`] with the workspace `work` (from [`Self::solve_work`]).
+    #[inline(always)]
+    pub fn solve_padded_with(&self, x: &mut PaddedVector, work: &mut SolveWork) {
         debug_assert_eq!(x.b, self.b);
         let data = x.padded_mut();
         match self.b {
@@ -809,7 +839,7 @@ impl BandedCholesky {
                     *v *= d * d;
                 }
             }
-            3 => self.solve_b3(data),
+            3 => self.solve_b3(data, work),
             _ => self.solve_dynamic(data),
         }
     }
@@ -820,7 +850,7 @@ impl BandedCholesky {
     /// just-stored value stalls store forwarding), and each sum runs from the farthest to the
     /// nearest neighbour so only the last multiply-add waits for the previous row.
     #[inline(always)]
-    fn solve_b3(&self, x: &mut [f64]) {
+    fn solve_b3(&self, x: &mut [f64], work: &mut SolveWork) {
         let n = self.n;
         let lanes = self
             .lanes
@@ -828,14 +858,11 @@ impl BandedCholesky {
             .expect("lanes exist for half-bandwidth 3");
         // Rows 0..n and the dummy row n (the first trailing padding zero, kept zero).
         let body = &mut x[3..3 + n + 1];
-        sweep_lanes(body, &lanes.fwd, &lanes.inv, &lanes.rows, 0..lanes.len);
-        sweep_lanes(
-            body,
-            &lanes.bwd,
-            &lanes.inv,
-            &lanes.rows,
-            (0..lanes.len).rev(),
+        assert!(
+            work.stage.len() >= lanes.len,
+            "the workspace of another factor"
         );
+        sweep_lanes_staged(body, lanes, &mut work.stage);
     }
 
     /// Overwrites `W` vectors side by side (structure of arrays, padded by `b` zero rows at each

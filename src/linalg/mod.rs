@@ -7,6 +7,6 @@ pub mod extremal;
 pub mod memory;
 pub mod sparse;
 
-pub use banded::{BandedCholesky, BandedMatrix, Ordering, PaddedVector};
+pub use banded::{BandedCholesky, BandedMatrix, Ordering, PaddedVector, SolveWork};
 pub use cholesky::SparseCholesky;
 pub use sparse::{CsrMatrix, TripletBuilder};

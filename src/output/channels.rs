@@ -125,18 +125,153 @@ impl<W: std::io::Write> CsvSink<W> {
 
 impl<W: std::io::Write> RowSink for CsvSink<W> {
     fn row(&mut self, values: &[f64]) -> std::io::Result<()> {
-        let mut first = true;
-        for v in values {
-            if !first {
-                self.w.write_all(b",")?;
-            }
-            first = false;
-            write!(self.w, "{v:e}")?;
+        let mut line = [0u8; EXP_MAX_LEN + 1];
+        for (k, &v) in values.iter().enumerate() {
+            let len = write_exp(v, &mut line);
+            let end = if k + 1 == values.len() { b'\n' } else { b',' };
+            line[len] = end;
+            self.w.write_all(&line[..=len])?;
         }
-        self.w.write_all(b"\n")?;
+        if values.is_empty() {
+            self.w.write_all(b"\n")?;
+        }
         self.rows += 1;
         Ok(())
     }
+}
+
+/// Whether the exact decimal expansion of `v` (finite, nonzero) has at most 18 significant
+/// digits — or may have, for the huge values this does not work out. `v = m·2^e`: for `e < 0`
+/// its digits are those of `m′·5^k` (`m′` odd, `k` the powers of two left in the denominator),
+/// which pass 10¹⁸ once `k > 25`; for an integer, those of `m·2^e` without trailing zeros.
+fn short_in_decimal(v: f64) -> bool {
+    const LIMIT: u128 = 1_000_000_000_000_000_000;
+    let bits = v.to_bits();
+    let (field, fraction) = ((bits >> 52) & 0x7ff, bits & ((1 << 52) - 1));
+    let (m, e) = if field == 0 {
+        (fraction, -1074i64)
+    } else {
+        (fraction | (1 << 52), field as i64 - 1075)
+    };
+    let t = m.trailing_zeros() as i64;
+    let (m, e) = (m >> t, e + t);
+    if e >= 0 {
+        if e > 60 {
+            return true;
+        }
+        let mut d = (m as u128) << e;
+        while d % 10 == 0 {
+            d /= 10;
+        }
+        d < LIMIT
+    } else {
+        let k = (-e) as u32;
+        k <= 25 && (m as u128) * 5u128.pow(k) < LIMIT
+    }
+}
+
+/// The longest text [`write_exp`] writes: `-d.` and 16 more digits, `e-324`.
+pub const EXP_MAX_LEN: usize = 24;
+
+/// Writes `v` into `out` exactly as `format!("{v:e}")` does — the shortest digits that read back
+/// as `v`, laid out `d.ddde±x` (`0e0`, `-1.5e-7`, `NaN`, `inf`) — and returns the length. The
+/// digits come from `ryu`, several times faster than `core::fmt`'s, and only their
+/// layout is changed here (ties take `core::fmt`'s path, see below); a test checks the two agree
+/// on every kind of double.
+pub fn write_exp(v: f64, out: &mut [u8; EXP_MAX_LEN + 1]) -> usize {
+    if !v.is_finite() {
+        let s: &[u8] = if v.is_nan() {
+            b"NaN"
+        } else if v > 0.0 {
+            b"inf"
+        } else {
+            b"-inf"
+        };
+        out[..s.len()].copy_from_slice(s);
+        return s.len();
+    }
+    let mut buf = ryu::Buffer::new();
+    let text = buf.format_finite(v).as_bytes();
+    let (negative, text) = match text.split_first() {
+        Some((b'-', rest)) => (true, rest),
+        _ => (false, text),
+    };
+    // `text` is `ddd.ddd` or `d.dddde±x`: the digits, where the point stands among them, and
+    // the exponent.
+    let (mantissa, mut exponent) = match text.iter().position(|&c| c == b'e' || c == b'E') {
+        Some(p) => {
+            let e = std::str::from_utf8(&text[p + 1..])
+                .ok()
+                .and_then(|e| e.trim_start_matches('+').parse::<i32>().ok())
+                .expect("ryu writes an integer exponent");
+            (&text[..p], e)
+        }
+        None => (text, 0),
+    };
+    let mut digits = [0u8; 32];
+    let (mut count, mut point) = (0usize, None);
+    for &c in mantissa {
+        if c == b'.' {
+            point = Some(count);
+        } else {
+            digits[count] = c;
+            count += 1;
+        }
+    }
+    let point = point.unwrap_or(count);
+    let mut n = 0;
+    if negative {
+        out[0] = b'-';
+        n = 1;
+    }
+    let lead = digits[..count].iter().take_while(|&&c| c == b'0').count();
+    if lead == count {
+        out[n..n + 3].copy_from_slice(b"0e0");
+        return n + 3;
+    }
+    // The value is 0.d₁d₂… × 10^point × 10^exponent; in `d.ddd` form the first nonzero digit
+    // leads.
+    exponent += point as i32 - lead as i32 - 1;
+    let significant = &digits[lead..count];
+    let last = significant
+        .iter()
+        .rposition(|&c| c != b'0')
+        .expect("a nonzero digit");
+    // Where the exact value lies halfway between two candidates of 16 or 17 digits that both
+    // read back as `v`, `ryu` takes the even one and `core::fmt` the one above: only an even
+    // last digit can be such a tie, and only a value whose exact decimal expansion is that
+    // short; those few take `core::fmt`'s own path.
+    if last + 1 >= 16 && (significant[last] - b'0') % 2 == 0 && short_in_decimal(v) {
+        use std::io::Write as _;
+        let mut cursor = std::io::Cursor::new(&mut out[..]);
+        write!(cursor, "{v:e}").expect("a double fits the buffer");
+        return cursor.position() as usize;
+    }
+    out[n] = significant[0];
+    n += 1;
+    if last > 0 {
+        out[n] = b'.';
+        out[n + 1..n + 1 + last].copy_from_slice(&significant[1..=last]);
+        n += 1 + last;
+    }
+    out[n] = b'e';
+    n += 1;
+    if exponent < 0 {
+        out[n] = b'-';
+        n += 1;
+    }
+    let e = exponent.unsigned_abs();
+    let width = if e >= 100 {
+        3
+    } else if e >= 10 {
+        2
+    } else {
+        1
+    };
+    for k in 0..width {
+        out[n + width - 1 - k] = b'0' + (e / 10u32.pow(k as u32) % 10) as u8;
+    }
+    n + width
 }
 
 /// Values reserved up front by an in-memory recorder at most (128 MiB); a longer series grows
@@ -267,5 +402,91 @@ impl<S: RowSink> Recorder<S> {
             *slot = c * (theta(b) - theta(a));
         }
         self.sink.row(&self.row)
+    }
+}
+
+#[cfg(test)]
+mod write_exp_tests {
+    use super::*;
+
+    fn check(v: f64) {
+        let mut out = [0u8; EXP_MAX_LEN + 1];
+        let n = write_exp(v, &mut out);
+        let ours = std::str::from_utf8(&out[..n]).expect("ASCII");
+        assert_eq!(ours, format!("{v:e}"), "bits {:#018x}", v.to_bits());
+    }
+
+    #[test]
+    fn writes_what_the_standard_exponent_format_writes() {
+        // The reference is `core::fmt`'s `{:e}`, an independent implementation (Grisu with
+        // Dragon4 fallback). Special values, both zeros, the extremes, subnormals, powers of
+        // two and of ten and their neighbours, integers, then random bit patterns and random
+        // values of the magnitudes a run writes.
+        for v in [
+            0.0,
+            -0.0,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MAX,
+            f64::MIN,
+            f64::MIN_POSITIVE,
+            f64::EPSILON,
+            5e-324,
+            -5e-324,
+            1.0,
+            -1.0,
+            0.1,
+            0.3,
+            2.0 / 3.0,
+            1e16,
+            1e15,
+            123456789012345680.0,
+            9.416607085429208e-5,
+            1.4999999999999996e1,
+        ] {
+            check(v);
+        }
+        for e in -330..310 {
+            let p = 10f64.powi(e);
+            for v in [
+                p,
+                p * 1.5,
+                p * 9.999999999999999,
+                f64::from_bits(p.to_bits() + 1),
+            ] {
+                check(v);
+                check(-v);
+            }
+        }
+        for e in -1074..1024 {
+            check(2f64.powi(e));
+        }
+        for i in 0..10_000 {
+            check(i as f64);
+            check(-(i as f64) * 0.25);
+        }
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for _ in 0..300_000 {
+            check(f64::from_bits(next()));
+            let u = (next() >> 11) as f64 / (1u64 << 53) as f64;
+            let e = (next() % 40) as i32 - 20;
+            check((u - 0.5) * 10f64.powi(e));
+        }
+    }
+
+    #[test]
+    fn a_row_is_its_values_joined_by_commas() {
+        let mut sink = CsvSink::new(Vec::new(), &["a".into(), "b".into(), "c".into()]).unwrap();
+        sink.row(&[0.0, -1.5e-7, 15.0]).unwrap();
+        sink.row(&[f64::NAN, 2.0, f64::NEG_INFINITY]).unwrap();
+        let text = String::from_utf8(sink.finish().unwrap()).unwrap();
+        assert_eq!(text, "a,b,c\n0e0,-1.5e-7,1.5e1\nNaN,2e0,-inf\n");
     }
 }

@@ -219,6 +219,7 @@ impl super::dispatch::StepLoop for CentralScheme {
         let mut q_prev2 = PaddedVector::zeros(n, b);
         let mut q_next = PaddedVector::zeros(n, b);
         let mut work = PaddedVector::zeros(n, b);
+        let mut a_work = self.a_factor.solve_work();
         let mut f = vec![0.0; n];
         // Newton workspace.
         let mut fu = vec![0.0; kk];
@@ -266,7 +267,7 @@ impl super::dispatch::StepLoop for CentralScheme {
                 self.b_current.mul_add_padded(1.0, q.padded(), r);
                 self.b_previous.mul_add_padded(1.0, q_prev.padded(), r);
             }
-            self.a_factor.solve_padded(&mut q_next);
+            self.a_factor.solve_padded_with(&mut q_next, &mut a_work);
 
             // Newton on the implicit forces f_u: v_u = v0 + (Δt/2) G_uu f_u.
             for (j, &p) in self.positions.iter().enumerate() {

@@ -6,7 +6,7 @@
 
 use crate::forces::top_drive::TopDrive;
 use crate::linalg::banded::NotPositiveDefinite;
-use crate::linalg::{BandedCholesky, BandedMatrix, CsrMatrix, Ordering, PaddedVector};
+use crate::linalg::{BandedCholesky, BandedMatrix, CsrMatrix, Ordering, PaddedVector, SolveWork};
 use crate::model::{ForceReport, Lanes, Model};
 use std::ops::ControlFlow;
 
@@ -493,6 +493,7 @@ impl super::dispatch::StepLoop for PaperScheme {
         let mut q_next = PaddedVector::zeros(n, b);
         let mut f = vec![0.0; n];
         let mut acc = PaddedVector::zeros(n, b);
+        let (mut a_work, mut m_work) = (self.a_factor.solve_work(), self.m_factor.solve_work());
         ord.gather(q0, q.inner_mut());
         ord.gather(q_dot0, q_dot.inner_mut());
 
@@ -512,7 +513,7 @@ impl super::dispatch::StepLoop for PaperScheme {
                 &mut f_nat,
             );
             ord.gather(&f_nat, &mut f);
-            self.acceleration(&f, &q, &q_dot, &mut acc);
+            self.acceleration(&f, &q, &q_dot, &mut acc, &mut m_work);
             if step == 0 {
                 // Step 4: q₋₁ = q₀ − Δt q̇₀ + Δt²/2 q̈₀.
                 for ((p, &x), (&v, &a)) in q_prev
@@ -556,7 +557,7 @@ impl super::dispatch::StepLoop for PaperScheme {
                 self.b_current.mul_add_padded(1.0, q.padded(), r);
                 self.b_previous.mul_add_padded(1.0, q_prev.padded(), r);
             }
-            self.a_factor.solve_padded(&mut q_next);
+            self.a_factor.solve_padded_with(&mut q_next, &mut a_work);
             // Eq. 51 (leapfrog current) with V_c and φ̇_top at t_i (q̇_i, before eq. 48).
             if let Some((td, _)) = &motor {
                 let top_speed_i = top_theta.map_or(0.0, |d| q_dot_nat[d]);
@@ -596,12 +597,13 @@ impl PaperScheme {
         q: &PaddedVector,
         q_dot: &PaddedVector,
         acc: &mut PaddedVector,
+        work: &mut SolveWork,
     ) {
         let a = acc.inner_mut();
         a.copy_from_slice(f);
         self.damping.mul_add_padded(-1.0, q_dot.padded(), a);
         self.stiffness.mul_add_padded(-1.0, q.padded(), a);
-        self.m_factor.solve_padded(acc);
+        self.m_factor.solve_padded_with(acc, work);
     }
 }
 
