@@ -501,14 +501,52 @@ impl Model {
         x_dot: f64,
         phi_dot: f64,
     ) -> BitRockForces {
-        if op.off_bottom {
+        self.bit_rock_on(op, x, phi).forces(x_dot, phi_dot)
+    }
+
+    /// The bit–rock law at the bit's displacement `x` and twist `phi`, as a law of their rates
+    /// ([`BitRockOn::forces`]): the formation's surface phase `sin, cos(n_b φ)` is formed here,
+    /// once, for the Newton iterates of a step that share `x` and `φ`.
+    #[inline(always)]
+    pub fn bit_rock_on(&self, op: &OperatingPoint, x: f64, phi: f64) -> BitRockOn<'_> {
+        BitRockOn {
+            rock: &self.rock,
+            bit: &self.bit,
+            off_bottom: op.off_bottom,
+            cutting_term: op.cutting_term,
+            x,
+            phase: if op.off_bottom {
+                (0.0, 0.0)
+            } else {
+                self.rock.surface_phase(phi)
+            },
+        }
+    }
+}
+
+/// The bit–rock law at fixed displacements ([`Model::bit_rock_on`]).
+#[derive(Debug, Clone, Copy)]
+pub struct BitRockOn<'a> {
+    rock: &'a RockContact,
+    bit: &'a BitLaw,
+    off_bottom: bool,
+    cutting_term: f64,
+    x: f64,
+    phase: (f64, f64),
+}
+
+impl BitRockOn<'_> {
+    /// WOB, TOB and their rate derivatives at the rates `x_dot`, `phi_dot` (eqs. 21–27).
+    #[inline(always)]
+    pub fn forces(&self, x_dot: f64, phi_dot: f64) -> BitRockForces {
+        if self.off_bottom {
             return BitRockForces::default();
         }
         // The surface phase and the friction once for all the laws that read them (the same
         // values, and `tob` the same product, as `weight_on_bit` and `torque_on_bit` form).
-        let phase = self.rock.surface_phase(phi);
+        let (x, phase) = (self.x, self.phase);
         let wob = self.rock.weight_on_bit_on(x, x_dot, phase, phi_dot);
-        let friction = self.bit.friction(phi_dot) + op.cutting_term;
+        let friction = self.bit.friction(phi_dot) + self.cutting_term;
         let r = self.bit.radius;
         let tob = wob * r * friction;
         let (dwob_dx_dot, dwob_dphi_dot) = self

@@ -368,3 +368,73 @@ fn paper_central_and_reference_agree_on_the_paper_cases() {
         }
     }
 }
+
+#[test]
+fn the_implicit_law_prepared_once_per_step_gives_the_bits_of_the_implicit_forces() {
+    // `implicit_law` (single runs) and `implicit_law_lane` (batched runs) form the formation's
+    // surface phase once per step; at every rate they must return exactly what
+    // `implicit_forces` returns, and that must be the bit–rock law of docs/model.md §7 written
+    // out here: WOB = max(0, k_c (x − s) + c_r (ẋ − ṡ)) with s = s₀ sin(n_b φ), zero above
+    // the surface, and TOB = WOB r_b (μ(φ̇) + ξ).
+    use drillsim::case::{BUILTIN_CASE_NAME, BUILTIN_CASE_TOML, parse_case};
+    use drillsim::model::Lanes;
+    let (case, _) = parse_case(BUILTIN_CASE_NAME, BUILTIN_CASE_TOML).unwrap();
+    let m = Model::new(&case).unwrap();
+    let n = m.n_dofs();
+    let (du, dt) = (m.dofs.bit_u, m.dofs.bit_theta);
+    let rock = &m.rock;
+    let op = 0usize;
+    let cutting = m.schedule.point(op).cutting_term;
+    let mut state = 12345u64;
+    let mut uniform = |a: f64, b: f64| {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        a + (b - a) * ((state >> 11) as f64 / (1u64 << 53) as f64)
+    };
+    const W: usize = 4;
+    let map: Vec<usize> = (0..n).map(|d| (d * 7) % n).collect();
+    let mut rows = vec![[0.0; W]; n];
+    for _ in 0..50 {
+        let mut q = vec![0.0; n];
+        let phi = uniform(-6.0, 6.0);
+        let s = rock.surface_amplitude * (rock.lobes * phi).sin();
+        // On the rock, just above it, and deep in it.
+        q[du] = s + uniform(-2e-4, 4e-4);
+        q[dt] = phi;
+        let lane = (phi.abs() * 10.0) as usize % W;
+        for (d, &r) in map.iter().enumerate() {
+            rows[r][lane] = q[d];
+        }
+        let lanes = Lanes {
+            map: &map,
+            rows: &rows,
+        };
+        let mut scratch = vec![0.0; n];
+        let mut law = m.implicit_law(op, &q);
+        for _ in 0..5 {
+            let v = [uniform(-0.02, 0.02), uniform(-5.0, 40.0)];
+            let (mut f0, mut d0) = ([0.0; 2], [0.0; 4]);
+            let r0 = m.implicit_forces(op, &q, &v, &mut f0, &mut d0);
+            let (mut f1, mut d1) = ([0.0; 2], [0.0; 4]);
+            let r1 = law(&v, &mut f1, &mut d1);
+            let (mut f2, mut d2) = ([0.0; 2], [0.0; 4]);
+            let r2 = m.implicit_law_lane(op, lanes, lane, &mut scratch)(&v, &mut f2, &mut d2);
+            let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!((bits(&f1), bits(&d1), r1), (bits(&f0), bits(&d0), r0));
+            assert_eq!((bits(&f2), bits(&d2), r2), (bits(&f0), bits(&d0), r0));
+            // The law itself.
+            let (x, xd) = (q[du], v[0]);
+            let s_dot = rock.surface_amplitude * rock.lobes * (rock.lobes * phi).cos() * v[1];
+            let wob = if x < s {
+                0.0
+            } else {
+                (rock.stiffness * (x - s) + rock.damping * (xd - s_dot)).max(0.0)
+            };
+            let tob = wob * m.bit.radius * (m.bit.friction(v[1]) + cutting);
+            assert!((r0.wob - wob).abs() <= 1e-12 * wob.abs().max(1.0), "wob");
+            assert!((r0.tob - tob).abs() <= 1e-12 * tob.abs().max(1.0), "tob");
+            assert_eq!((f0[0], f0[1]), (-r0.wob, -r0.tob));
+        }
+    }
+}

@@ -50,7 +50,9 @@ fn write_row(w: &mut dyn Write, values: impl Iterator<Item = f64>) -> std::io::R
             w.write_all(b",")?;
         }
         first = false;
-        write!(w, "{v:e}")?;
+        let mut text = [0u8; crate::output::channels::EXP_MAX_LEN + 1];
+        let len = crate::output::channels::write_exp(v, &mut text);
+        w.write_all(&text[..len])?;
     }
     w.write_all(b"\n")
 }

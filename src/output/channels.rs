@@ -160,7 +160,7 @@ fn short_in_decimal(v: f64) -> bool {
             return true;
         }
         let mut d = (m as u128) << e;
-        while d % 10 == 0 {
+        while d.is_multiple_of(10) {
             d /= 10;
         }
         d < LIMIT
@@ -241,7 +241,7 @@ pub fn write_exp(v: f64, out: &mut [u8; EXP_MAX_LEN + 1]) -> usize {
     // read back as `v`, `ryu` takes the even one and `core::fmt` the one above: only an even
     // last digit can be such a tie, and only a value whose exact decimal expansion is that
     // short; those few take `core::fmt`'s own path.
-    if last + 1 >= 16 && (significant[last] - b'0') % 2 == 0 && short_in_decimal(v) {
+    if last + 1 >= 16 && (significant[last] - b'0').is_multiple_of(2) && short_in_decimal(v) {
         use std::io::Write as _;
         let mut cursor = std::io::Cursor::new(&mut out[..]);
         write!(cursor, "{v:e}").expect("a double fits the buffer");

@@ -283,7 +283,7 @@ impl super::dispatch::StepLoop for CentralScheme {
                 &v0,
                 &mut fu,
                 &mut newton_work,
-                |vu, g, dg| system.implicit_forces(op, &q_nat, vu, g, dg),
+                system.implicit_law(op, &q_nat),
             );
             let Some((mut report, current, drive_torque)) = solved else {
                 return Err(Divergence {

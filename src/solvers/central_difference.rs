@@ -80,26 +80,36 @@ pub trait Dynamics {
         });
     }
 
-    /// [`Self::implicit_forces`] for lane `lane` of `W` states side by side ([`Lanes`]); the
-    /// default gathers the lane's displacements into `scratch` (at least `n` long).
+    /// [`Self::implicit_forces`] at fixed displacements `q`, as a law of the rates `v` alone
+    /// (`law(v, f, ∂f/∂v)`): what depends on `q` only is formed once, before the `central`
+    /// scheme's Newton iterates of a step evaluate the law (docs/model.md §12.2), with the
+    /// values of `implicit_forces` at each. The default calls `implicit_forces`.
     #[inline]
-    #[allow(clippy::too_many_arguments)]
-    fn implicit_forces_lane<const W: usize>(
-        &self,
+    fn implicit_law<'a>(
+        &'a self,
         index: usize,
-        q: Lanes<'_, W>,
+        q: &'a [f64],
+    ) -> impl FnMut(&[f64], &mut [f64], &mut [f64]) -> ForceReport + 'a {
+        move |v, f, dfdv| self.implicit_forces(index, q, v, f, dfdv)
+    }
+
+    /// [`Self::implicit_law`] for lane `lane` of `W` states side by side ([`Lanes`]); the
+    /// default gathers the lane's displacements into `scratch` (at least `n` long), once.
+    #[inline]
+    fn implicit_law_lane<'a, const W: usize>(
+        &'a self,
+        index: usize,
+        q: Lanes<'a, W>,
         lane: usize,
-        v: &[f64],
-        f: &mut [f64],
-        dfdv: &mut [f64],
-        scratch: &mut [f64],
-    ) -> ForceReport {
+        scratch: &'a mut [f64],
+    ) -> impl FnMut(&[f64], &mut [f64], &mut [f64]) -> ForceReport + 'a {
         let n = q.map.len();
         let qn = &mut scratch[..n];
         for (d, x) in qn.iter_mut().enumerate() {
             *x = q.at(d, lane);
         }
-        self.implicit_forces(index, qn, v, f, dfdv)
+        let qn: &'a [f64] = qn;
+        move |v, f, dfdv| self.implicit_forces(index, qn, v, f, dfdv)
     }
 
     /// DOFs whose forces depend stiffly on their rates and are solved implicitly by the `central`
@@ -263,25 +273,20 @@ impl Dynamics for Model {
         );
     }
     #[inline]
-    fn implicit_forces_lane<const W: usize>(
-        &self,
+    fn implicit_law_lane<'a, const W: usize>(
+        &'a self,
         index: usize,
-        q: Lanes<'_, W>,
+        q: Lanes<'a, W>,
         lane: usize,
-        v: &[f64],
-        f: &mut [f64],
-        dfdv: &mut [f64],
-        _scratch: &mut [f64],
-    ) -> ForceReport {
+        _scratch: &'a mut [f64],
+    ) -> impl FnMut(&[f64], &mut [f64], &mut [f64]) -> ForceReport + 'a {
         let d = &self.dofs;
-        self.bit_rock_at(
+        let law = self.bit_rock_on(
             &self.schedule.point(index),
             q.at(d.bit_u, lane),
             q.at(d.bit_theta, lane),
-            v[0],
-            v[1],
-        )
-        .implicit_into(f, dfdv)
+        );
+        move |v, f, dfdv| law.forces(v[0], v[1]).implicit_into(f, dfdv)
     }
     #[inline]
     fn explicit_forces(
@@ -305,6 +310,16 @@ impl Dynamics for Model {
     ) -> ForceReport {
         self.bit_rock(&self.schedule.point(index), q, v[0], v[1])
             .implicit_into(f, dfdv)
+    }
+    #[inline]
+    fn implicit_law<'a>(
+        &'a self,
+        index: usize,
+        q: &'a [f64],
+    ) -> impl FnMut(&[f64], &mut [f64], &mut [f64]) -> ForceReport + 'a {
+        let d = &self.dofs;
+        let law = self.bit_rock_on(&self.schedule.point(index), q[d.bit_u], q[d.bit_theta]);
+        move |v, f, dfdv| law.forces(v[0], v[1]).implicit_into(f, dfdv)
     }
 }
 

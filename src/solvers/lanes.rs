@@ -675,9 +675,7 @@ impl super::CentralScheme {
                     &v0,
                     &mut fu[l],
                     &mut newton_work,
-                    |vu, g, dg| {
-                        systems[l].implicit_forces_lane(op[l], lanes_q, l, vu, g, dg, &mut scratch)
-                    },
+                    systems[l].implicit_law_lane(op[l], lanes_q, l, &mut scratch),
                 );
                 match solved {
                     Some((r, c, t)) => {
