@@ -134,6 +134,12 @@ pub enum RunError {
         /// Run length.
         duration: f64,
     },
+    /// More metrics windows than [`MAX_WINDOWS`].
+    #[error("{count} metrics windows: at most {MAX_WINDOWS} (each is tracked at every step)")]
+    TooManyWindows {
+        /// Windows asked for.
+        count: usize,
+    },
     /// A numerical failure before the run (e.g. a matrix not positive definite).
     #[error("{0}")]
     Numerical(String),
@@ -178,8 +184,18 @@ pub struct RunResult {
     pub adaptive: Option<AdaptiveStats>,
 }
 
+/// Most metrics windows a run takes: each is updated at every step of the run and reported in
+/// `summary.json` and on the console, so a run with thousands of them would crawl and print for
+/// pages (a mistake, not a use).
+pub const MAX_WINDOWS: usize = 64;
+
 /// Checks a request against the model before any work: windows inside the run and a stable step.
 pub fn check_request(model: &Model, req: &RunRequest) -> Result<StabilityLimits, RunError> {
+    if req.windows.len() > MAX_WINDOWS {
+        return Err(RunError::TooManyWindows {
+            count: req.windows.len(),
+        });
+    }
     for w in &req.windows {
         let ok = w.t0.is_finite()
             && w.t1.is_finite()

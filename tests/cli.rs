@@ -161,6 +161,47 @@ fn windows_and_overrides_are_honoured() {
 }
 
 #[test]
+fn at_most_64_windows_are_taken_and_more_are_refused_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = "examples/qiu-yang-2013/mc-s0-200.toml";
+    let windows = |count: usize| -> Vec<String> {
+        (0..count)
+            .flat_map(|k| {
+                [
+                    "--window".to_string(),
+                    format!("0:{}", 0.1 + 0.001 * k as f64),
+                ]
+            })
+            .collect()
+    };
+    for (cmd, extra) in [("run", vec![]), ("mc", vec![case, "--samples", "2"])] {
+        let out = dir.path().join(format!("{cmd}-65"));
+        let mut args = vec![cmd];
+        args.extend(extra.iter().copied());
+        let many = windows(65);
+        args.extend(["--duration", "0.2", "--out", out.to_str().unwrap()]);
+        args.extend(many.iter().map(String::as_str));
+        let o = drillsim(&args);
+        assert_eq!(o.status.code(), Some(2), "{cmd}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("--window given 65 times: at most 64 windows"),
+            "{cmd}: {}",
+            stderr(&o)
+        );
+        assert!(!out.exists(), "{cmd}: nothing is written");
+    }
+    let out = dir.path().join("run-64");
+    let many = windows(64);
+    let mut args = vec!["run", "--duration", "0.2", "--out", out.to_str().unwrap()];
+    args.extend(many.iter().map(String::as_str));
+    let o = drillsim(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["windows"].as_array().unwrap().len(), 64);
+}
+
+#[test]
 fn static_command_prints_the_state_and_json() {
     let o = drillsim(&["static"]);
     assert!(o.status.success(), "{}", stderr(&o));

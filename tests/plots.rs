@@ -215,6 +215,42 @@ fn mc_without_kept_paths_skips_only_the_path_figure() {
 }
 
 #[test]
+fn plot_and_report_refuse_a_time_series_cut_short_at_a_line_end() {
+    // A finished 2-s run, then its timeseries.csv cut after 30 of its rows (whole lines, so the
+    // CSV itself reads cleanly): both commands must refuse it, exit 2, name the file and the
+    // time it ends at, and write nothing; the whole file plots.
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    drillsim(&["run", "--duration", "2", "--out", &s(&dir)]);
+    let path = dir.join("timeseries.csv");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(lines.len() > 40, "rows: {}", lines.len());
+    let cut: String = lines[..31].iter().map(|l| format!("{l}\n")).collect();
+    let last_time = lines[30].split(',').next().unwrap().parse::<f64>().unwrap();
+    std::fs::write(&path, cut).unwrap();
+    for cmd in ["plot", "report"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_drillsim"))
+            .args([cmd, &s(&dir)])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{cmd}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("timeseries.csv") && err.contains("cut short"),
+            "{cmd}: the message names the file and says why: {err}"
+        );
+        assert!(
+            err.contains(&format!("t = {last_time} s")),
+            "{cmd}: the message gives where it ends ({last_time}): {err}"
+        );
+    }
+    assert!(!dir.join("plots").exists() && !dir.join("report.html").exists());
+    std::fs::write(&path, &text).unwrap();
+    drillsim(&["plot", &s(&dir)]);
+}
+
+#[test]
 fn plot_refuses_a_folder_that_is_not_an_output() {
     let tmp = tempfile::tempdir().unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_drillsim"))

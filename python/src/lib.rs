@@ -661,6 +661,10 @@ fn run_refusal(py: Python<'_>, e: RunError, from_args: bool, source: &CaseSource
                 )
             }
         }
+        RunError::TooManyWindows { count } => value_error(format!(
+            "windows: {count} given, at most {} (each is tracked at every step)",
+            drillsim::simulation::MAX_WINDOWS
+        )),
         RunError::WindowOutsideRun { t0, t1, duration } => value_error(format!(
             "windows ({}, {}): must satisfy 0 ≤ t0 < t1 ≤ duration = {} s",
             fmt_num(t0),

@@ -24,8 +24,8 @@ pub struct RunArgs {
     /// Output folder (created if needed).
     #[arg(long, default_value = "drillsim-out")]
     pub out: PathBuf,
-    /// Metrics window `T0:T1` in seconds; repeat for several. Default: the second half of the run
-    /// after its last set-point change (of the whole run when there is none).
+    /// Metrics window `T0:T1` in seconds; repeat for several (at most 64). Default: the second
+    /// half of the run after its last set-point change (of the whole run when there is none).
     #[arg(long = "window", value_parser = parse_window, allow_hyphen_values = true)]
     pub windows: Vec<Window>,
     /// Override the simulated time [s].
@@ -132,6 +132,12 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
                 args.dt.is_some() || args.integrator.is_some(),
                 &source,
             ));
+        }
+        Err(RunError::TooManyWindows { count }) => {
+            return Err(input_error(format!(
+                "--window given {count} times: at most {} windows (each is tracked at every step)",
+                drillsim::simulation::MAX_WINDOWS
+            )));
         }
         Err(RunError::WindowOutsideRun { t0, t1, duration }) => {
             return Err(input_error(format!(

@@ -275,6 +275,7 @@ pub fn read_output(dir: &Path) -> Result<Output, PlotError> {
         let summary: RunSummary =
             serde_json::from_value(value).map_err(|e| PlotError::parse(&summary_path, e))?;
         let series = read_table(&dir.join("timeseries.csv"))?;
+        check_complete(&series, &summary)?;
         let envelope_path = dir.join("profile_envelope.csv");
         let envelope = if envelope_path.is_file() {
             Some(read_table(&envelope_path)?)
@@ -288,6 +289,40 @@ pub fn read_output(dir: &Path) -> Result<Output, PlotError> {
             envelope,
         }))
     }
+}
+
+/// Refuses a `timeseries.csv` that ends before the run its `summary.json` records as finished
+/// (`status` `"ok"`): a run writes a row at least every output interval up to its end, so a
+/// last row more than one interval (the spacing of the first two rows) before `duration_s`
+/// means the file was cut short after the run — at a line's end, where the CSV reader sees
+/// nothing wrong. Figures of the part would look complete.
+fn check_complete(series: &Table, summary: &RunSummary) -> Result<(), PlotError> {
+    if summary.status != "ok" {
+        return Ok(());
+    }
+    let time = series.col("time_s")?;
+    let truncated = match time {
+        [] => summary.duration_s > 0.0,
+        [_] => false,
+        [t0, t1, ..] => {
+            let (spacing, last) = (t1 - t0, time[time.len() - 1]);
+            last < summary.duration_s - spacing * (1.0 + 1e-9) - 1e-12 * summary.duration_s
+        }
+    };
+    if truncated {
+        return Err(PlotError::Parse {
+            path: series.path.clone(),
+            message: format!(
+                "ends at t = {} s after {} rows, but summary.json records a finished run of {} s \
+                 (status ok): the file was cut short; run the case again",
+                time.last()
+                    .map_or("(no rows)".to_string(), |t| t.to_string()),
+                time.len(),
+                summary.duration_s
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// Reads a deterministic run's `timeseries.csv` from `dir` (a reference for Monte Carlo figures).
