@@ -371,10 +371,14 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
     }
     let spec = req.spec();
     let rows = spec.rows();
+    // The checkpoint is kept until the run ends: one block per BLOCK samples of this process.
+    let own_samples = range.as_ref().map_or(req.samples, |r| r.end - r.start);
+    let blocks = own_samples.div_ceil(drillsim::monte_carlo::stats::BLOCK);
     let disk = (req.keep_paths as f64 * (MC_CHANNELS.len() + 2) as f64
         + (4 * MC_CHANNELS.len() + 1) as f64)
         * rows as f64
-        * 20.0;
+        * 20.0
+        + drillsim::monte_carlo::files::checkpoint_bytes_bound(blocks, rows, source.text.len());
     if let Some(free) = disk_free_bytes(dir.staging())
         && disk > free as f64
     {
@@ -382,11 +386,13 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
             dir.discard();
         }
         return Err(input_error(format!(
-            "--out {}: stats.csv and the {} kept paths of paths.csv would take about {} ({rows} \
-             output times over --duration {} s); the file system has {} free: lower \
-             --keep-paths, shorten --duration, raise simulation.output_interval_s or free space",
+            "--out {}: stats.csv, the {} kept paths of paths.csv and the checkpoint of {blocks} \
+             blocks of {} samples would take about {} ({rows} output times over --duration {} \
+             s); the file system has {} free: lower --keep-paths or --samples, shorten \
+             --duration, raise simulation.output_interval_s or free space",
             args.out.display(),
             req.keep_paths,
+            drillsim::monte_carlo::stats::BLOCK,
             human_bytes(disk),
             fmt_num(req.run.duration),
             human_bytes(free as f64)

@@ -571,6 +571,19 @@ pub fn write_checkpoint_run(
     write_durably(&dir.join("run.json"), &run)
 }
 
+/// Most bytes a checkpoint of `blocks` blocks over `rows` output times takes on disk: `run.json`
+/// with the times and the case (`case_bytes` of TOML, at most six characters each once escaped
+/// in JSON), and per block the mean and the sum of squared deviations of every (output time,
+/// channel), each number at most 24 characters and a comma in JSON, with a kilobyte of identity
+/// and digests per file (a test writes the longest numbers and checks the bound).
+pub fn checkpoint_bytes_bound(blocks: u64, rows: usize, case_bytes: usize) -> f64 {
+    const PER_NUMBER: f64 = 25.0;
+    const PER_FILE: f64 = 1024.0;
+    let cells = (rows * super::MC_CHANNELS.len()) as f64;
+    let run = rows as f64 * PER_NUMBER + 6.0 * case_bytes as f64 + PER_FILE;
+    run + blocks as f64 * (2.0 * cells * PER_NUMBER + PER_FILE)
+}
+
 /// Writes block `index` of a checkpoint.
 pub fn write_checkpoint_block(
     dir: &Path,
@@ -702,4 +715,62 @@ pub fn write_path_rows(
         write_row(w, std::iter::once(t).chain(row.iter().copied()))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_checkpoint_bound_holds_for_the_longest_numbers() {
+        // A checkpoint written by the real writers with numbers of the most characters JSON
+        // needs (a sign, seventeen digits, a three-digit negative exponent) and a case text of
+        // quotes, backslashes and control characters: its files must fit the bound, and the
+        // bound must not be loose by more than a fifth.
+        let dir = tempfile::tempdir().unwrap();
+        let rows = 57;
+        let cells = rows * crate::monte_carlo::MC_CHANNELS.len();
+        let long = -1.2345678901234567e-300;
+        let case_text = "\"\\\u{1}\n".repeat(50);
+        let identity = McIdentity {
+            version: "0.1.0".into(),
+            case_text: case_text.clone(),
+            samples: 1_000_000,
+            sample_start: 999_000,
+            sample_end: 1_000_000,
+            s0: long,
+            seed: u64::MAX,
+            integrator: "central".into(),
+            dt: long,
+            n_steps: u64::MAX,
+            output_every: u64::MAX,
+            keep_paths: u64::MAX,
+            block_size: 16,
+            channels: crate::monte_carlo::MC_CHANNELS
+                .iter()
+                .map(|c| c.to_string())
+                .collect(),
+        };
+        let times = vec![long; rows];
+        write_checkpoint_run(dir.path(), &identity, &times).unwrap();
+        let blocks = 3;
+        for b in 0..blocks {
+            let acc = crate::monte_carlo::stats::Accumulator {
+                count: 16,
+                mean: vec![long; cells],
+                m2: vec![long; cells],
+            };
+            write_checkpoint_block(dir.path(), u64::MAX - b, &acc, u64::MAX, long).unwrap();
+        }
+        let written: u64 = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().metadata().unwrap().len())
+            .sum();
+        let bound = checkpoint_bytes_bound(blocks, rows, case_text.len());
+        assert!(written as f64 <= bound, "{written} bytes > bound {bound}");
+        assert!(
+            written as f64 >= 0.8 * bound - 6.0 * case_text.len() as f64,
+            "{written} vs {bound}"
+        );
+    }
 }
