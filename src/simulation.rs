@@ -189,7 +189,8 @@ pub struct RunResult {
 /// pages (a mistake, not a use).
 pub const MAX_WINDOWS: usize = 64;
 
-/// Checks a request against the model before any work: windows inside the run and a stable step.
+/// Checks a request against the model before any work: at most [`MAX_WINDOWS`] windows, each
+/// inside the run, and a stable step.
 pub fn check_request(model: &Model, req: &RunRequest) -> Result<StabilityLimits, RunError> {
     if req.windows.len() > MAX_WINDOWS {
         return Err(RunError::TooManyWindows {

@@ -371,29 +371,57 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
     }
     let spec = req.spec();
     let rows = spec.rows();
-    // The checkpoint is kept until the run ends: one block per BLOCK samples of this process.
+    // The checkpoint is kept until the run ends: one block per BLOCK samples of this process. A
+    // part writes partial.json (its blocks' statistics again) instead of stats.csv and paths.
     let own_samples = range.as_ref().map_or(req.samples, |r| r.end - r.start);
     let blocks = own_samples.div_ceil(drillsim::monte_carlo::stats::BLOCK);
-    let disk = (req.keep_paths as f64 * (MC_CHANNELS.len() + 2) as f64
-        + (4 * MC_CHANNELS.len() + 1) as f64)
-        * rows as f64
-        * 20.0
-        + drillsim::monte_carlo::files::checkpoint_bytes_bound(blocks, rows, source.text.len());
+    let checkpoint =
+        drillsim::monte_carlo::files::checkpoint_bytes_bound(blocks, rows, source.text.len());
+    let outputs = if range.is_some() {
+        checkpoint
+    } else {
+        (req.keep_paths as f64 * (MC_CHANNELS.len() + 2) as f64
+            + (4 * MC_CHANNELS.len() + 1) as f64)
+            * rows as f64
+            * 24.0
+    };
+    // On --resume the finished blocks and paths are on the disk already (and out of its free
+    // space).
+    let present = if args.resume {
+        tree_bytes(dir.staging()) as f64
+    } else {
+        0.0
+    };
+    let disk = (outputs + checkpoint - present).max(0.0);
     if let Some(free) = disk_free_bytes(dir.staging())
         && disk > free as f64
     {
         if !args.resume {
             dir.discard();
         }
+        let what = if range.is_some() {
+            "partial.json".to_string()
+        } else {
+            format!("stats.csv, the {} kept paths of paths.csv", req.keep_paths)
+        };
+        let advice = if args.resume {
+            "free space (the run's settings are fixed once it has started)"
+        } else {
+            "lower --keep-paths or --samples, shorten --duration, raise \
+             simulation.output_interval_s or free space"
+        };
         return Err(input_error(format!(
-            "--out {}: stats.csv, the {} kept paths of paths.csv and the checkpoint of {blocks} \
-             blocks of {} samples would take about {} ({rows} output times over --duration {} \
-             s); the file system has {} free: lower --keep-paths or --samples, shorten \
-             --duration, raise simulation.output_interval_s or free space",
+            "--out {}: {what} and the checkpoint of {blocks} blocks of {} samples would take \
+             about {}{} ({rows} output times over --duration {} s); the file system has {} \
+             free: {advice}",
             args.out.display(),
-            req.keep_paths,
             drillsim::monte_carlo::stats::BLOCK,
             human_bytes(disk),
+            if args.resume {
+                " beyond what is already written"
+            } else {
+                ""
+            },
             fmt_num(req.run.duration),
             human_bytes(free as f64)
         )));
@@ -843,4 +871,26 @@ mod tests {
             );
         }
     }
+}
+
+/// Bytes of the files under `dir` (two levels: the staged outputs and the checkpoint folder), 0
+/// where unreadable.
+fn tree_bytes(dir: &std::path::Path) -> u64 {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    entries
+        .flatten()
+        .map(|e| match e.metadata() {
+            Ok(m) if m.is_dir() => std::fs::read_dir(e.path()).map_or(0, |sub| {
+                sub.flatten()
+                    .filter_map(|f| f.metadata().ok())
+                    .filter(|m| m.is_file())
+                    .map(|m| m.len())
+                    .sum()
+            }),
+            Ok(m) => m.len(),
+            Err(_) => 0,
+        })
+        .sum()
 }

@@ -606,7 +606,9 @@ const LANES: usize = 4;
 /// becomes `x_i / L_ii − Σ_p c[i,p] w_p` with `w` the lane's three previous unknowns (farthest
 /// first), carried in registers. The forward sweep gathers its rows from `body` and leaves them
 /// in `stage[k]` (the lanes' rows side by side), where the backward sweep reads them before it
-/// scatters its own back to `body`: one gather and one scatter per row, not two of each.
+/// scatters its own back to `body`: one gather and one scatter per row, not two of each. Each
+/// lane reads only its own rows (padding rows included), so a NaN in one lane no longer reaches
+/// the others through the shared dummy row `n`; finite values are unchanged to the bit.
 #[inline(always)]
 fn sweep_lanes_staged(body: &mut [f64], lanes: &Lanes, stage: &mut [[f64; LANES]]) {
     let stage = &mut stage[..lanes.len];

@@ -101,6 +101,8 @@ impl RowSink for TimeSeries {
 pub struct CsvSink<W: std::io::Write> {
     w: W,
     rows: u64,
+    /// The row being written (its capacity kept from row to row).
+    line: Vec<u8>,
 }
 
 impl<W: std::io::Write> CsvSink<W> {
@@ -108,7 +110,8 @@ impl<W: std::io::Write> CsvSink<W> {
     pub fn new(mut w: W, columns: &[String]) -> std::io::Result<Self> {
         w.write_all(columns.join(",").as_bytes())?;
         w.write_all(b"\n")?;
-        Ok(Self { w, rows: 0 })
+        let line = Vec::with_capacity(columns.len() * (EXP_MAX_LEN + 1) + 1);
+        Ok(Self { w, rows: 0, line })
     }
 
     /// Rows written so far.
@@ -125,16 +128,17 @@ impl<W: std::io::Write> CsvSink<W> {
 
 impl<W: std::io::Write> RowSink for CsvSink<W> {
     fn row(&mut self, values: &[f64]) -> std::io::Result<()> {
-        let mut line = [0u8; EXP_MAX_LEN + 1];
+        self.line.clear();
+        let mut text = [0u8; EXP_MAX_LEN + 1];
         for (k, &v) in values.iter().enumerate() {
-            let len = write_exp(v, &mut line);
-            let end = if k + 1 == values.len() { b'\n' } else { b',' };
-            line[len] = end;
-            self.w.write_all(&line[..=len])?;
+            if k > 0 {
+                self.line.push(b',');
+            }
+            let len = write_exp(v, &mut text);
+            self.line.extend_from_slice(&text[..len]);
         }
-        if values.is_empty() {
-            self.w.write_all(b"\n")?;
-        }
+        self.line.push(b'\n');
+        self.w.write_all(&self.line)?;
         self.rows += 1;
         Ok(())
     }
@@ -238,7 +242,8 @@ pub fn write_exp(v: f64, out: &mut [u8; EXP_MAX_LEN + 1]) -> usize {
         .rposition(|&c| c != b'0')
         .expect("a nonzero digit");
     // Where the exact value lies halfway between two candidates of 16 or 17 digits that both
-    // read back as `v`, `ryu` takes the even one and `core::fmt` the one above: only an even
+    // read back as `v`, `ryu` takes the even one and `core::fmt` (today) the one above — the
+    // test pins 2⁻²⁵ = 2.98023223876953125e-8, written 2.9802322387695313e-8 — : only an even
     // last digit can be such a tie, and only a value whose exact decimal expansion is that
     // short; those few take `core::fmt`'s own path.
     if last + 1 >= 16 && (significant[last] - b'0').is_multiple_of(2) && short_in_decimal(v) {
@@ -447,6 +452,10 @@ mod write_exp_tests {
         ] {
             check(v);
         }
+        // A tie, pinned: if `core::fmt` ever rounds ties to even, this says so here.
+        let mut out = [0u8; EXP_MAX_LEN + 1];
+        let n = write_exp(2f64.powi(-25), &mut out);
+        assert_eq!(&out[..n], b"2.9802322387695313e-8");
         for e in -330..310 {
             let p = 10f64.powi(e);
             for v in [

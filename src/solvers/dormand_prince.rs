@@ -25,7 +25,7 @@
 
 use crate::forces::top_drive::TopDrive;
 use crate::linalg::banded::NotPositiveDefinite;
-use crate::linalg::{BandedCholesky, BandedMatrix, Ordering, PaddedVector};
+use crate::linalg::{BandedCholesky, BandedMatrix, Ordering, PaddedVector, SolveWork};
 use crate::model::ForceReport;
 use crate::solvers::central_difference::{Divergence, Dynamics, Observer, StepView};
 
@@ -168,6 +168,8 @@ struct Rhs {
     q_pad: PaddedVector,
     v_pad: PaddedVector,
     acc: PaddedVector,
+    /// The workspace of `m_factor`'s solves.
+    m_work: SolveWork,
     /// Natural-order `q`, `q̇`, `F` for the forces and the observer.
     q_nat: Vec<f64>,
     v_nat: Vec<f64>,
@@ -216,7 +218,8 @@ impl Rhs {
             self.damping.mul_add_padded(-1.0, self.v_pad.padded(), a);
             self.stiffness.mul_add_padded(-1.0, self.q_pad.padded(), a);
         }
-        self.m_factor.solve_padded(&mut self.acc);
+        self.m_factor
+            .solve_padded_with(&mut self.acc, &mut self.m_work);
         dy[..n].copy_from_slice(v);
         dy[n..2 * n].copy_from_slice(self.acc.inner());
         if let Some(td) = &self.motor {
@@ -278,6 +281,7 @@ impl Dopri45 {
         let ord = Ordering::reverse_cuthill_mckee(&[m, k, c]);
         let b = ord.bandwidth(m).max(ord.bandwidth(k)).max(ord.bandwidth(c));
         let m_factor = BandedCholesky::new(m, &ord, b)?;
+        let m_work = m_factor.solve_work();
         let motor = system.motor();
         let inv = ord.old_to_new();
         let top_theta = motor.and_then(|(_, d)| d).map(|d| inv[d]);
@@ -294,6 +298,7 @@ impl Dopri45 {
                 q_pad: PaddedVector::zeros(n, b),
                 v_pad: PaddedVector::zeros(n, b),
                 acc: PaddedVector::zeros(n, b),
+                m_work,
                 q_nat: vec![0.0; n],
                 v_nat: vec![0.0; n],
                 f_nat: vec![0.0; n],
