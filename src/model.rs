@@ -536,6 +536,13 @@ pub struct BitRockOn<'a> {
 }
 
 impl BitRockOn<'_> {
+    /// [`Self::forces`] at the bit's rates `v = (ẋ, φ̇)` into the implicit solve's `f` and
+    /// `∂f/∂v` ([`BitRockForces::implicit_into`]).
+    #[inline(always)]
+    pub fn implicit_into(&self, v: &[f64], f: &mut [f64], dfdv: &mut [f64]) -> ForceReport {
+        self.forces(v[0], v[1]).implicit_into(f, dfdv)
+    }
+
     /// WOB, TOB and their rate derivatives at the rates `x_dot`, `phi_dot` (eqs. 21–27).
     #[inline(always)]
     pub fn forces(&self, x_dot: f64, phi_dot: f64) -> BitRockForces {

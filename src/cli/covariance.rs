@@ -103,10 +103,7 @@ pub fn run(args: CovarianceArgs) -> Result<(), CliError> {
         McError::Run(RunError::UnstableStep { dt, limits }) => {
             super::unstable_step(dt, &limits, args.dt.is_some(), &source)
         }
-        McError::Run(RunError::TooManyWindows { count }) => input_error(format!(
-            "--window given {count} times: at most {} windows (each is tracked at every step)",
-            drillsim::simulation::MAX_WINDOWS
-        )),
+        McError::Run(RunError::TooManyWindows { count }) => super::too_many_windows(count),
         McError::Run(RunError::WindowOutsideRun { t0, t1, duration }) => input_error(format!(
             "--window {}:{}: must satisfy 0 ≤ T0 < T1 ≤ duration = {} s",
             fmt_num(t0),

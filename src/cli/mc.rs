@@ -168,10 +168,7 @@ fn refusal(e: McError, args: &McArgs, source: &drillsim::case::CaseSource) -> Cl
             args.dt.is_some() || args.integrator.is_some(),
             source,
         ),
-        McError::Run(RunError::TooManyWindows { count }) => input_error(format!(
-            "--window given {count} times: at most {} windows (each is tracked at every step)",
-            drillsim::simulation::MAX_WINDOWS
-        )),
+        McError::Run(RunError::TooManyWindows { count }) => super::too_many_windows(count),
         McError::Run(RunError::WindowOutsideRun { t0, t1, duration }) => input_error(format!(
             "--window {}:{}: must satisfy 0 ≤ T0 < T1 ≤ duration = {} s",
             fmt_num(t0),
@@ -388,7 +385,7 @@ pub fn run(args: McArgs) -> Result<(), CliError> {
     // On --resume the finished blocks and paths are on the disk already (and out of its free
     // space).
     let present = if args.resume {
-        tree_bytes(dir.staging()) as f64
+        drillsim::output::staging::tree_bytes(dir.staging()) as f64
     } else {
         0.0
     };
@@ -871,26 +868,4 @@ mod tests {
             );
         }
     }
-}
-
-/// Bytes of the files under `dir` (two levels: the staged outputs and the checkpoint folder), 0
-/// where unreadable.
-fn tree_bytes(dir: &std::path::Path) -> u64 {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return 0;
-    };
-    entries
-        .flatten()
-        .map(|e| match e.metadata() {
-            Ok(m) if m.is_dir() => std::fs::read_dir(e.path()).map_or(0, |sub| {
-                sub.flatten()
-                    .filter_map(|f| f.metadata().ok())
-                    .filter(|m| m.is_file())
-                    .map(|m| m.len())
-                    .sum()
-            }),
-            Ok(m) => m.len(),
-            Err(_) => 0,
-        })
-        .sum()
 }

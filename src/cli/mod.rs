@@ -136,6 +136,14 @@ impl CliError {
     }
 }
 
+/// The refusal of more `--window`s than the run takes ([`drillsim::simulation::MAX_WINDOWS`]).
+pub fn too_many_windows(count: usize) -> CliError {
+    input_error(format!(
+        "--window given {count} times: at most {} windows (each is tracked at every step)",
+        drillsim::simulation::MAX_WINDOWS
+    ))
+}
+
 /// A bad-input error with a plain message.
 pub fn input_error(msg: impl std::fmt::Display) -> CliError {
     CliError::Input(miette::miette!("{msg}"))

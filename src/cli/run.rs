@@ -134,10 +134,7 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             ));
         }
         Err(RunError::TooManyWindows { count }) => {
-            return Err(input_error(format!(
-                "--window given {count} times: at most {} windows (each is tracked at every step)",
-                drillsim::simulation::MAX_WINDOWS
-            )));
+            return Err(super::too_many_windows(count));
         }
         Err(RunError::WindowOutsideRun { t0, t1, duration }) => {
             return Err(input_error(format!(

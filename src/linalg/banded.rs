@@ -617,12 +617,8 @@ fn sweep_lanes_staged(body: &mut [f64], lanes: &Lanes, stage: &mut [[f64; LANES]
         let rows: &[usize; LANES] = lanes.rows[k * LANES..(k + 1) * LANES]
             .try_into()
             .expect("LANES rows");
-        let (r, d) = (&lanes.fwd[k], &lanes.inv[k]);
         let x: [f64; LANES] = std::array::from_fn(|l| body[rows[l]]);
-        let mut s = [0.0f64; LANES];
-        for l in 0..LANES {
-            s[l] = x[l] * d[l] - r[0][l] * w0[l] - r[1][l] * w1[l] - r[2][l] * w2[l];
-        }
+        let s = lane_row(&x, &lanes.fwd[k], &lanes.inv[k], [&w0, &w1, &w2]);
         *out = s;
         (w0, w1, w2) = (w1, w2, s);
     }
@@ -631,16 +627,24 @@ fn sweep_lanes_staged(body: &mut [f64], lanes: &Lanes, stage: &mut [[f64; LANES]
         let rows: &[usize; LANES] = lanes.rows[k * LANES..(k + 1) * LANES]
             .try_into()
             .expect("LANES rows");
-        let (r, d) = (&lanes.bwd[k], &lanes.inv[k]);
-        let mut s = [0.0f64; LANES];
-        for l in 0..LANES {
-            s[l] = x[l] * d[l] - r[0][l] * w0[l] - r[1][l] * w1[l] - r[2][l] * w2[l];
-        }
+        let s = lane_row(x, &lanes.bwd[k], &lanes.inv[k], [&w0, &w1, &w2]);
         for l in 0..LANES {
             body[rows[l]] = s[l];
         }
         (w0, w1, w2) = (w1, w2, s);
     }
+}
+
+/// One row of a lane sweep: `x_l d_l − r₀ w₀ − r₁ w₁ − r₂ w₂` on every lane, farthest neighbour
+/// first.
+#[inline(always)]
+fn lane_row(
+    x: &[f64; LANES],
+    r: &[[f64; LANES]; 3],
+    d: &[f64; LANES],
+    [w0, w1, w2]: [&[f64; LANES]; 3],
+) -> [f64; LANES] {
+    std::array::from_fn(|l| x[l] * d[l] - r[0][l] * w0[l] - r[1][l] * w1[l] - r[2][l] * w2[l])
 }
 
 /// Workspace of [`BandedCholesky::solve_padded_with`] (made by [`BandedCholesky::solve_work`]),

@@ -44,17 +44,9 @@ fn write_atomically(
 /// Writes one CSV line of numbers (shortest round-trip form, so the text is as reproducible as
 /// the values).
 fn write_row(w: &mut dyn Write, values: impl Iterator<Item = f64>) -> std::io::Result<()> {
-    let mut first = true;
-    for v in values {
-        if !first {
-            w.write_all(b",")?;
-        }
-        first = false;
-        let mut text = [0u8; crate::output::channels::EXP_MAX_LEN + 1];
-        let len = crate::output::channels::write_exp(v, &mut text);
-        w.write_all(&text[..len])?;
-    }
-    w.write_all(b"\n")
+    let mut line = Vec::new();
+    crate::output::channels::push_csv_line(&mut line, values);
+    w.write_all(&line)
 }
 
 /// Writes `stats.csv`: one row per output time.

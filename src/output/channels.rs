@@ -129,19 +129,25 @@ impl<W: std::io::Write> CsvSink<W> {
 impl<W: std::io::Write> RowSink for CsvSink<W> {
     fn row(&mut self, values: &[f64]) -> std::io::Result<()> {
         self.line.clear();
-        let mut text = [0u8; EXP_MAX_LEN + 1];
-        for (k, &v) in values.iter().enumerate() {
-            if k > 0 {
-                self.line.push(b',');
-            }
-            let len = write_exp(v, &mut text);
-            self.line.extend_from_slice(&text[..len]);
-        }
-        self.line.push(b'\n');
+        push_csv_line(&mut self.line, values.iter().copied());
         self.w.write_all(&self.line)?;
         self.rows += 1;
         Ok(())
     }
+}
+
+/// Appends `values` to `line` as one CSV line: each as [`write_exp`] writes it, separated by
+/// commas, ended by a newline.
+pub fn push_csv_line(line: &mut Vec<u8>, values: impl IntoIterator<Item = f64>) {
+    let mut text = [0u8; EXP_MAX_LEN + 1];
+    for (k, v) in values.into_iter().enumerate() {
+        if k > 0 {
+            line.push(b',');
+        }
+        let len = write_exp(v, &mut text);
+        line.extend_from_slice(&text[..len]);
+    }
+    line.push(b'\n');
 }
 
 /// Whether the exact decimal expansion of `v` (finite, nonzero) has at most 18 significant

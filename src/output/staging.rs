@@ -249,6 +249,28 @@ fn exchange(_: &Path, _: &Path) -> std::io::Result<()> {
     Err(std::io::Error::other("no atomic exchange on this system"))
 }
 
+/// Bytes of the files under `dir` (two levels: the staged outputs and the checkpoint folder), 0
+/// where unreadable.
+pub fn tree_bytes(dir: &Path) -> u64 {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    entries
+        .flatten()
+        .map(|e| match e.metadata() {
+            Ok(m) if m.is_dir() => std::fs::read_dir(e.path()).map_or(0, |sub| {
+                sub.flatten()
+                    .filter_map(|f| f.metadata().ok())
+                    .filter(|m| m.is_file())
+                    .map(|m| m.len())
+                    .sum()
+            }),
+            Ok(m) => m.len(),
+            Err(_) => 0,
+        })
+        .sum()
+}
+
 /// Free bytes, for an unprivileged user, on the file system holding `path` (`None` where unknown).
 pub fn disk_free_bytes(path: &Path) -> Option<u64> {
     #[cfg(unix)]

@@ -286,7 +286,7 @@ impl Dynamics for Model {
             q.at(d.bit_u, lane),
             q.at(d.bit_theta, lane),
         );
-        move |v, f, dfdv| law.forces(v[0], v[1]).implicit_into(f, dfdv)
+        move |v, f, dfdv| law.implicit_into(v, f, dfdv)
     }
     #[inline]
     fn explicit_forces(
@@ -308,8 +308,7 @@ impl Dynamics for Model {
         f: &mut [f64],
         dfdv: &mut [f64],
     ) -> ForceReport {
-        self.bit_rock(&self.schedule.point(index), q, v[0], v[1])
-            .implicit_into(f, dfdv)
+        self.implicit_law(index, q)(v, f, dfdv)
     }
     #[inline]
     fn implicit_law<'a>(
@@ -319,7 +318,7 @@ impl Dynamics for Model {
     ) -> impl FnMut(&[f64], &mut [f64], &mut [f64]) -> ForceReport + 'a {
         let d = &self.dofs;
         let law = self.bit_rock_on(&self.schedule.point(index), q[d.bit_u], q[d.bit_theta]);
-        move |v, f, dfdv| law.forces(v[0], v[1]).implicit_into(f, dfdv)
+        move |v, f, dfdv| law.implicit_into(v, f, dfdv)
     }
 }
 
