@@ -312,11 +312,12 @@ mod with_mpi {
         panic!("no MPI rank {rank} under mpirun {mpirun}");
     }
 
-    /// A run long enough to be caught mid-way (64 samples × 100 s, ~10 s per rank) into `out`.
+    /// A run long enough to be caught mid-way into `out`: 64 samples × 2000 s, about a minute per
+    /// rank here, so a job that ends within the tests' 60-s bound was ended by the failure.
     fn long_run(out: &Path, env: &[(&str, &str)]) -> Child {
         let mut args = SMALL.to_vec();
         args[2] = "64";
-        args[4] = "100";
+        args[4] = "2000";
         let mut c = mpirun(&["-n", "2", drillsim()]);
         c.args(args).arg("--out").arg(out);
         for (k, v) in env {
@@ -492,10 +493,11 @@ mod with_mpi {
     fn uq_with_a_killed_rank_ends_the_job_without_output() {
         let tmp = tempfile::tempdir().unwrap();
         let out = tmp.path().join("out");
-        // 16 samples × 200 s: several seconds per rank.
+        // 16 samples × 2000 s: about 45 s per rank here (4.5 s at 200 s let a fast run finish
+        // before the kill).
         let mut args = UQ.to_vec();
         args[2] = "16";
-        args[4] = "200";
+        args[4] = "2000";
         let mut c = mpirun(&["-n", "2", drillsim()]);
         c.args(&args).arg("--out").arg(&out);
         let child = c
@@ -594,10 +596,10 @@ mod with_mpi {
     fn map_with_a_killed_rank_ends_the_job_without_output() {
         let tmp = tempfile::tempdir().unwrap();
         let out = tmp.path().join("out");
-        // 8 points × 200 s: several seconds per rank.
+        // 8 points × 2000 s: about 15 s per rank here (at 200 s the map ended before the kill).
         let mut args = MAP.to_vec();
         args[4] = "15:30:4";
-        args[8] = "200";
+        args[8] = "2000";
         let mut c = mpirun(&["-n", "2", drillsim()]);
         c.args(&args).arg("--out").arg(&out);
         let child = c
@@ -618,7 +620,7 @@ mod with_mpi {
         assert!(!o.status.success(), "status 0:\n{}", text(&o));
         assert!(took < Duration::from_secs(60));
         assert!(
-            text(&o).contains("8 points, 200 s each"),
+            text(&o).contains("8 points, 2000 s each"),
             "the run did not start:\n{}",
             text(&o)
         );
