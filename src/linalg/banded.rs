@@ -261,6 +261,19 @@ impl BandedMatrix {
         self.b
     }
 
+    /// Entry `(r, c)` in the internal order (zero outside the band).
+    pub(crate) fn entry(&self, r: usize, c: usize) -> f64 {
+        if r.abs_diff(c) > self.b {
+            return 0.0;
+        }
+        self.diags[(c + self.b - r) * self.n + r]
+    }
+
+    /// Number of nonzero entries.
+    pub(crate) fn nonzeros(&self) -> usize {
+        self.diags.iter().filter(|&&v| v != 0.0).count()
+    }
+
     /// `y += a · A x`, with `x` given padded by `b` zeros at each end (see [`PaddedVector`]).
     #[inline(always)]
     pub fn mul_add_padded(&self, a: f64, x_padded: &[f64], y: &mut [f64]) {
@@ -600,7 +613,7 @@ struct Lanes {
     inv: Vec<[f64; LANES]>,
 }
 
-const LANES: usize = 4;
+pub(crate) const LANES: usize = 4;
 
 /// The forward and the backward substitution sweep of half-bandwidth 3 over the lanes: row `i`
 /// becomes `x_i / L_ii − Σ_p c[i,p] w_p` with `w` the lane's three previous unknowns (farthest
@@ -638,7 +651,7 @@ fn sweep_lanes_staged(body: &mut [f64], lanes: &Lanes, stage: &mut [[f64; LANES]
 /// One row of a lane sweep: `x_l d_l − r₀ w₀ − r₁ w₁ − r₂ w₂` on every lane, farthest neighbour
 /// first.
 #[inline(always)]
-fn lane_row(
+pub(crate) fn lane_row(
     x: &[f64; LANES],
     r: &[[f64; LANES]; 3],
     d: &[f64; LANES],
@@ -819,6 +832,23 @@ impl BandedCholesky {
     /// Half-bandwidth.
     pub fn bandwidth(&self) -> usize {
         self.b
+    }
+
+    /// The substitution lanes (half-bandwidth 3 only): the row at each lane position
+    /// (`rows[k * LANES + l]`, `n` for padding) and the packed forward, backward and `1 / L_ii`
+    /// coefficients of [`Lanes`].
+    #[allow(clippy::type_complexity)]
+    pub(crate) fn lane_parts(
+        &self,
+    ) -> Option<(
+        &[usize],
+        &[[[f64; LANES]; 3]],
+        &[[[f64; LANES]; 3]],
+        &[[f64; LANES]],
+    )> {
+        self.lanes
+            .as_ref()
+            .map(|l| (&l.rows[..], &l.fwd[..], &l.bwd[..], &l.inv[..]))
     }
 
     /// Overwrites the vector with `A⁻¹ x`; `x` is padded by exactly `b` zeros at each end.

@@ -4,6 +4,7 @@
 pub mod banded;
 pub mod cholesky;
 pub mod extremal;
+pub mod interleaved;
 pub mod memory;
 pub mod sparse;
 

@@ -6,6 +6,7 @@
 
 use crate::forces::top_drive::TopDrive;
 use crate::linalg::banded::NotPositiveDefinite;
+use crate::linalg::interleaved::{LaneBand, LaneFactor, LaneLayout, LaneVector};
 use crate::linalg::{BandedCholesky, BandedMatrix, CsrMatrix, Ordering, PaddedVector, SolveWork};
 use crate::model::{ForceReport, Lanes, Model};
 use std::ops::ControlFlow;
@@ -409,6 +410,8 @@ pub struct PaperScheme {
     pub(super) b_previous: BandedMatrix,
     pub(super) damping: BandedMatrix,
     pub(super) stiffness: BandedMatrix,
+    /// The same, lane-interleaved for single runs, where the model's fields fit the lanes.
+    interleaved: Option<PaperLanes>,
 }
 
 impl std::fmt::Debug for PaperScheme {
@@ -438,15 +441,28 @@ impl PaperScheme {
         let a = m.linear_combination(1.0, c, 0.5 * dt);
         let b_current = m.linear_combination(2.0, k, -dt * dt);
         let b_previous = c.linear_combination(0.5 * dt, m, -1.0);
+        let a_factor = BandedCholesky::new(&a, &ord, b)?;
+        let m_factor = BandedCholesky::new(m, &ord, b)?;
+        let b_current = BandedMatrix::new(&b_current, &ord, b);
+        let b_previous = BandedMatrix::new(&b_previous, &ord, b);
+        let damping = BandedMatrix::new(c, &ord, b);
+        let stiffness = BandedMatrix::new(k, &ord, b);
+        let interleaved = PaperLanes::new(
+            &ord,
+            &a_factor,
+            &m_factor,
+            [&b_current, &b_previous, &damping, &stiffness],
+        );
         Ok(Self {
             dt,
-            a_factor: BandedCholesky::new(&a, &ord, b)?,
-            m_factor: BandedCholesky::new(m, &ord, b)?,
-            b_current: BandedMatrix::new(&b_current, &ord, b),
-            b_previous: BandedMatrix::new(&b_previous, &ord, b),
-            damping: BandedMatrix::new(c, &ord, b),
-            stiffness: BandedMatrix::new(k, &ord, b),
+            a_factor,
+            m_factor,
+            b_current,
+            b_previous,
+            damping,
+            stiffness,
             ord,
+            interleaved,
         })
     }
 
@@ -488,28 +504,53 @@ impl super::dispatch::StepLoop for PaperScheme {
         noise: &mut impl NoiseSource,
         observer: &mut impl Observer,
     ) -> Result<RunEnd, Divergence> {
+        match &self.interleaved {
+            Some(lanes) => self.step_loop(lanes, model, q0, q_dot0, n_steps, noise, observer),
+            None => {
+                let banded = Banded {
+                    scheme: self,
+                    a_work: self.a_factor.solve_work(),
+                    m_work: self.m_factor.solve_work(),
+                };
+                self.step_loop(banded, model, q0, q_dot0, n_steps, noise, observer)
+            }
+        }
+    }
+}
+
+impl PaperScheme {
+    /// The step loop of [`Self::run`] on the storage `alg`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn step_loop<A: StepAlgebra, S: Dynamics>(
+        &self,
+        mut alg: A,
+        model: &S,
+        q0: &[f64],
+        q_dot0: &[f64],
+        n_steps: u64,
+        noise: &mut impl NoiseSource,
+        observer: &mut impl Observer,
+    ) -> Result<RunEnd, Divergence> {
         let n = q0.len();
-        let b = self.bandwidth();
         let dt = self.dt;
         let dt2 = dt * dt;
         let motor = model.motor();
         let top_theta = motor.and_then(|(_, d)| d);
-        let ord = &self.ord;
 
         // Natural-order views for forces and observers.
         let mut q_nat = q0.to_vec();
         let mut q_dot_nat = q_dot0.to_vec();
         let mut f_nat = vec![0.0; n];
-        // Internal (banded) order.
-        let mut q = PaddedVector::zeros(n, b);
-        let mut q_prev = PaddedVector::zeros(n, b);
-        let mut q_dot = PaddedVector::zeros(n, b);
-        let mut q_next = PaddedVector::zeros(n, b);
-        let mut f = vec![0.0; n];
-        let mut acc = PaddedVector::zeros(n, b);
-        let (mut a_work, mut m_work) = (self.a_factor.solve_work(), self.m_factor.solve_work());
-        ord.gather(q0, q.inner_mut());
-        ord.gather(q_dot0, q_dot.inner_mut());
+        // Internal storage.
+        let mut q = alg.zeros();
+        let mut q_prev = alg.zeros();
+        let mut q_dot = alg.zeros();
+        let mut q_next = alg.zeros();
+        let mut f = alg.zeros();
+        let mut acc = alg.zeros();
+        alg.gather(q0, &mut q);
+        alg.gather(q_dot0, &mut q_dot);
 
         let mut current = motor.map_or(0.0, |(td, _)| td.initial_state());
         let mut current_prev = current;
@@ -526,21 +567,22 @@ impl super::dispatch::StepLoop for PaperScheme {
                 noise_torque,
                 &mut f_nat,
             );
-            ord.gather(&f_nat, &mut f);
-            self.acceleration(&f, &q, &q_dot, &mut acc, &mut m_work);
+            alg.gather(&f_nat, &mut f);
+            alg.acceleration(&f, &q, &q_dot, &mut acc);
             if step == 0 {
                 // Step 4: q₋₁ = q₀ − Δt q̇₀ + Δt²/2 q̈₀.
-                for ((p, &x), (&v, &a)) in q_prev
-                    .inner_mut()
+                for ((p, &x), (&v, &a)) in A::values_mut(&mut q_prev)
                     .iter_mut()
-                    .zip(q.inner())
-                    .zip(q_dot.inner().iter().zip(acc.inner()))
+                    .zip(A::values(&q))
+                    .zip(A::values(&q_dot).iter().zip(A::values(&acc)))
                 {
                     *p = x - dt * v + 0.5 * dt2 * a;
                 }
-                check_finite(model, ord, 0, 0.0, q_prev.inner(), current, &report)?;
+                let q_prev = A::values(&q_prev);
+                check_finite_at(model, |k| alg.dof_at(k), 0, 0.0, q_prev, current, &report)?;
             } else {
-                check_finite(model, ord, step, time, q.inner(), current, &report)?;
+                let q = A::values(&q);
+                check_finite_at(model, |k| alg.dof_at(k), step, time, q, current, &report)?;
             }
             let view = StepView {
                 step,
@@ -563,15 +605,7 @@ impl super::dispatch::StepLoop for PaperScheme {
             }
 
             // Eq. 43: A q_{i+1} = Δt² F_i + (2M − Δt² K) q_i + (Δt/2 C − M) q_{i−1}.
-            {
-                let r = q_next.inner_mut();
-                for (ri, fi) in r.iter_mut().zip(&f) {
-                    *ri = dt2 * fi;
-                }
-                self.b_current.mul_add_padded(1.0, q.padded(), r);
-                self.b_previous.mul_add_padded(1.0, q_prev.padded(), r);
-            }
-            self.a_factor.solve_padded_with(&mut q_next, &mut a_work);
+            alg.next_displacement(dt2, &f, &q, &q_prev, &mut q_next);
             // Eq. 51 (leapfrog current) with V_c and φ̇_top at t_i (q̇_i, before eq. 48).
             if let Some((td, _)) = &motor {
                 let top_speed_i = top_theta.map_or(0.0, |d| q_dot_nat[d]);
@@ -587,13 +621,13 @@ impl super::dispatch::StepLoop for PaperScheme {
                 current = current_next;
             }
             // Eq. 48: q̇_{i+1} = q̇_i + Δt q̈_i.
-            for (v, a) in q_dot.inner_mut().iter_mut().zip(acc.inner()) {
+            for (v, a) in A::values_mut(&mut q_dot).iter_mut().zip(A::values(&acc)) {
                 *v += dt * a;
             }
             std::mem::swap(&mut q_prev, &mut q);
             std::mem::swap(&mut q, &mut q_next);
-            ord.scatter(q.inner(), &mut q_nat);
-            ord.scatter(q_dot.inner(), &mut q_dot_nat);
+            alg.scatter(&q, &mut q_nat);
+            alg.scatter(&q_dot, &mut q_dot_nat);
         }
         Ok(RunEnd {
             steps: n_steps,
@@ -602,22 +636,202 @@ impl super::dispatch::StepLoop for PaperScheme {
     }
 }
 
-impl PaperScheme {
-    /// `q̈ = M⁻¹ (F − C q̇ − K q)` into `acc` (internal order).
+/// The storage of a single run's vectors with the scheme's products and solves on it: banded in
+/// the internal order ([`Banded`]), or lane-interleaved ([`PaperLanes`]). Both give the same
+/// numbers (see [`crate::linalg::interleaved`]).
+trait StepAlgebra {
+    /// A vector in this storage.
+    type V;
+    /// A zero vector.
+    fn zeros(&self) -> Self::V;
+    /// `x` (natural order) into `v`.
+    fn gather(&self, x: &[f64], v: &mut Self::V);
+    /// `v` into `x` (natural order).
+    fn scatter(&self, v: &Self::V, x: &mut [f64]);
+    /// The stored values (with the padding slots a storage keeps among them).
+    fn values(v: &Self::V) -> &[f64];
+    /// The stored values, mutable.
+    fn values_mut(v: &mut Self::V) -> &mut [f64];
+    /// The DOF (natural order) at position `k` of [`Self::values`]; `None` for padding.
+    fn dof_at(&self, k: usize) -> Option<usize>;
+    /// `q̈ = M⁻¹ (F − C q̇ − K q)` into `acc`.
+    fn acceleration(&mut self, f: &Self::V, q: &Self::V, q_dot: &Self::V, acc: &mut Self::V);
+    /// Eq. 43: `q_{i+1} = A⁻¹ (Δt² F + (2M − Δt² K) q_i + (Δt/2 C − M) q_{i−1})` into `out`.
+    fn next_displacement(
+        &mut self,
+        dt2: f64,
+        f: &Self::V,
+        q: &Self::V,
+        q_prev: &Self::V,
+        out: &mut Self::V,
+    );
+}
+
+/// The banded storage of a [`PaperScheme`] in its internal order, with the solves' workspaces.
+struct Banded<'a> {
+    scheme: &'a PaperScheme,
+    a_work: SolveWork,
+    m_work: SolveWork,
+}
+
+impl StepAlgebra for Banded<'_> {
+    type V = PaddedVector;
+
+    fn zeros(&self) -> PaddedVector {
+        PaddedVector::zeros(self.scheme.ord.len(), self.scheme.bandwidth())
+    }
+
+    #[inline(always)]
+    fn gather(&self, x: &[f64], v: &mut PaddedVector) {
+        self.scheme.ord.gather(x, v.inner_mut());
+    }
+
+    #[inline(always)]
+    fn scatter(&self, v: &PaddedVector, x: &mut [f64]) {
+        self.scheme.ord.scatter(v.inner(), x);
+    }
+
+    #[inline(always)]
+    fn values(v: &PaddedVector) -> &[f64] {
+        v.inner()
+    }
+
+    #[inline(always)]
+    fn values_mut(v: &mut PaddedVector) -> &mut [f64] {
+        v.inner_mut()
+    }
+
+    fn dof_at(&self, k: usize) -> Option<usize> {
+        Some(self.scheme.ord.old(k))
+    }
+
     #[inline(always)]
     fn acceleration(
-        &self,
-        f: &[f64],
+        &mut self,
+        f: &PaddedVector,
         q: &PaddedVector,
         q_dot: &PaddedVector,
         acc: &mut PaddedVector,
-        work: &mut SolveWork,
     ) {
+        let s = self.scheme;
         let a = acc.inner_mut();
-        a.copy_from_slice(f);
-        self.damping.mul_add_padded(-1.0, q_dot.padded(), a);
-        self.stiffness.mul_add_padded(-1.0, q.padded(), a);
-        self.m_factor.solve_padded_with(acc, work);
+        a.copy_from_slice(f.inner());
+        s.damping.mul_add_padded(-1.0, q_dot.padded(), a);
+        s.stiffness.mul_add_padded(-1.0, q.padded(), a);
+        s.m_factor.solve_padded_with(acc, &mut self.m_work);
+    }
+
+    #[inline(always)]
+    fn next_displacement(
+        &mut self,
+        dt2: f64,
+        f: &PaddedVector,
+        q: &PaddedVector,
+        q_prev: &PaddedVector,
+        out: &mut PaddedVector,
+    ) {
+        let s = self.scheme;
+        let r = out.inner_mut();
+        for (ri, fi) in r.iter_mut().zip(f.inner()) {
+            *ri = dt2 * fi;
+        }
+        s.b_current.mul_add_padded(1.0, q.padded(), r);
+        s.b_previous.mul_add_padded(1.0, q_prev.padded(), r);
+        s.a_factor.solve_padded_with(out, &mut self.a_work);
+    }
+}
+
+/// A [`PaperScheme`]'s matrices and factors in the lane-interleaved layout
+/// ([`crate::linalg::interleaved`]), for single runs of a model whose fields the factors' lanes
+/// hold (half-bandwidth 3, as the paper's).
+#[derive(Debug, Clone)]
+pub(super) struct PaperLanes {
+    layout: LaneLayout,
+    a_factor: LaneFactor,
+    m_factor: LaneFactor,
+    b_current: LaneBand,
+    b_previous: LaneBand,
+    damping: LaneBand,
+    stiffness: LaneBand,
+}
+
+impl PaperLanes {
+    /// The scheme's storage interleaved, if every matrix fits the factors' lanes.
+    fn new(
+        ord: &Ordering,
+        a_factor: &BandedCholesky,
+        m_factor: &BandedCholesky,
+        [b_current, b_previous, damping, stiffness]: [&BandedMatrix; 4],
+    ) -> Option<Self> {
+        let layout = LaneLayout::new(ord, a_factor)?;
+        Some(Self {
+            a_factor: LaneFactor::new(a_factor, &layout)?,
+            m_factor: LaneFactor::new(m_factor, &layout)?,
+            b_current: LaneBand::new(b_current, &layout)?,
+            b_previous: LaneBand::new(b_previous, &layout)?,
+            damping: LaneBand::new(damping, &layout)?,
+            stiffness: LaneBand::new(stiffness, &layout)?,
+            layout,
+        })
+    }
+}
+
+impl StepAlgebra for &PaperLanes {
+    type V = LaneVector;
+
+    fn zeros(&self) -> LaneVector {
+        self.layout.zeros()
+    }
+
+    #[inline(always)]
+    fn gather(&self, x: &[f64], v: &mut LaneVector) {
+        self.layout.gather(x, v);
+    }
+
+    #[inline(always)]
+    fn scatter(&self, v: &LaneVector, x: &mut [f64]) {
+        self.layout.scatter(v, x);
+    }
+
+    #[inline(always)]
+    fn values(v: &LaneVector) -> &[f64] {
+        v.values()
+    }
+
+    #[inline(always)]
+    fn values_mut(v: &mut LaneVector) -> &mut [f64] {
+        v.values_mut()
+    }
+
+    fn dof_at(&self, k: usize) -> Option<usize> {
+        self.layout.dof_at(k)
+    }
+
+    #[inline(always)]
+    fn acceleration(
+        &mut self,
+        f: &LaneVector,
+        q: &LaneVector,
+        q_dot: &LaneVector,
+        acc: &mut LaneVector,
+    ) {
+        self.damping
+            .pair_onto::<true, false>(0.0, f, q_dot, &self.stiffness, q, acc);
+        self.m_factor.solve(acc);
+    }
+
+    #[inline(always)]
+    fn next_displacement(
+        &mut self,
+        dt2: f64,
+        f: &LaneVector,
+        q: &LaneVector,
+        q_prev: &LaneVector,
+        out: &mut LaneVector,
+    ) {
+        self.b_current
+            .pair_onto::<false, true>(dt2, f, q, &self.b_previous, q_prev, out);
+        self.a_factor.solve(out);
     }
 }
 
@@ -661,12 +875,30 @@ pub(crate) fn check_finite(
     current: f64,
     report: &ForceReport,
 ) -> Result<(), Divergence> {
+    check_finite_at(model, |k| Some(ord.old(k)), step, time, q, current, report)
+}
+
+/// [`check_finite`] of `q` in any storage, `dof_at(k)` the DOF at `q[k]` (`None`: padding).
+#[inline]
+pub(crate) fn check_finite_at(
+    model: &impl Dynamics,
+    dof_at: impl Fn(usize) -> Option<usize>,
+    step: u64,
+    time: f64,
+    q: &[f64],
+    current: f64,
+    report: &ForceReport,
+) -> Result<(), Divergence> {
     let sum: f64 = finite_sum(q) + current + report.wob + report.tob;
     if sum.is_finite() {
         return Ok(());
     }
-    let what = if let Some(d) = q.iter().position(|x| !x.is_finite()) {
-        model.describe_dof(ord.old(d))
+    let bad = q
+        .iter()
+        .enumerate()
+        .find_map(|(k, x)| if x.is_finite() { None } else { dof_at(k) });
+    let what = if let Some(d) = bad {
+        model.describe_dof(d)
     } else if !current.is_finite() {
         "the motor current".to_string()
     } else if !report.wob.is_finite() {

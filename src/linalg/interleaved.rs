@@ -1,0 +1,421 @@
+//! The lane-interleaved layout of a single run's banded system (docs/model.md §12).
+//!
+//! After reverse Cuthill–McKee the paper's model is four decoupled field blocks of half-bandwidth
+//! 3, which a [`BandedCholesky`] deals to [`LANES`] substitution lanes. Here the vectors
+//! themselves are stored that way: slot `g · LANES + l` holds the `g`-th row of lane `l`, so the
+//! `g`-th rows of all lanes sit side by side in one vector register. A row's band neighbours in
+//! its own lane are then whole groups away, so
+//!
+//! - a band product is, per group of rows, seven aligned whole-vector multiply-adds (one per
+//!   diagonal) kept in registers, and two products into the same vector share one pass; and
+//! - a substitution sweep loads and stores one vector per group instead of gathering its rows
+//!   from the field blocks and scattering them back.
+//!
+//! Every row's sum is formed as [`BandedMatrix::mul_add_padded`] and
+//! [`BandedCholesky::solve_padded`] form it: the same nonzero terms in the same order (diagonal
+//! by diagonal, the farthest on the left first; the substitution row by row, farthest neighbour
+//! first). The layout may add terms with an exactly zero coefficient where the banded product
+//! skips them (and skip some it adds): for finite values that changes nothing but, at most, the
+//! sign of a sum that is exactly zero. [`LaneLayout::new`] builds the layout only if every
+//! nonzero entry of every matrix lies within three groups of its row in the same lane; otherwise
+//! the step loop keeps the banded storage.
+
+use super::banded::{LANES, lane_row};
+use super::{BandedCholesky, BandedMatrix, Ordering};
+
+/// Zero groups at each end of a [`LaneVector`]: a product reads three groups either side.
+const PAD: usize = 3;
+
+/// Diagonals of a half-bandwidth-3 band.
+const DIAGS: usize = 2 * PAD + 1;
+
+/// Which row of the system each slot holds, from the substitution lanes of a factor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaneLayout {
+    groups: usize,
+    /// Internal (banded) row at each slot; `n` for padding.
+    rows: Vec<usize>,
+    /// Slot of each DOF in the natural order.
+    slot_of: Vec<usize>,
+    /// DOF (natural order) at each slot; `None` for padding.
+    dof_at: Vec<Option<usize>>,
+}
+
+impl LaneLayout {
+    /// The layout of `factor`'s substitution lanes (`None` unless its half-bandwidth is 3), for
+    /// the DOFs renumbered by `ord`.
+    pub fn new(ord: &Ordering, factor: &BandedCholesky) -> Option<Self> {
+        let (rows, ..) = factor.lane_parts()?;
+        let n = ord.len();
+        let mut slot_of = vec![usize::MAX; n];
+        let dof_at: Vec<Option<usize>> = rows
+            .iter()
+            .enumerate()
+            .map(|(s, &r)| {
+                (r < n).then(|| {
+                    let dof = ord.old(r);
+                    slot_of[dof] = s;
+                    dof
+                })
+            })
+            .collect();
+        if slot_of.contains(&usize::MAX) {
+            return None;
+        }
+        Some(Self {
+            groups: rows.len() / LANES,
+            rows: rows.to_vec(),
+            slot_of,
+            dof_at,
+        })
+    }
+
+    /// A zero vector in this layout.
+    pub fn zeros(&self) -> LaneVector {
+        LaneVector {
+            data: vec![[0.0; LANES]; self.groups + 2 * PAD],
+        }
+    }
+
+    /// Writes `x` (natural order) into its slots of `v`; padding slots are left as they are.
+    #[inline(always)]
+    pub fn gather(&self, x: &[f64], v: &mut LaneVector) {
+        let flat = v.values_mut();
+        for (&xi, &s) in x.iter().zip(&self.slot_of) {
+            flat[s] = xi;
+        }
+    }
+
+    /// `out[dof] = v` at the DOF's slot, every DOF.
+    #[inline(always)]
+    pub fn scatter(&self, v: &LaneVector, out: &mut [f64]) {
+        let flat = v.values();
+        for (o, &s) in out.iter_mut().zip(&self.slot_of) {
+            *o = flat[s];
+        }
+    }
+
+    /// The DOF (natural order) at `slot`, `None` for a padding slot.
+    pub fn dof_at(&self, slot: usize) -> Option<usize> {
+        self.dof_at.get(slot).copied().flatten()
+    }
+
+    /// Slot of `dof` (natural order).
+    pub fn slot_of(&self, dof: usize) -> usize {
+        self.slot_of[dof]
+    }
+}
+
+/// A vector in a [`LaneLayout`], with [`PAD`] zero groups at each end (kept zero).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaneVector {
+    data: Vec<[f64; LANES]>,
+}
+
+impl LaneVector {
+    /// The slots (padding slots included), group by group.
+    #[inline(always)]
+    pub fn values(&self) -> &[f64] {
+        self.data[PAD..self.data.len() - PAD].as_flattened()
+    }
+
+    /// The slots, mutable; padding slots must stay zero.
+    #[inline(always)]
+    pub fn values_mut(&mut self) -> &mut [f64] {
+        let end = self.data.len() - PAD;
+        self.data[PAD..end].as_flattened_mut()
+    }
+}
+
+/// A band matrix of half-bandwidth 3 in a [`LaneLayout`]: `c[g][j][l]` multiplies slot
+/// `(g + j − 3, l)` in row `(g, l)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaneBand {
+    c: Vec<[[f64; LANES]; DIAGS]>,
+}
+
+impl LaneBand {
+    /// `m` (in the internal order of the layout's factor) laid out by `layout`; `None` if an
+    /// entry of `m` couples rows that are not within three groups in one lane.
+    pub fn new(m: &BandedMatrix, layout: &LaneLayout) -> Option<Self> {
+        let n = m.n();
+        let (g_count, rows) = (layout.groups, &layout.rows);
+        let mut captured = 0;
+        let c = (0..g_count)
+            .map(|g| {
+                std::array::from_fn(|j| {
+                    std::array::from_fn(|l| {
+                        let (r, g2) = (rows[g * LANES + l], (g + j).wrapping_sub(PAD));
+                        if r >= n || g2 >= g_count {
+                            return 0.0;
+                        }
+                        let r2 = rows[g2 * LANES + l];
+                        let v = if r2 < n { m.entry(r, r2) } else { 0.0 };
+                        captured += usize::from(v != 0.0);
+                        v
+                    })
+                })
+            })
+            .collect();
+        (captured == m.nonzeros()).then_some(Self { c })
+    }
+
+    /// `y ← f − A x − B x₂` (`NEG`) or `y ← f + A x + B x₂`, with `B = other` and `f` scaled
+    /// by `s` first when `SCALED`: per row the start, then the terms of `A`, then those of `B`,
+    /// each diagonal by diagonal from the farthest left, as [`BandedMatrix::mul_add_padded`]
+    /// adds them with the scales `∓1` (the step loop's `F − C q̇ − K q` and
+    /// `Δt² F + (2M − Δt² K) q + (Δt/2 C − M) q₋`).
+    #[inline(always)]
+    pub fn pair_onto<const NEG: bool, const SCALED: bool>(
+        &self,
+        s: f64,
+        f: &LaneVector,
+        x: &LaneVector,
+        other: &LaneBand,
+        x2: &LaneVector,
+        y: &mut LaneVector,
+    ) {
+        let groups = self.c.len();
+        let body = &mut y.data[PAD..PAD + groups];
+        for (g, yg) in body.iter_mut().enumerate() {
+            let fg = &f.data[PAD + g];
+            let mut acc: [f64; LANES] = if SCALED {
+                std::array::from_fn(|l| s * fg[l])
+            } else {
+                *fg
+            };
+            terms::<NEG>(&mut acc, &self.c[g], &x.data[g..g + DIAGS]);
+            terms::<NEG>(&mut acc, &other.c[g], &x2.data[g..g + DIAGS]);
+            *yg = acc;
+        }
+    }
+}
+
+/// `acc ∓= Σ_j c_j x_j` on every lane, `j` ascending, one multiply and one add (or subtract)
+/// per term.
+#[inline(always)]
+fn terms<const NEG: bool>(acc: &mut [f64; LANES], c: &[[f64; LANES]; DIAGS], x: &[[f64; LANES]]) {
+    for j in 0..DIAGS {
+        for l in 0..LANES {
+            if NEG {
+                acc[l] -= c[j][l] * x[j][l];
+            } else {
+                acc[l] += c[j][l] * x[j][l];
+            }
+        }
+    }
+}
+
+/// A [`BandedCholesky`] factor's substitution in a [`LaneLayout`]: per group the forward and
+/// the backward sweep's three coefficients (farthest first) and `1 / L_ii` of every lane.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaneFactor {
+    fwd: Vec<[[f64; LANES]; 3]>,
+    bwd: Vec<[[f64; LANES]; 3]>,
+    inv: Vec<[f64; LANES]>,
+}
+
+impl LaneFactor {
+    /// `factor`'s substitution in `layout`; `None` if its lanes hold other rows.
+    pub fn new(factor: &BandedCholesky, layout: &LaneLayout) -> Option<Self> {
+        let (rows, fwd, bwd, inv) = factor.lane_parts()?;
+        (rows == &layout.rows[..]).then(|| Self {
+            fwd: fwd.to_vec(),
+            bwd: bwd.to_vec(),
+            inv: inv.to_vec(),
+        })
+    }
+
+    /// Overwrites `x` with `A⁻¹ x`: the forward then the backward sweep, one group at a time,
+    /// each lane's three most recent unknowns in registers (the rows of
+    /// [`BandedCholesky::solve_padded`]'s lane sweep, the same operations).
+    #[inline(always)]
+    pub fn solve(&self, x: &mut LaneVector) {
+        let groups = self.inv.len();
+        let body = &mut x.data[PAD..PAD + groups];
+        let (mut w0, mut w1, mut w2) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
+        for ((xg, r), d) in body.iter_mut().zip(&self.fwd).zip(&self.inv) {
+            let s = lane_row(xg, r, d, [&w0, &w1, &w2]);
+            *xg = s;
+            (w0, w1, w2) = (w1, w2, s);
+        }
+        let (mut w0, mut w1, mut w2) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
+        for ((xg, r), d) in body.iter_mut().zip(&self.bwd).zip(&self.inv).rev() {
+            let s = lane_row(xg, r, d, [&w0, &w1, &w2]);
+            *xg = s;
+            (w0, w1, w2) = (w1, w2, s);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::linalg::{CsrMatrix, PaddedVector, TripletBuilder};
+
+    /// Five decoupled blocks of half-bandwidth 3 (sizes 7, 3, 11, 1, 6), their DOFs scattered
+    /// over the natural order as a drill string's fields are (`dof(i) = 5 i mod 28`); `sym`
+    /// makes the entries symmetric, `seed` varies them.
+    fn blocks(sym: bool, seed: f64) -> CsrMatrix {
+        let sizes = [7usize, 3, 11, 1, 6];
+        let n: usize = sizes.iter().sum();
+        let dof = |i: usize| (5 * i) % n;
+        let mut t = TripletBuilder::new(n);
+        let mut start = 0;
+        for &m in &sizes {
+            for i in 0..m {
+                let r = start + i;
+                t.add(dof(r), dof(r), 8.0 + (seed * r as f64).sin());
+                for k in 1..=3 {
+                    if i + k < m {
+                        let v = 1.0 / (k as f64 + 0.5) + 0.1 * (seed * (r + 3 * k) as f64).cos();
+                        let w = if sym { v } else { v - 0.05 * k as f64 };
+                        t.add(dof(r), dof(r + k), v);
+                        t.add(dof(r + k), dof(r), w);
+                    }
+                }
+            }
+            start += m;
+        }
+        t.build()
+    }
+
+    fn dense_product(m: &CsrMatrix, x: &[f64]) -> Vec<f64> {
+        let n = m.n();
+        let mut y = vec![0.0; n];
+        for (i, j, v) in m.entries() {
+            y[i] += v * x[j];
+        }
+        y
+    }
+
+    #[test]
+    fn products_and_solves_in_lanes_are_the_banded_ones_bit_for_bit_and_the_dense_ones() {
+        let (a, b1, b2) = (blocks(true, 0.7), blocks(false, 1.3), blocks(false, 2.9));
+        let n = a.n();
+        let ord = Ordering::reverse_cuthill_mckee(&[&a, &b1, &b2]);
+        let bw = ord.bandwidth(&a).max(ord.bandwidth(&b1));
+        assert_eq!(bw, 3);
+        let chol = BandedCholesky::new(&a, &ord, bw).unwrap();
+        let layout = LaneLayout::new(&ord, &chol).expect("the blocks fit the lanes");
+        // The longest lane holds the 11-row block; every DOF has a slot of its own.
+        assert_eq!(layout.groups, 11);
+        let mut slots: Vec<usize> = (0..n).map(|d| layout.slot_of(d)).collect();
+        slots.sort_unstable();
+        slots.dedup();
+        assert_eq!(slots.len(), n);
+        assert!((0..n).all(|d| layout.dof_at(layout.slot_of(d)) == Some(d)));
+        let (l1, l2) = (
+            LaneBand::new(&BandedMatrix::new(&b1, &ord, bw), &layout).unwrap(),
+            LaneBand::new(&BandedMatrix::new(&b2, &ord, bw), &layout).unwrap(),
+        );
+        let (m1, m2) = (
+            BandedMatrix::new(&b1, &ord, bw),
+            BandedMatrix::new(&b2, &ord, bw),
+        );
+        let nat = |k: f64| -> Vec<f64> { (0..n).map(|i| (k * i as f64 + 0.3).sin()).collect() };
+        let (f, x1, x2) = (nat(0.37), nat(1.1), nat(2.3));
+        let lanes = |v: &[f64]| {
+            let mut l = layout.zeros();
+            layout.gather(v, &mut l);
+            l
+        };
+        let (fl, x1l, x2l) = (lanes(&f), lanes(&x1), lanes(&x2));
+        let padded = |v: &[f64]| {
+            let mut p = PaddedVector::zeros(n, bw);
+            ord.gather(v, p.inner_mut());
+            p
+        };
+        let (x1p, x2p) = (padded(&x1), padded(&x2));
+        let (d1, d2) = (dense_product(&b1, &x1), dense_product(&b2, &x2));
+        for (neg, scaled) in [(false, true), (true, false)] {
+            let s = 0.25;
+            let mut y = layout.zeros();
+            if neg {
+                l1.pair_onto::<true, false>(s, &fl, &x1l, &l2, &x2l, &mut y);
+            } else {
+                l1.pair_onto::<false, true>(s, &fl, &x1l, &l2, &x2l, &mut y);
+            }
+            let mut got = vec![0.0; n];
+            layout.scatter(&y, &mut got);
+            // The banded products, as the step loop forms them.
+            let mut r = PaddedVector::zeros(n, bw);
+            ord.gather(&f, r.inner_mut());
+            if scaled {
+                r.inner_mut().iter_mut().for_each(|v| *v *= s);
+            }
+            let sign = if neg { -1.0 } else { 1.0 };
+            m1.mul_add_padded(sign, x1p.padded(), r.inner_mut());
+            m2.mul_add_padded(sign, x2p.padded(), r.inner_mut());
+            let mut want = vec![0.0; n];
+            ord.scatter(r.inner(), &mut want);
+            for i in 0..n {
+                assert_eq!(got[i].to_bits(), want[i].to_bits(), "row {i}, neg {neg}");
+                let start = if scaled { s * f[i] } else { f[i] };
+                let dense = start + sign * (d1[i] + d2[i]);
+                assert!((got[i] - dense).abs() < 1e-12, "{} vs {dense}", got[i]);
+            }
+            // Padding slots stay zero.
+            let vals = y.values();
+            assert!((0..vals.len()).all(|k| layout.dof_at(k).is_some() || vals[k] == 0.0));
+            assert!(
+                y.data[..PAD]
+                    .iter()
+                    .chain(&y.data[PAD + 11..])
+                    .all(|g| *g == [0.0; LANES])
+            );
+        }
+        // The solve: the banded factor's bits, and A x = rhs.
+        let factor = LaneFactor::new(&chol, &layout).unwrap();
+        let rhs = dense_product(&a, &x1);
+        let mut v = lanes(&rhs);
+        factor.solve(&mut v);
+        let mut got = vec![0.0; n];
+        layout.scatter(&v, &mut got);
+        let mut p = padded(&rhs);
+        chol.solve_padded(&mut p);
+        let mut want = vec![0.0; n];
+        ord.scatter(p.inner(), &mut want);
+        for i in 0..n {
+            assert_eq!(got[i].to_bits(), want[i].to_bits(), "solve, row {i}");
+            assert!((got[i] - x1[i]).abs() < 1e-12, "{} vs {}", got[i], x1[i]);
+        }
+        let vals = v.values();
+        assert!((0..vals.len()).all(|k| layout.dof_at(k).is_some() || vals[k] == 0.0));
+    }
+
+    #[test]
+    fn a_matrix_coupling_two_lanes_or_another_factor_is_refused() {
+        let a = blocks(true, 0.7);
+        let n = a.n();
+        let ord = Ordering::reverse_cuthill_mckee(&[&a]);
+        let chol = BandedCholesky::new(&a, &ord, 3).unwrap();
+        let layout = LaneLayout::new(&ord, &chol).unwrap();
+        assert!(LaneBand::new(&BandedMatrix::new(&a, &ord, 3), &layout).is_some());
+        // One entry between the last row of a block and the first of the next (in the internal
+        // order, so it lies inside the band but across two lanes): not representable.
+        let inv = ord.old_to_new();
+        let (r, c) = (0..n - 1)
+            .map(|r| (r, r + 1))
+            .find(|&(r, c)| {
+                let (sr, sc) = (layout.slot_of(ord.old(r)), layout.slot_of(ord.old(c)));
+                sr % LANES != sc % LANES
+            })
+            .expect("two blocks meet somewhere");
+        let mut t = TripletBuilder::new(n);
+        for (i, j, v) in a.entries() {
+            t.add(i, j, v);
+        }
+        t.add(ord.old(r), ord.old(c), 0.01);
+        t.add(ord.old(c), ord.old(r), 0.01);
+        let coupled = t.build();
+        assert_eq!(inv[ord.old(r)], r);
+        assert!(LaneBand::new(&BandedMatrix::new(&coupled, &ord, 3), &layout).is_none());
+        // A factor whose lanes hold other rows: refused.
+        let other = BandedCholesky::new(&coupled, &ord, 3).unwrap();
+        assert!(LaneFactor::new(&other, &layout).is_none());
+        // Half-bandwidth other than 3: no lanes, no layout.
+        let wide = BandedCholesky::new(&a, &ord, 4).unwrap();
+        assert!(LaneLayout::new(&ord, &wide).is_none());
+    }
+}
