@@ -18,8 +18,9 @@
 //! (see [`super::stability`]).
 
 use super::central_difference::{
-    Divergence, Dynamics, NoiseSource, Observer, RunEnd, StepView, check_finite,
+    Divergence, Dynamics, NoiseSource, Observer, RunEnd, StepView, check_finite_at,
 };
+use super::storage::{Banded, Interleaved, SchemeMatrices, StepAlgebra};
 use crate::linalg::banded::NotPositiveDefinite;
 use crate::linalg::{BandedCholesky, BandedMatrix, Ordering, PaddedVector};
 use crate::model::ForceReport;
@@ -55,6 +56,8 @@ pub struct CentralScheme {
     /// Internal positions of the rates the explicit forces read
     /// ([`Dynamics::explicit_rate_dofs`]), sorted; `None`: all.
     pub(super) rate_rows: Option<Vec<usize>>,
+    /// The matrices lane-interleaved for single runs, where the model's fields fit the lanes.
+    interleaved: Option<Interleaved>,
 }
 
 impl std::fmt::Debug for CentralScheme {
@@ -115,14 +118,29 @@ impl CentralScheme {
             rows.sort_unstable();
             rows
         });
+        let m_factor = BandedCholesky::new(m, &ord, b)?;
+        let b_current = BandedMatrix::new(&m.linear_combination(2.0, k, -dt * dt), &ord, b);
+        let b_previous = BandedMatrix::new(&c.linear_combination(0.5 * dt, m, -1.0), &ord, b);
+        let damping = BandedMatrix::new(c, &ord, b);
+        let stiffness = BandedMatrix::new(k, &ord, b);
+        let interleaved = Interleaved::new(SchemeMatrices {
+            ord: &ord,
+            a_factor: &a_factor,
+            m_factor: &m_factor,
+            b_current: &b_current,
+            b_previous: &b_previous,
+            damping: &damping,
+            stiffness: &stiffness,
+        });
         Ok(Self {
             dt,
             a_factor,
-            m_factor: BandedCholesky::new(m, &ord, b)?,
-            b_current: BandedMatrix::new(&m.linear_combination(2.0, k, -dt * dt), &ord, b),
-            b_previous: BandedMatrix::new(&c.linear_combination(0.5 * dt, m, -1.0), &ord, b),
-            damping: BandedMatrix::new(c, &ord, b),
-            stiffness: BandedMatrix::new(k, &ord, b),
+            m_factor,
+            b_current,
+            b_previous,
+            damping,
+            stiffness,
+            interleaved,
             ord,
             unknowns,
             positions,
@@ -201,33 +219,102 @@ impl super::dispatch::StepLoop for CentralScheme {
         noise: &mut impl NoiseSource,
         observer: &mut impl Observer,
     ) -> Result<RunEnd, Divergence> {
+        match &self.interleaved {
+            Some(lanes) => self.step_loop(lanes, system, q0, q_dot0, n_steps, noise, observer),
+            None => {
+                let banded = Banded::new(self.matrices());
+                self.step_loop(banded, system, q0, q_dot0, n_steps, noise, observer)
+            }
+        }
+    }
+}
+
+impl CentralScheme {
+    /// The matrices and factors in the internal order.
+    pub(super) fn matrices(&self) -> SchemeMatrices<'_> {
+        SchemeMatrices {
+            ord: &self.ord,
+            a_factor: &self.a_factor,
+            m_factor: &self.m_factor,
+            b_current: &self.b_current,
+            b_previous: &self.b_previous,
+            damping: &self.damping,
+            stiffness: &self.stiffness,
+        }
+    }
+
+    /// The step loop of [`Self::run`] on the storage `alg`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn step_loop<A: StepAlgebra, S: Dynamics>(
+        &self,
+        mut alg: A,
+        system: &S,
+        q0: &[f64],
+        q_dot0: &[f64],
+        n_steps: u64,
+        noise: &mut impl NoiseSource,
+        observer: &mut impl Observer,
+    ) -> Result<RunEnd, Divergence> {
         let n = q0.len();
-        let b = self.b_current.bandwidth();
         let (h, h2) = (self.dt, self.dt * self.dt);
         let kk = self.unknowns.len();
         let ns = self.n_system;
         let motor = system.motor();
-        let ord = &self.ord;
 
         // Natural-order views for forces and observers.
         let mut q_nat = q0.to_vec();
         let mut v_nat = vec![0.0; n];
         let mut f_nat = vec![0.0; n];
-        // Internal order.
-        let mut q = PaddedVector::zeros(n, b);
-        let mut q_prev = PaddedVector::zeros(n, b);
-        let mut q_prev2 = PaddedVector::zeros(n, b);
-        let mut q_next = PaddedVector::zeros(n, b);
-        let mut work = PaddedVector::zeros(n, b);
-        let mut a_work = self.a_factor.solve_work();
-        let mut f = vec![0.0; n];
+        // Internal storage.
+        let mut q = alg.zeros();
+        let mut q_prev = alg.zeros();
+        let mut q_prev2 = alg.zeros();
+        let mut q_next = alg.zeros();
+        let mut work = alg.zeros();
+        let mut f = alg.zeros();
         // Newton workspace.
         let mut fu = vec![0.0; kk];
         let mut v0 = vec![0.0; kk];
 
         let current0 = motor.map_or(0.0, |(td, _)| td.initial_state());
         let op0 = system.set_point_at_step(0, h);
-        self.start(system, q0, q_dot0, &mut q, &mut q_prev, &mut q_prev2);
+        // The start (in the internal order), moved into the storage.
+        {
+            let b = self.b_current.bandwidth();
+            let mut start = [(); 3].map(|_| PaddedVector::zeros(n, b));
+            let [sq, sp, spp] = &mut start;
+            self.start(system, q0, q_dot0, sq, sp, spp);
+            let mut nat = vec![0.0; n];
+            for (from, to) in start.iter().zip([&mut q, &mut q_prev, &mut q_prev2]) {
+                self.ord.scatter(from.inner(), &mut nat);
+                alg.gather(&nat, to);
+            }
+        }
+        // The unknowns' positions, the columns of G (with the ranges outside which they are
+        // zero) and the rates the explicit forces read, in the storage.
+        let positions: Vec<usize> = self.unknowns.iter().map(|&d| alg.position(d)).collect();
+        let len = A::values(&q).len();
+        let mut g = vec![0.0; kk * len];
+        let mut g_ranges = Vec::with_capacity(kk);
+        {
+            let mut nat = vec![0.0; n];
+            let mut col = alg.zeros();
+            for j in 0..kk {
+                self.ord.scatter(&self.g[j * n..(j + 1) * n], &mut nat);
+                alg.gather(&nat, &mut col);
+                let c = A::values(&col);
+                g[j * len..(j + 1) * len].copy_from_slice(c);
+                let lo = c.iter().position(|&x| x != 0.0).unwrap_or(0);
+                let hi = c.iter().rposition(|&x| x != 0.0).map_or(lo, |h| h + 1);
+                g_ranges.push((lo, hi));
+            }
+        }
+        let rate_rows: Option<Vec<(usize, usize)>> = self.rate_rows.as_ref().map(|rows| {
+            rows.iter()
+                .map(|&r| (alg.position(self.ord.old(r)), self.ord.old(r)))
+                .collect()
+        });
 
         // PI speed control (docs/model.md §18): `frozen_prev` says whether the limit held at the
         // step before (the integral is then frozen over this step).
@@ -243,35 +330,27 @@ impl super::dispatch::StepLoop for CentralScheme {
             let op = system.set_point_at_step(step, h);
             // Explicit forces at (q_i, BDF2 velocity).
             {
-                let (qi, qp, qpp) = (q.inner(), q_prev.inner(), q_prev2.inner());
-                let vp = work.inner_mut();
+                let (qi, qp, qpp) = (A::values(&q), A::values(&q_prev), A::values(&q_prev2));
                 let bdf2 = |r: usize| (3.0 * qi[r] - 4.0 * qp[r] + qpp[r]) / (2.0 * h);
-                match &self.rate_rows {
+                match &rate_rows {
                     // The other rates keep the last central ones, which nothing reads.
-                    Some(rows) => rows.iter().for_each(|&r| v_nat[ord.old(r)] = bdf2(r)),
+                    Some(rows) => rows.iter().for_each(|&(r, d)| v_nat[d] = bdf2(r)),
                     None => {
-                        (0..n).for_each(|r| vp[r] = bdf2(r));
-                        ord.scatter(work.inner(), &mut v_nat);
+                        let vp = A::values_mut(&mut work);
+                        (0..len).for_each(|r| vp[r] = bdf2(r));
+                        alg.scatter(&work, &mut v_nat);
                     }
                 }
             }
             let noise_torque = noise.next_torque();
             system.explicit_forces(op, &q_nat, &v_nat, noise_torque, &mut f_nat);
-            ord.gather(&f_nat, &mut f);
+            alg.gather(&f_nat, &mut f);
             // Linear part of eq. 43.
-            {
-                let r = q_next.inner_mut();
-                for (ri, fi) in r.iter_mut().zip(&f) {
-                    *ri = h2 * fi;
-                }
-                self.b_current.mul_add_padded(1.0, q.padded(), r);
-                self.b_previous.mul_add_padded(1.0, q_prev.padded(), r);
-            }
-            self.a_factor.solve_padded_with(&mut q_next, &mut a_work);
+            alg.next_displacement(h2, &f, &q, &q_prev, &mut q_next);
 
             // Newton on the implicit forces f_u: v_u = v0 + (Δt/2) G_uu f_u.
-            for (j, &p) in self.positions.iter().enumerate() {
-                v0[j] = (q_next.inner()[p] - q_prev.inner()[p]) / (2.0 * h);
+            for (j, &p) in positions.iter().enumerate() {
+                v0[j] = (A::values(&q_next)[p] - A::values(&q_prev)[p]) / (2.0 * h);
             }
             let voltage = system.command_voltage(op);
             let solved = self.newton(
@@ -293,10 +372,10 @@ impl super::dispatch::StepLoop for CentralScheme {
                 });
             };
             {
-                let qn = q_next.inner_mut();
+                let qn = A::values_mut(&mut q_next);
                 for (j, fj) in fu.iter().enumerate() {
-                    let (lo, hi) = self.g_ranges[j];
-                    let col = &self.g[j * n + lo..j * n + hi];
+                    let (lo, hi) = g_ranges[j];
+                    let col = &g[j * len + lo..j * len + hi];
                     for (x, g) in qn[lo..hi].iter_mut().zip(col) {
                         *x += h2 * fj * g;
                     }
@@ -304,19 +383,28 @@ impl super::dispatch::StepLoop for CentralScheme {
             }
             // Central velocity q̇_i.
             {
-                let (qn, qp) = (q_next.inner(), q_prev.inner());
-                let v = work.inner_mut();
-                for r in 0..n {
+                let (qn, qp) = (A::values(&q_next), A::values(&q_prev));
+                let v = A::values_mut(&mut work);
+                for r in 0..len {
                     v[r] = (qn[r] - qp[r]) / (2.0 * h);
                 }
             }
-            ord.scatter(work.inner(), &mut v_nat);
+            alg.scatter(&work, &mut v_nat);
             report.motor_torque = match &motor {
                 Some((td, _)) if td.speed_control.is_none() => td.torque(current),
                 Some(_) => drive_torque,
                 None => 0.0,
             };
-            check_finite(system, ord, step, time, q_next.inner(), current, &report)?;
+            let bad = || alg.first_not_finite(&q_next);
+            check_finite_at(
+                system,
+                bad,
+                step,
+                time,
+                A::values(&q_next),
+                current,
+                &report,
+            )?;
             let view = StepView {
                 step,
                 time,
@@ -343,7 +431,7 @@ impl super::dispatch::StepLoop for CentralScheme {
             std::mem::swap(&mut q_prev2, &mut q_prev);
             std::mem::swap(&mut q_prev, &mut q);
             std::mem::swap(&mut q, &mut q_next);
-            ord.scatter(q.inner(), &mut q_nat);
+            alg.scatter(&q, &mut q_nat);
         }
         Ok(RunEnd {
             steps: n_steps,

@@ -4,10 +4,10 @@
 //! for the acceleration, two sparse triangular solve pairs and the force evaluation, with every
 //! buffer allocated before the loop.
 
+use super::storage::{Banded, Interleaved, SchemeMatrices, StepAlgebra};
 use crate::forces::top_drive::TopDrive;
 use crate::linalg::banded::NotPositiveDefinite;
-use crate::linalg::interleaved::{LaneBand, LaneFactor, LaneLayout, LaneVector};
-use crate::linalg::{BandedCholesky, BandedMatrix, CsrMatrix, Ordering, PaddedVector, SolveWork};
+use crate::linalg::{BandedCholesky, BandedMatrix, CsrMatrix, Ordering};
 use crate::model::{ForceReport, Lanes, Model};
 use std::ops::ControlFlow;
 
@@ -411,7 +411,7 @@ pub struct PaperScheme {
     pub(super) damping: BandedMatrix,
     pub(super) stiffness: BandedMatrix,
     /// The same, lane-interleaved for single runs, where the model's fields fit the lanes.
-    interleaved: Option<PaperLanes>,
+    interleaved: Option<Interleaved>,
 }
 
 impl std::fmt::Debug for PaperScheme {
@@ -447,12 +447,15 @@ impl PaperScheme {
         let b_previous = BandedMatrix::new(&b_previous, &ord, b);
         let damping = BandedMatrix::new(c, &ord, b);
         let stiffness = BandedMatrix::new(k, &ord, b);
-        let interleaved = PaperLanes::new(
-            &ord,
-            &a_factor,
-            &m_factor,
-            [&b_current, &b_previous, &damping, &stiffness],
-        );
+        let interleaved = Interleaved::new(SchemeMatrices {
+            ord: &ord,
+            a_factor: &a_factor,
+            m_factor: &m_factor,
+            b_current: &b_current,
+            b_previous: &b_previous,
+            damping: &damping,
+            stiffness: &stiffness,
+        });
         Ok(Self {
             dt,
             a_factor,
@@ -469,6 +472,19 @@ impl PaperScheme {
     /// Time step [s].
     pub fn dt(&self) -> f64 {
         self.dt
+    }
+
+    /// The matrices and factors in the internal order.
+    pub(super) fn matrices(&self) -> SchemeMatrices<'_> {
+        SchemeMatrices {
+            ord: &self.ord,
+            a_factor: &self.a_factor,
+            m_factor: &self.m_factor,
+            b_current: &self.b_current,
+            b_previous: &self.b_previous,
+            damping: &self.damping,
+            stiffness: &self.stiffness,
+        }
     }
 
     /// Half-bandwidth of the internal ordering.
@@ -507,11 +523,7 @@ impl super::dispatch::StepLoop for PaperScheme {
         match &self.interleaved {
             Some(lanes) => self.step_loop(lanes, model, q0, q_dot0, n_steps, noise, observer),
             None => {
-                let banded = Banded {
-                    scheme: self,
-                    a_work: self.a_factor.solve_work(),
-                    m_work: self.m_factor.solve_work(),
-                };
+                let banded = Banded::new(self.matrices());
                 self.step_loop(banded, model, q0, q_dot0, n_steps, noise, observer)
             }
         }
@@ -578,11 +590,11 @@ impl PaperScheme {
                 {
                     *p = x - dt * v + 0.5 * dt2 * a;
                 }
-                let q_prev = A::values(&q_prev);
-                check_finite_at(model, |k| alg.dof_at(k), 0, 0.0, q_prev, current, &report)?;
+                let bad = || alg.first_not_finite(&q_prev);
+                check_finite_at(model, bad, 0, 0.0, A::values(&q_prev), current, &report)?;
             } else {
-                let q = A::values(&q);
-                check_finite_at(model, |k| alg.dof_at(k), step, time, q, current, &report)?;
+                let bad = || alg.first_not_finite(&q);
+                check_finite_at(model, bad, step, time, A::values(&q), current, &report)?;
             }
             let view = StepView {
                 step,
@@ -636,205 +648,6 @@ impl PaperScheme {
     }
 }
 
-/// The storage of a single run's vectors with the scheme's products and solves on it: banded in
-/// the internal order ([`Banded`]), or lane-interleaved ([`PaperLanes`]). Both give the same
-/// numbers (see [`crate::linalg::interleaved`]).
-trait StepAlgebra {
-    /// A vector in this storage.
-    type V;
-    /// A zero vector.
-    fn zeros(&self) -> Self::V;
-    /// `x` (natural order) into `v`.
-    fn gather(&self, x: &[f64], v: &mut Self::V);
-    /// `v` into `x` (natural order).
-    fn scatter(&self, v: &Self::V, x: &mut [f64]);
-    /// The stored values (with the padding slots a storage keeps among them).
-    fn values(v: &Self::V) -> &[f64];
-    /// The stored values, mutable.
-    fn values_mut(v: &mut Self::V) -> &mut [f64];
-    /// The DOF (natural order) at position `k` of [`Self::values`]; `None` for padding.
-    fn dof_at(&self, k: usize) -> Option<usize>;
-    /// `q̈ = M⁻¹ (F − C q̇ − K q)` into `acc`.
-    fn acceleration(&mut self, f: &Self::V, q: &Self::V, q_dot: &Self::V, acc: &mut Self::V);
-    /// Eq. 43: `q_{i+1} = A⁻¹ (Δt² F + (2M − Δt² K) q_i + (Δt/2 C − M) q_{i−1})` into `out`.
-    fn next_displacement(
-        &mut self,
-        dt2: f64,
-        f: &Self::V,
-        q: &Self::V,
-        q_prev: &Self::V,
-        out: &mut Self::V,
-    );
-}
-
-/// The banded storage of a [`PaperScheme`] in its internal order, with the solves' workspaces.
-struct Banded<'a> {
-    scheme: &'a PaperScheme,
-    a_work: SolveWork,
-    m_work: SolveWork,
-}
-
-impl StepAlgebra for Banded<'_> {
-    type V = PaddedVector;
-
-    fn zeros(&self) -> PaddedVector {
-        PaddedVector::zeros(self.scheme.ord.len(), self.scheme.bandwidth())
-    }
-
-    #[inline(always)]
-    fn gather(&self, x: &[f64], v: &mut PaddedVector) {
-        self.scheme.ord.gather(x, v.inner_mut());
-    }
-
-    #[inline(always)]
-    fn scatter(&self, v: &PaddedVector, x: &mut [f64]) {
-        self.scheme.ord.scatter(v.inner(), x);
-    }
-
-    #[inline(always)]
-    fn values(v: &PaddedVector) -> &[f64] {
-        v.inner()
-    }
-
-    #[inline(always)]
-    fn values_mut(v: &mut PaddedVector) -> &mut [f64] {
-        v.inner_mut()
-    }
-
-    fn dof_at(&self, k: usize) -> Option<usize> {
-        Some(self.scheme.ord.old(k))
-    }
-
-    #[inline(always)]
-    fn acceleration(
-        &mut self,
-        f: &PaddedVector,
-        q: &PaddedVector,
-        q_dot: &PaddedVector,
-        acc: &mut PaddedVector,
-    ) {
-        let s = self.scheme;
-        let a = acc.inner_mut();
-        a.copy_from_slice(f.inner());
-        s.damping.mul_add_padded(-1.0, q_dot.padded(), a);
-        s.stiffness.mul_add_padded(-1.0, q.padded(), a);
-        s.m_factor.solve_padded_with(acc, &mut self.m_work);
-    }
-
-    #[inline(always)]
-    fn next_displacement(
-        &mut self,
-        dt2: f64,
-        f: &PaddedVector,
-        q: &PaddedVector,
-        q_prev: &PaddedVector,
-        out: &mut PaddedVector,
-    ) {
-        let s = self.scheme;
-        let r = out.inner_mut();
-        for (ri, fi) in r.iter_mut().zip(f.inner()) {
-            *ri = dt2 * fi;
-        }
-        s.b_current.mul_add_padded(1.0, q.padded(), r);
-        s.b_previous.mul_add_padded(1.0, q_prev.padded(), r);
-        s.a_factor.solve_padded_with(out, &mut self.a_work);
-    }
-}
-
-/// A [`PaperScheme`]'s matrices and factors in the lane-interleaved layout
-/// ([`crate::linalg::interleaved`]), for single runs of a model whose fields the factors' lanes
-/// hold (half-bandwidth 3, as the paper's).
-#[derive(Debug, Clone)]
-pub(super) struct PaperLanes {
-    layout: LaneLayout,
-    a_factor: LaneFactor,
-    m_factor: LaneFactor,
-    b_current: LaneBand,
-    b_previous: LaneBand,
-    damping: LaneBand,
-    stiffness: LaneBand,
-}
-
-impl PaperLanes {
-    /// The scheme's storage interleaved, if every matrix fits the factors' lanes.
-    fn new(
-        ord: &Ordering,
-        a_factor: &BandedCholesky,
-        m_factor: &BandedCholesky,
-        [b_current, b_previous, damping, stiffness]: [&BandedMatrix; 4],
-    ) -> Option<Self> {
-        let layout = LaneLayout::new(ord, a_factor)?;
-        Some(Self {
-            a_factor: LaneFactor::new(a_factor, &layout)?,
-            m_factor: LaneFactor::new(m_factor, &layout)?,
-            b_current: LaneBand::new(b_current, &layout)?,
-            b_previous: LaneBand::new(b_previous, &layout)?,
-            damping: LaneBand::new(damping, &layout)?,
-            stiffness: LaneBand::new(stiffness, &layout)?,
-            layout,
-        })
-    }
-}
-
-impl StepAlgebra for &PaperLanes {
-    type V = LaneVector;
-
-    fn zeros(&self) -> LaneVector {
-        self.layout.zeros()
-    }
-
-    #[inline(always)]
-    fn gather(&self, x: &[f64], v: &mut LaneVector) {
-        self.layout.gather(x, v);
-    }
-
-    #[inline(always)]
-    fn scatter(&self, v: &LaneVector, x: &mut [f64]) {
-        self.layout.scatter(v, x);
-    }
-
-    #[inline(always)]
-    fn values(v: &LaneVector) -> &[f64] {
-        v.values()
-    }
-
-    #[inline(always)]
-    fn values_mut(v: &mut LaneVector) -> &mut [f64] {
-        v.values_mut()
-    }
-
-    fn dof_at(&self, k: usize) -> Option<usize> {
-        self.layout.dof_at(k)
-    }
-
-    #[inline(always)]
-    fn acceleration(
-        &mut self,
-        f: &LaneVector,
-        q: &LaneVector,
-        q_dot: &LaneVector,
-        acc: &mut LaneVector,
-    ) {
-        self.damping
-            .pair_onto::<true, false>(0.0, f, q_dot, &self.stiffness, q, acc);
-        self.m_factor.solve(acc);
-    }
-
-    #[inline(always)]
-    fn next_displacement(
-        &mut self,
-        dt2: f64,
-        f: &LaneVector,
-        q: &LaneVector,
-        q_prev: &LaneVector,
-        out: &mut LaneVector,
-    ) {
-        self.b_current
-            .pair_onto::<false, true>(dt2, f, q, &self.b_previous, q_prev, out);
-        self.a_factor.solve(out);
-    }
-}
-
 /// Partial sums of [`finite_sum`]: the entries of `q` taken round-robin into this many sums, so
 /// the additions form that many independent chains (and vectorise) instead of one.
 pub(crate) const CHECK_SUMS: usize = 8;
@@ -875,14 +688,16 @@ pub(crate) fn check_finite(
     current: f64,
     report: &ForceReport,
 ) -> Result<(), Divergence> {
-    check_finite_at(model, |k| Some(ord.old(k)), step, time, q, current, report)
+    let bad = || q.iter().position(|x| !x.is_finite()).map(|k| ord.old(k));
+    check_finite_at(model, bad, step, time, q, current, report)
 }
 
-/// [`check_finite`] of `q` in any storage, `dof_at(k)` the DOF at `q[k]` (`None`: padding).
+/// [`check_finite`] of the values `q` of any storage, `bad()` the first DOF (natural order)
+/// whose value is not finite (asked only when the check fails).
 #[inline]
 pub(crate) fn check_finite_at(
     model: &impl Dynamics,
-    dof_at: impl Fn(usize) -> Option<usize>,
+    bad: impl FnOnce() -> Option<usize>,
     step: u64,
     time: f64,
     q: &[f64],
@@ -893,11 +708,7 @@ pub(crate) fn check_finite_at(
     if sum.is_finite() {
         return Ok(());
     }
-    let bad = q
-        .iter()
-        .enumerate()
-        .find_map(|(k, x)| if x.is_finite() { None } else { dof_at(k) });
-    let what = if let Some(d) = bad {
+    let what = if let Some(d) = bad() {
         model.describe_dof(d)
     } else if !current.is_finite() {
         "the motor current".to_string()

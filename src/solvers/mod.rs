@@ -10,6 +10,7 @@ pub mod lanes;
 pub mod modal;
 pub mod stability;
 pub mod static_state;
+mod storage;
 
 pub use central::CentralScheme;
 pub use central_difference::{

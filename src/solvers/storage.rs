@@ -1,0 +1,245 @@
+//! A single run's storage (docs/model.md §12): the vectors of a fixed-step loop with the
+//! scheme's band products and solves on them, either banded in the internal (reverse
+//! Cuthill–McKee) order ([`Banded`]) or lane-interleaved ([`Interleaved`], see
+//! [`crate::linalg::interleaved`]). Both give the same numbers; the interleaved storage runs the
+//! products and substitutions as whole-vector operations without gathering rows, and is used
+//! wherever the model's fields fit the factors' lanes (the paper's model does).
+
+use crate::linalg::interleaved::{LaneBand, LaneFactor, LaneLayout, LaneVector};
+use crate::linalg::{BandedCholesky, BandedMatrix, Ordering, PaddedVector, SolveWork};
+
+/// A fixed-step scheme's matrices in the internal order: `A = M + Δt/2 C` and `M` factored,
+/// `2M − Δt² K`, `Δt/2 C − M`, `C` and `K`.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct SchemeMatrices<'a> {
+    pub(super) ord: &'a Ordering,
+    pub(super) a_factor: &'a BandedCholesky,
+    pub(super) m_factor: &'a BandedCholesky,
+    pub(super) b_current: &'a BandedMatrix,
+    pub(super) b_previous: &'a BandedMatrix,
+    pub(super) damping: &'a BandedMatrix,
+    pub(super) stiffness: &'a BandedMatrix,
+}
+
+/// The storage of a single run's vectors with the scheme's products and solves on it.
+pub(super) trait StepAlgebra {
+    /// A vector in this storage.
+    type V;
+    /// A zero vector.
+    fn zeros(&self) -> Self::V;
+    /// `x` (natural order) into `v`.
+    fn gather(&self, x: &[f64], v: &mut Self::V);
+    /// `v` into `x` (natural order).
+    fn scatter(&self, v: &Self::V, x: &mut [f64]);
+    /// The stored values (with the padding slots a storage keeps among them).
+    fn values(v: &Self::V) -> &[f64];
+    /// The stored values, mutable; padding slots must stay zero.
+    fn values_mut(v: &mut Self::V) -> &mut [f64];
+    /// The position of DOF `dof` (natural order) in [`Self::values`].
+    fn position(&self, dof: usize) -> usize;
+    /// The first DOF (natural order) whose value is not finite, in the internal order (so
+    /// every storage names the same one).
+    fn first_not_finite(&self, v: &Self::V) -> Option<usize>;
+    /// `q̈ = M⁻¹ (F − C q̇ − K q)` into `acc`.
+    fn acceleration(&mut self, f: &Self::V, q: &Self::V, q_dot: &Self::V, acc: &mut Self::V);
+    /// The linear part of eq. 43, `A⁻¹ (Δt² F + (2M − Δt² K) q_i + (Δt/2 C − M) q_{i−1})`,
+    /// into `out`.
+    fn next_displacement(
+        &mut self,
+        dt2: f64,
+        f: &Self::V,
+        q: &Self::V,
+        q_prev: &Self::V,
+        out: &mut Self::V,
+    );
+}
+
+/// The banded storage in the internal order, with the solves' workspaces.
+pub(super) struct Banded<'a> {
+    m: SchemeMatrices<'a>,
+    a_work: SolveWork,
+    m_work: SolveWork,
+}
+
+impl<'a> Banded<'a> {
+    pub(super) fn new(m: SchemeMatrices<'a>) -> Self {
+        Self {
+            m,
+            a_work: m.a_factor.solve_work(),
+            m_work: m.m_factor.solve_work(),
+        }
+    }
+}
+
+impl StepAlgebra for Banded<'_> {
+    type V = PaddedVector;
+
+    fn zeros(&self) -> PaddedVector {
+        PaddedVector::zeros(self.m.ord.len(), self.m.stiffness.bandwidth())
+    }
+
+    #[inline(always)]
+    fn gather(&self, x: &[f64], v: &mut PaddedVector) {
+        self.m.ord.gather(x, v.inner_mut());
+    }
+
+    #[inline(always)]
+    fn scatter(&self, v: &PaddedVector, x: &mut [f64]) {
+        self.m.ord.scatter(v.inner(), x);
+    }
+
+    #[inline(always)]
+    fn values(v: &PaddedVector) -> &[f64] {
+        v.inner()
+    }
+
+    #[inline(always)]
+    fn values_mut(v: &mut PaddedVector) -> &mut [f64] {
+        v.inner_mut()
+    }
+
+    fn position(&self, dof: usize) -> usize {
+        self.m.ord.old_to_new()[dof]
+    }
+
+    fn first_not_finite(&self, v: &PaddedVector) -> Option<usize> {
+        let k = v.inner().iter().position(|x| !x.is_finite())?;
+        Some(self.m.ord.old(k))
+    }
+
+    #[inline(always)]
+    fn acceleration(
+        &mut self,
+        f: &PaddedVector,
+        q: &PaddedVector,
+        q_dot: &PaddedVector,
+        acc: &mut PaddedVector,
+    ) {
+        let m = &self.m;
+        let a = acc.inner_mut();
+        a.copy_from_slice(f.inner());
+        m.damping.mul_add_padded(-1.0, q_dot.padded(), a);
+        m.stiffness.mul_add_padded(-1.0, q.padded(), a);
+        m.m_factor.solve_padded_with(acc, &mut self.m_work);
+    }
+
+    #[inline(always)]
+    fn next_displacement(
+        &mut self,
+        dt2: f64,
+        f: &PaddedVector,
+        q: &PaddedVector,
+        q_prev: &PaddedVector,
+        out: &mut PaddedVector,
+    ) {
+        let m = &self.m;
+        let r = out.inner_mut();
+        for (ri, fi) in r.iter_mut().zip(f.inner()) {
+            *ri = dt2 * fi;
+        }
+        m.b_current.mul_add_padded(1.0, q.padded(), r);
+        m.b_previous.mul_add_padded(1.0, q_prev.padded(), r);
+        m.a_factor.solve_padded_with(out, &mut self.a_work);
+    }
+}
+
+/// The scheme's matrices and factors lane-interleaved ([`crate::linalg::interleaved`]).
+#[derive(Debug, Clone)]
+pub(super) struct Interleaved {
+    layout: LaneLayout,
+    /// Slots and DOFs in the internal order (for [`StepAlgebra::first_not_finite`]).
+    internal: Vec<(usize, usize)>,
+    a_factor: LaneFactor,
+    m_factor: LaneFactor,
+    b_current: LaneBand,
+    b_previous: LaneBand,
+    damping: LaneBand,
+    stiffness: LaneBand,
+}
+
+impl Interleaved {
+    /// `m` interleaved, if every matrix fits the factors' lanes.
+    pub(super) fn new(m: SchemeMatrices<'_>) -> Option<Self> {
+        let layout = LaneLayout::new(m.ord, m.a_factor)?;
+        let internal = (0..m.ord.len())
+            .map(|r| (layout.slot_of(m.ord.old(r)), m.ord.old(r)))
+            .collect();
+        Some(Self {
+            a_factor: LaneFactor::new(m.a_factor, &layout)?,
+            m_factor: LaneFactor::new(m.m_factor, &layout)?,
+            b_current: LaneBand::new(m.b_current, &layout)?,
+            b_previous: LaneBand::new(m.b_previous, &layout)?,
+            damping: LaneBand::new(m.damping, &layout)?,
+            stiffness: LaneBand::new(m.stiffness, &layout)?,
+            internal,
+            layout,
+        })
+    }
+}
+
+impl StepAlgebra for &Interleaved {
+    type V = LaneVector;
+
+    fn zeros(&self) -> LaneVector {
+        self.layout.zeros()
+    }
+
+    #[inline(always)]
+    fn gather(&self, x: &[f64], v: &mut LaneVector) {
+        self.layout.gather(x, v);
+    }
+
+    #[inline(always)]
+    fn scatter(&self, v: &LaneVector, x: &mut [f64]) {
+        self.layout.scatter(v, x);
+    }
+
+    #[inline(always)]
+    fn values(v: &LaneVector) -> &[f64] {
+        v.values()
+    }
+
+    #[inline(always)]
+    fn values_mut(v: &mut LaneVector) -> &mut [f64] {
+        v.values_mut()
+    }
+
+    fn position(&self, dof: usize) -> usize {
+        self.layout.slot_of(dof)
+    }
+
+    fn first_not_finite(&self, v: &LaneVector) -> Option<usize> {
+        let vals = v.values();
+        self.internal
+            .iter()
+            .find(|&&(s, _)| !vals[s].is_finite())
+            .map(|&(_, d)| d)
+    }
+
+    #[inline(always)]
+    fn acceleration(
+        &mut self,
+        f: &LaneVector,
+        q: &LaneVector,
+        q_dot: &LaneVector,
+        acc: &mut LaneVector,
+    ) {
+        self.damping
+            .pair_onto::<true, false>(0.0, f, q_dot, &self.stiffness, q, acc);
+        self.m_factor.solve(acc);
+    }
+
+    #[inline(always)]
+    fn next_displacement(
+        &mut self,
+        dt2: f64,
+        f: &LaneVector,
+        q: &LaneVector,
+        q_prev: &LaneVector,
+        out: &mut LaneVector,
+    ) {
+        self.b_current
+            .pair_onto::<false, true>(dt2, f, q, &self.b_previous, q_prev, out);
+        self.a_factor.solve(out);
+    }
+}
