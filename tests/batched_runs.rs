@@ -366,3 +366,77 @@ fn the_explicit_forces_read_only_the_rates_they_declare() {
         }
     }
 }
+
+/// Single runs in the lane-interleaved storage (linalg::interleaved, docs/model.md §2) against
+/// the banded storage they replace: every step's bits, with noise, with geometric stiffness, with
+/// PI speed control (the tuned field well), and on runs that diverge.
+#[test]
+fn single_runs_give_the_same_bits_in_the_interleaved_and_the_banded_storage() {
+    let mut systems = vec![
+        (
+            "the paper case",
+            drill_string("mc-s0-200.toml", |_| {}),
+            2e-4,
+        ),
+        (
+            "geometric stiffness dynamic",
+            drill_string("mc-s0-200.toml", |c| {
+                c.model.geometric_stiffness = GeometricStiffness::Dynamic;
+            }),
+            2e-4,
+        ),
+    ];
+    let case = drillsim::case::parse_case(
+        "well",
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/examples/field/well-3000m-tuned.toml"
+        ))
+        .unwrap(),
+    )
+    .unwrap()
+    .0;
+    assert_eq!(
+        case.top_drive.control,
+        drillsim::case::TopDriveControl::PiSpeed
+    );
+    let model = Model::new(&case).expect("model");
+    let st = solve_static(&model, &model.schedule.initial()).expect("static");
+    let v0 = initial_velocity(&model);
+    let dt = drillsim::solvers::paper_limits(&model)
+        .expect("limits")
+        .dt_max()
+        * 0.5;
+    systems.push(("PI speed control", (model, st.q0, v0), dt));
+    for (what, (model, q0, v0), dt) in &systems {
+        for kind in [IntegratorKind::Paper, IntegratorKind::Central] {
+            for poison in [None, Some((0, 1500))] {
+                let run = |banded: bool| {
+                    let mut scheme = FixedStep::new(kind, model, *dt).expect("scheme");
+                    assert!(scheme.uses_interleaved_storage(), "{what}: interleaved");
+                    if banded {
+                        scheme.keep_banded_storage();
+                        assert!(!scheme.uses_interleaved_storage());
+                    }
+                    let mut noise = white(200.0, *dt, poison)(0);
+                    let mut steps = Vec::new();
+                    let mut record = |v: &StepView<'_>| {
+                        steps.push(fingerprint(v));
+                        ControlFlow::Continue(())
+                    };
+                    let end = scheme.run(model, q0, v0, 3000, &mut noise, &mut record);
+                    (steps, end)
+                };
+                let (lanes, end_lanes) = run(false);
+                let (banded, end_banded) = run(true);
+                let case = format!("{what}, {kind:?}, poison {poison:?}");
+                assert_eq!(lanes.len(), banded.len(), "{case}: steps");
+                for (k, (a, b)) in lanes.iter().zip(&banded).enumerate() {
+                    assert!(a == b, "{case}: step {k} differs");
+                }
+                assert_eq!(end_lanes, end_banded, "{case}: end");
+                assert_eq!(end_lanes.is_err(), poison.is_some(), "{case}");
+            }
+        }
+    }
+}

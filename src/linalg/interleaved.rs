@@ -1,4 +1,4 @@
-//! The lane-interleaved layout of a single run's banded system (docs/model.md §12).
+//! The lane-interleaved layout of a single run's banded system (docs/model.md §2).
 //!
 //! After reverse Cuthill–McKee the paper's model is four decoupled field blocks of half-bandwidth
 //! 3, which a [`BandedCholesky`] deals to [`LANES`] substitution lanes. Here the vectors
@@ -6,8 +6,9 @@
 //! `g`-th rows of all lanes sit side by side in one vector register. A row's band neighbours in
 //! its own lane are then whole groups away, so
 //!
-//! - a band product is, per group of rows, seven aligned whole-vector multiply-adds (one per
-//!   diagonal) kept in registers, and two products into the same vector share one pass; and
+//! - a band product is, per group of rows, seven whole-vector multiplies and adds (one per
+//!   diagonal; no fused multiply-add) kept in registers, and two products into the same vector
+//!   share one pass; and
 //! - a substitution sweep loads and stores one vector per group instead of gathering its rows
 //!   from the field blocks and scattering them back.
 //!
@@ -16,9 +17,10 @@
 //! by diagonal, the farthest on the left first; the substitution row by row, farthest neighbour
 //! first). The layout may add terms with an exactly zero coefficient where the banded product
 //! skips them (and skip some it adds): for finite values that changes nothing but, at most, the
-//! sign of a sum that is exactly zero. [`LaneLayout::new`] builds the layout only if every
-//! nonzero entry of every matrix lies within three groups of its row in the same lane; otherwise
-//! the step loop keeps the banded storage.
+//! sign of a sum that is exactly zero (non-finite values can spread differently: a `0 · ∞` term
+//! stays in its lane here). [`LaneBand::new`] refuses a matrix unless every nonzero entry lies
+//! within three groups of its row in the same lane, and [`LaneFactor::new`] a factor whose lanes
+//! hold other rows; the step loop then keeps the banded storage.
 
 use super::banded::{LANES, lane_row};
 use super::{BandedCholesky, BandedMatrix, Ordering};
@@ -176,6 +178,8 @@ impl LaneBand {
         y: &mut LaneVector,
     ) {
         let groups = self.c.len();
+        let lens = [&f.data, &x.data, &x2.data, &y.data].map(|d| d.len());
+        debug_assert!(lens == [groups + 2 * PAD; 4] && other.c.len() == groups);
         let body = &mut y.data[PAD..PAD + groups];
         for (g, yg) in body.iter_mut().enumerate() {
             let fg = &f.data[PAD + g];
@@ -232,6 +236,7 @@ impl LaneFactor {
     #[inline(always)]
     pub fn solve(&self, x: &mut LaneVector) {
         let groups = self.inv.len();
+        debug_assert_eq!(x.data.len(), groups + 2 * PAD, "a vector of another layout");
         let body = &mut x.data[PAD..PAD + groups];
         let (mut w0, mut w1, mut w2) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
         for ((xg, r), d) in body.iter_mut().zip(&self.fwd).zip(&self.inv) {

@@ -230,6 +230,16 @@ impl super::dispatch::StepLoop for CentralScheme {
 }
 
 impl CentralScheme {
+    /// Whether single runs use the lane-interleaved storage (docs/model.md §2).
+    pub fn uses_interleaved_storage(&self) -> bool {
+        self.interleaved.is_some()
+    }
+
+    /// Keeps single runs in the banded storage (the same numbers; to compare the two).
+    pub fn keep_banded_storage(&mut self) {
+        self.interleaved = None;
+    }
+
     /// The matrices and factors in the internal order.
     pub(super) fn matrices(&self) -> SchemeMatrices<'_> {
         SchemeMatrices {
@@ -374,6 +384,9 @@ impl CentralScheme {
             {
                 let qn = A::values_mut(&mut q_next);
                 for (j, fj) in fu.iter().enumerate() {
+                    // In the interleaved storage the range spans the other fields' slots too,
+                    // whose entries are zero: a contiguous vector loop costs less than a strided
+                    // one (callgrind: central run 4.13e8 against 4.73e8 instructions).
                     let (lo, hi) = g_ranges[j];
                     let col = &g[j * len + lo..j * len + hi];
                     for (x, g) in qn[lo..hi].iter_mut().zip(col) {

@@ -474,6 +474,16 @@ impl PaperScheme {
         self.dt
     }
 
+    /// Whether single runs use the lane-interleaved storage (docs/model.md §2).
+    pub fn uses_interleaved_storage(&self) -> bool {
+        self.interleaved.is_some()
+    }
+
+    /// Keeps single runs in the banded storage (the same numbers; to compare the two).
+    pub fn keep_banded_storage(&mut self) {
+        self.interleaved = None;
+    }
+
     /// The matrices and factors in the internal order.
     pub(super) fn matrices(&self) -> SchemeMatrices<'_> {
         SchemeMatrices {

@@ -40,6 +40,23 @@ impl FixedStep {
         })
     }
 
+    /// Whether single runs use the lane-interleaved storage (docs/model.md §2): wherever the
+    /// model's fields fit the factors' lanes, as the paper's do.
+    pub fn uses_interleaved_storage(&self) -> bool {
+        match self {
+            FixedStep::Paper(s) => s.uses_interleaved_storage(),
+            FixedStep::Central(s) => s.uses_interleaved_storage(),
+        }
+    }
+
+    /// Keeps single runs in the banded storage (the same numbers; to compare the two).
+    pub fn keep_banded_storage(&mut self) {
+        match self {
+            FixedStep::Paper(s) => s.keep_banded_storage(),
+            FixedStep::Central(s) => s.keep_banded_storage(),
+        }
+    }
+
     /// Integrates `n_steps` steps; see [`PaperScheme::run`] and [`CentralScheme::run`].
     pub fn run<S: Dynamics>(
         &mut self,

@@ -1,4 +1,4 @@
-//! A single run's storage (docs/model.md §12): the vectors of a fixed-step loop with the
+//! A single run's storage (docs/model.md §2, §12): the vectors of a fixed-step loop with the
 //! scheme's band products and solves on them, either banded in the internal (reverse
 //! Cuthill–McKee) order ([`Banded`]) or lane-interleaved ([`Interleaved`], see
 //! [`crate::linalg::interleaved`]). Both give the same numbers; the interleaved storage runs the
@@ -38,7 +38,7 @@ pub(super) trait StepAlgebra {
     /// The position of DOF `dof` (natural order) in [`Self::values`].
     fn position(&self, dof: usize) -> usize;
     /// The first DOF (natural order) whose value is not finite, in the internal order (so
-    /// every storage names the same one).
+    /// both storages name the same DOF for the same non-finite values).
     fn first_not_finite(&self, v: &Self::V) -> Option<usize>;
     /// `q̈ = M⁻¹ (F − C q̇ − K q)` into `acc`.
     fn acceleration(&mut self, f: &Self::V, q: &Self::V, q_dot: &Self::V, acc: &mut Self::V);
