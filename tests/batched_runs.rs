@@ -142,6 +142,17 @@ fn drill_string(
     (model, st.q0, v0)
 }
 
+/// The PI-controlled field well of examples/field/well-3000m-tuned.toml.
+fn tuned_well() -> drillsim::case::Case {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/field/well-3000m-tuned.toml"
+    );
+    drillsim::case::parse_case("well", &std::fs::read_to_string(path).unwrap())
+        .unwrap()
+        .0
+}
+
 fn white(s0: f64, dt: f64, poison: Option<(usize, u64)>) -> impl FnMut(usize) -> Poisoned {
     move |l| Poisoned {
         inner: WhiteNoise::new(s0, dt, 7, l as u64),
@@ -201,16 +212,7 @@ fn options_geometric_stiffness_and_pi_control_stay_bit_identical() {
             white(2000.0, 2e-4, None),
         );
     }
-    let mut case = drillsim::case::parse_case(
-        "well",
-        &std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/examples/field/well-3000m-tuned.toml"
-        ))
-        .unwrap(),
-    )
-    .unwrap()
-    .0;
+    let mut case = tuned_well();
     case.model.geometric_stiffness = GeometricStiffness::Off;
     let model = Model::new(&case).expect("model");
     let st = solve_static(&model, &model.schedule.initial()).expect("static");
@@ -386,16 +388,7 @@ fn single_runs_give_the_same_bits_in_the_interleaved_and_the_banded_storage() {
             2e-4,
         ),
     ];
-    let case = drillsim::case::parse_case(
-        "well",
-        &std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/examples/field/well-3000m-tuned.toml"
-        ))
-        .unwrap(),
-    )
-    .unwrap()
-    .0;
+    let case = tuned_well();
     assert_eq!(
         case.top_drive.control,
         drillsim::case::TopDriveControl::PiSpeed

@@ -39,8 +39,6 @@ pub struct LaneLayout {
     rows: Vec<usize>,
     /// Slot of each DOF in the natural order.
     slot_of: Vec<usize>,
-    /// DOF (natural order) at each slot; `None` for padding.
-    dof_at: Vec<Option<usize>>,
 }
 
 impl LaneLayout {
@@ -50,17 +48,11 @@ impl LaneLayout {
         let (rows, ..) = factor.lane_parts()?;
         let n = ord.len();
         let mut slot_of = vec![usize::MAX; n];
-        let dof_at: Vec<Option<usize>> = rows
-            .iter()
-            .enumerate()
-            .map(|(s, &r)| {
-                (r < n).then(|| {
-                    let dof = ord.old(r);
-                    slot_of[dof] = s;
-                    dof
-                })
-            })
-            .collect();
+        for (s, &r) in rows.iter().enumerate() {
+            if r < n {
+                slot_of[ord.old(r)] = s;
+            }
+        }
         if slot_of.contains(&usize::MAX) {
             return None;
         }
@@ -68,7 +60,6 @@ impl LaneLayout {
             groups: rows.len() / LANES,
             rows: rows.to_vec(),
             slot_of,
-            dof_at,
         })
     }
 
@@ -95,11 +86,6 @@ impl LaneLayout {
         for (o, &s) in out.iter_mut().zip(&self.slot_of) {
             *o = flat[s];
         }
-    }
-
-    /// The DOF (natural order) at `slot`, `None` for a padding slot.
-    pub fn dof_at(&self, slot: usize) -> Option<usize> {
-        self.dof_at.get(slot).copied().flatten()
     }
 
     /// Slot of `dof` (natural order).
@@ -309,7 +295,8 @@ mod tests {
         slots.sort_unstable();
         slots.dedup();
         assert_eq!(slots.len(), n);
-        assert!((0..n).all(|d| layout.dof_at(layout.slot_of(d)) == Some(d)));
+        let inv = ord.old_to_new();
+        assert!((0..n).all(|d| layout.rows[layout.slot_of(d)] == inv[d]));
         let (l1, l2) = (
             LaneBand::new(&BandedMatrix::new(&b1, &ord, bw), &layout).unwrap(),
             LaneBand::new(&BandedMatrix::new(&b2, &ord, bw), &layout).unwrap(),
@@ -362,7 +349,7 @@ mod tests {
             }
             // Padding slots stay zero.
             let vals = y.values();
-            assert!((0..vals.len()).all(|k| layout.dof_at(k).is_some() || vals[k] == 0.0));
+            assert!((0..vals.len()).all(|k| layout.rows[k] < n || vals[k] == 0.0));
             assert!(
                 y.data[..PAD]
                     .iter()
@@ -386,7 +373,7 @@ mod tests {
             assert!((got[i] - x1[i]).abs() < 1e-12, "{} vs {}", got[i], x1[i]);
         }
         let vals = v.values();
-        assert!((0..vals.len()).all(|k| layout.dof_at(k).is_some() || vals[k] == 0.0));
+        assert!((0..vals.len()).all(|k| layout.rows[k] < n || vals[k] == 0.0));
     }
 
     #[test]

@@ -20,9 +20,9 @@
 use super::central_difference::{
     Divergence, Dynamics, NoiseSource, Observer, RunEnd, StepView, check_finite_at,
 };
-use super::storage::{Banded, Interleaved, SchemeMatrices, StepAlgebra};
+use super::storage::{SchemeMatrices, StepAlgebra};
+use crate::linalg::PaddedVector;
 use crate::linalg::banded::NotPositiveDefinite;
-use crate::linalg::{BandedCholesky, BandedMatrix, Ordering, PaddedVector};
 use crate::model::ForceReport;
 
 /// Newton tolerance on the implicit forces, relative to `1 + |f|`.
@@ -33,13 +33,7 @@ const NEWTON_MAX_ITER: usize = 30;
 /// The `central` scheme, factored for one system and step.
 pub struct CentralScheme {
     pub(super) dt: f64,
-    pub(super) ord: Ordering,
-    pub(super) a_factor: BandedCholesky,
-    pub(super) m_factor: BandedCholesky,
-    pub(super) b_current: BandedMatrix,
-    pub(super) b_previous: BandedMatrix,
-    pub(super) damping: BandedMatrix,
-    pub(super) stiffness: BandedMatrix,
+    pub(super) matrices: SchemeMatrices,
     /// Implicit unknowns (natural DOF indices): the system's implicit DOFs, then the motor's DOF.
     pub(super) unknowns: Vec<usize>,
     /// Internal positions of the unknowns.
@@ -56,8 +50,6 @@ pub struct CentralScheme {
     /// Internal positions of the rates the explicit forces read
     /// ([`Dynamics::explicit_rate_dofs`]), sorted; `None`: all.
     pub(super) rate_rows: Option<Vec<usize>>,
-    /// The matrices lane-interleaved for single runs, where the model's fields fit the lanes.
-    interleaved: Option<Interleaved>,
 }
 
 impl std::fmt::Debug for CentralScheme {
@@ -72,12 +64,9 @@ impl std::fmt::Debug for CentralScheme {
 impl CentralScheme {
     /// Forms and factors the scheme's matrices for step `dt`.
     pub fn new(system: &impl Dynamics, dt: f64) -> Result<Self, NotPositiveDefinite> {
-        let (m, k, c) = (system.mass(), system.stiffness(), system.damping());
-        let n = m.n();
-        let ord = Ordering::reverse_cuthill_mckee(&[m, k, c]);
-        let b = ord.bandwidth(m).max(ord.bandwidth(k)).max(ord.bandwidth(c));
-        let a = m.linear_combination(1.0, c, 0.5 * dt);
-        let a_factor = BandedCholesky::new(&a, &ord, b)?;
+        let matrices = SchemeMatrices::new(system, dt)?;
+        let (ord, a_factor) = (&matrices.ord, &matrices.a_factor);
+        let (n, b) = (ord.len(), matrices.bandwidth());
         let mut unknowns = system.implicit_dofs();
         let n_system = unknowns.len();
         if let Some((_, Some(top))) = system.motor() {
@@ -118,30 +107,9 @@ impl CentralScheme {
             rows.sort_unstable();
             rows
         });
-        let m_factor = BandedCholesky::new(m, &ord, b)?;
-        let b_current = BandedMatrix::new(&m.linear_combination(2.0, k, -dt * dt), &ord, b);
-        let b_previous = BandedMatrix::new(&c.linear_combination(0.5 * dt, m, -1.0), &ord, b);
-        let damping = BandedMatrix::new(c, &ord, b);
-        let stiffness = BandedMatrix::new(k, &ord, b);
-        let interleaved = Interleaved::new(SchemeMatrices {
-            ord: &ord,
-            a_factor: &a_factor,
-            m_factor: &m_factor,
-            b_current: &b_current,
-            b_previous: &b_previous,
-            damping: &damping,
-            stiffness: &stiffness,
-        });
         Ok(Self {
             dt,
-            a_factor,
-            m_factor,
-            b_current,
-            b_previous,
-            damping,
-            stiffness,
-            interleaved,
-            ord,
+            matrices,
             unknowns,
             positions,
             n_system,
@@ -175,35 +143,29 @@ impl CentralScheme {
 impl CentralScheme {
     /// The start (the same for every run of an ensemble: no noise at `t = 0`): `q̈₀` from the full
     /// forces at `t = 0`, then `q₋₁`, `q₋₂` by Taylor expansion, into `q`, `q_prev`, `q_prev2`
-    /// (internal order).
-    pub(super) fn start<S: Dynamics>(
+    /// (in the storage `alg`).
+    pub(super) fn start<A: StepAlgebra, S: Dynamics>(
         &self,
+        alg: &mut A,
         system: &S,
-        q0: &[f64],
-        q_dot0: &[f64],
-        q: &mut PaddedVector,
-        q_prev: &mut PaddedVector,
-        q_prev2: &mut PaddedVector,
+        (q0, q_dot0): (&[f64], &[f64]),
+        [q, q_prev, q_prev2]: [&mut A::V; 3],
     ) {
-        let (n, b) = (q0.len(), self.b_current.bandwidth());
         let (h, h2) = (self.dt, self.dt * self.dt);
         let current0 = system.motor().map_or(0.0, |(td, _)| td.initial_state());
         let op0 = system.set_point_at_step(0, h);
-        let mut f_nat = vec![0.0; n];
+        let mut f_nat = vec![0.0; q0.len()];
         system.forces(op0, q0, q_dot0, current0, 0.0, &mut f_nat);
-        let (mut v, mut acc) = (PaddedVector::zeros(n, b), PaddedVector::zeros(n, b));
-        self.ord.gather(q0, q.inner_mut());
-        self.ord.gather(q_dot0, v.inner_mut());
-        self.ord.gather(&f_nat, acc.inner_mut());
-        self.damping
-            .mul_add_padded(-1.0, v.padded(), acc.inner_mut());
-        self.stiffness
-            .mul_add_padded(-1.0, q.padded(), acc.inner_mut());
-        self.m_factor.solve_padded(&mut acc);
-        let (qi, vi, ai) = (q.inner(), v.inner(), acc.inner());
-        for r in 0..n {
-            q_prev.inner_mut()[r] = qi[r] - h * vi[r] + 0.5 * h2 * ai[r];
-            q_prev2.inner_mut()[r] = qi[r] - 2.0 * h * vi[r] + 2.0 * h2 * ai[r];
+        let (mut v, mut f, mut acc) = (alg.zeros(), alg.zeros(), alg.zeros());
+        alg.gather(q0, q);
+        alg.gather(q_dot0, &mut v);
+        alg.gather(&f_nat, &mut f);
+        alg.acceleration(&f, q, &v, &mut acc);
+        let (qi, vi, ai) = (A::values(q), A::values(&v), A::values(&acc));
+        let (qp, qpp) = (A::values_mut(q_prev), A::values_mut(q_prev2));
+        for r in 0..qi.len() {
+            qp[r] = qi[r] - h * vi[r] + 0.5 * h2 * ai[r];
+            qpp[r] = qi[r] - 2.0 * h * vi[r] + 2.0 * h2 * ai[r];
         }
     }
 }
@@ -219,10 +181,10 @@ impl super::dispatch::StepLoop for CentralScheme {
         noise: &mut impl NoiseSource,
         observer: &mut impl Observer,
     ) -> Result<RunEnd, Divergence> {
-        match &self.interleaved {
+        match self.matrices.interleaved() {
             Some(lanes) => self.step_loop(lanes, system, q0, q_dot0, n_steps, noise, observer),
             None => {
-                let banded = Banded::new(self.matrices());
+                let banded = self.matrices.banded();
                 self.step_loop(banded, system, q0, q_dot0, n_steps, noise, observer)
             }
         }
@@ -232,25 +194,12 @@ impl super::dispatch::StepLoop for CentralScheme {
 impl CentralScheme {
     /// Whether single runs use the lane-interleaved storage (docs/model.md §2).
     pub fn uses_interleaved_storage(&self) -> bool {
-        self.interleaved.is_some()
+        self.matrices.interleaved().is_some()
     }
 
     /// Keeps single runs in the banded storage (the same numbers; to compare the two).
     pub fn keep_banded_storage(&mut self) {
-        self.interleaved = None;
-    }
-
-    /// The matrices and factors in the internal order.
-    pub(super) fn matrices(&self) -> SchemeMatrices<'_> {
-        SchemeMatrices {
-            ord: &self.ord,
-            a_factor: &self.a_factor,
-            m_factor: &self.m_factor,
-            b_current: &self.b_current,
-            b_previous: &self.b_previous,
-            damping: &self.damping,
-            stiffness: &self.stiffness,
-        }
+        self.matrices.keep_banded();
     }
 
     /// The step loop of [`Self::run`] on the storage `alg`.
@@ -289,18 +238,12 @@ impl CentralScheme {
 
         let current0 = motor.map_or(0.0, |(td, _)| td.initial_state());
         let op0 = system.set_point_at_step(0, h);
-        // The start (in the internal order), moved into the storage.
-        {
-            let b = self.b_current.bandwidth();
-            let mut start = [(); 3].map(|_| PaddedVector::zeros(n, b));
-            let [sq, sp, spp] = &mut start;
-            self.start(system, q0, q_dot0, sq, sp, spp);
-            let mut nat = vec![0.0; n];
-            for (from, to) in start.iter().zip([&mut q, &mut q_prev, &mut q_prev2]) {
-                self.ord.scatter(from.inner(), &mut nat);
-                alg.gather(&nat, to);
-            }
-        }
+        self.start(
+            &mut alg,
+            system,
+            (q0, q_dot0),
+            [&mut q, &mut q_prev, &mut q_prev2],
+        );
         // The unknowns' positions, the columns of G (with the ranges outside which they are
         // zero) and the rates the explicit forces read, in the storage.
         let positions: Vec<usize> = self.unknowns.iter().map(|&d| alg.position(d)).collect();
@@ -311,7 +254,9 @@ impl CentralScheme {
             let mut nat = vec![0.0; n];
             let mut col = alg.zeros();
             for j in 0..kk {
-                self.ord.scatter(&self.g[j * n..(j + 1) * n], &mut nat);
+                self.matrices
+                    .ord
+                    .scatter(&self.g[j * n..(j + 1) * n], &mut nat);
                 alg.gather(&nat, &mut col);
                 let c = A::values(&col);
                 g[j * len..(j + 1) * len].copy_from_slice(c);
@@ -322,7 +267,8 @@ impl CentralScheme {
         }
         let rate_rows: Option<Vec<(usize, usize)>> = self.rate_rows.as_ref().map(|rows| {
             rows.iter()
-                .map(|&r| (alg.position(self.ord.old(r)), self.ord.old(r)))
+                .map(|&r| self.matrices.ord.old(r))
+                .map(|d| (alg.position(d), d))
                 .collect()
         });
 

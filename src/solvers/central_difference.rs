@@ -4,10 +4,10 @@
 //! for the acceleration, two sparse triangular solve pairs and the force evaluation, with every
 //! buffer allocated before the loop.
 
-use super::storage::{Banded, Interleaved, SchemeMatrices, StepAlgebra};
+use super::storage::{SchemeMatrices, StepAlgebra};
 use crate::forces::top_drive::TopDrive;
 use crate::linalg::banded::NotPositiveDefinite;
-use crate::linalg::{BandedCholesky, BandedMatrix, CsrMatrix, Ordering};
+use crate::linalg::{CsrMatrix, Ordering};
 use crate::model::{ForceReport, Lanes, Model};
 use std::ops::ControlFlow;
 
@@ -401,17 +401,7 @@ pub struct Divergence {
 /// node-major order of docs/model.md §2.
 pub struct PaperScheme {
     pub(super) dt: f64,
-    pub(super) ord: Ordering,
-    pub(super) a_factor: BandedCholesky,
-    pub(super) m_factor: BandedCholesky,
-    /// `2M − Δt² K`.
-    pub(super) b_current: BandedMatrix,
-    /// `Δt/2 C − M`.
-    pub(super) b_previous: BandedMatrix,
-    pub(super) damping: BandedMatrix,
-    pub(super) stiffness: BandedMatrix,
-    /// The same, lane-interleaved for single runs, where the model's fields fit the lanes.
-    interleaved: Option<Interleaved>,
+    pub(super) matrices: SchemeMatrices,
 }
 
 impl std::fmt::Debug for PaperScheme {
@@ -435,37 +425,9 @@ pub struct RunEnd {
 impl PaperScheme {
     /// Forms and factors the scheme's matrices for step `dt`.
     pub fn new(system: &impl Dynamics, dt: f64) -> Result<Self, NotPositiveDefinite> {
-        let (m, k, c) = (system.mass(), system.stiffness(), system.damping());
-        let ord = Ordering::reverse_cuthill_mckee(&[m, k, c]);
-        let b = ord.bandwidth(m).max(ord.bandwidth(k)).max(ord.bandwidth(c));
-        let a = m.linear_combination(1.0, c, 0.5 * dt);
-        let b_current = m.linear_combination(2.0, k, -dt * dt);
-        let b_previous = c.linear_combination(0.5 * dt, m, -1.0);
-        let a_factor = BandedCholesky::new(&a, &ord, b)?;
-        let m_factor = BandedCholesky::new(m, &ord, b)?;
-        let b_current = BandedMatrix::new(&b_current, &ord, b);
-        let b_previous = BandedMatrix::new(&b_previous, &ord, b);
-        let damping = BandedMatrix::new(c, &ord, b);
-        let stiffness = BandedMatrix::new(k, &ord, b);
-        let interleaved = Interleaved::new(SchemeMatrices {
-            ord: &ord,
-            a_factor: &a_factor,
-            m_factor: &m_factor,
-            b_current: &b_current,
-            b_previous: &b_previous,
-            damping: &damping,
-            stiffness: &stiffness,
-        });
         Ok(Self {
             dt,
-            a_factor,
-            m_factor,
-            b_current,
-            b_previous,
-            damping,
-            stiffness,
-            ord,
-            interleaved,
+            matrices: SchemeMatrices::new(system, dt)?,
         })
     }
 
@@ -476,30 +438,17 @@ impl PaperScheme {
 
     /// Whether single runs use the lane-interleaved storage (docs/model.md §2).
     pub fn uses_interleaved_storage(&self) -> bool {
-        self.interleaved.is_some()
+        self.matrices.interleaved().is_some()
     }
 
     /// Keeps single runs in the banded storage (the same numbers; to compare the two).
     pub fn keep_banded_storage(&mut self) {
-        self.interleaved = None;
-    }
-
-    /// The matrices and factors in the internal order.
-    pub(super) fn matrices(&self) -> SchemeMatrices<'_> {
-        SchemeMatrices {
-            ord: &self.ord,
-            a_factor: &self.a_factor,
-            m_factor: &self.m_factor,
-            b_current: &self.b_current,
-            b_previous: &self.b_previous,
-            damping: &self.damping,
-            stiffness: &self.stiffness,
-        }
+        self.matrices.keep_banded();
     }
 
     /// Half-bandwidth of the internal ordering.
     pub fn bandwidth(&self) -> usize {
-        self.stiffness.bandwidth()
+        self.matrices.bandwidth()
     }
 
     /// Integrates `n_steps` steps from `q(0) = q0`, `q̇(0) = q_dot0`, `I(0) = I(−Δt) = I₀`,
@@ -530,10 +479,10 @@ impl super::dispatch::StepLoop for PaperScheme {
         noise: &mut impl NoiseSource,
         observer: &mut impl Observer,
     ) -> Result<RunEnd, Divergence> {
-        match &self.interleaved {
+        match self.matrices.interleaved() {
             Some(lanes) => self.step_loop(lanes, model, q0, q_dot0, n_steps, noise, observer),
             None => {
-                let banded = Banded::new(self.matrices());
+                let banded = self.matrices.banded();
                 self.step_loop(banded, model, q0, q_dot0, n_steps, noise, observer)
             }
         }

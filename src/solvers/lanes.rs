@@ -231,7 +231,7 @@ impl super::dispatch::LaneLoop for PaperScheme {
         let dt2 = dt * dt;
         let motor = model.motor();
         let top_theta = motor.and_then(|(_, d)| d);
-        let ord = &self.ord;
+        let ord = &self.matrices.ord;
         let map = ord.old_to_new();
         let top_row = top_theta.map(|d| map[d]);
 
@@ -286,15 +286,15 @@ impl super::dispatch::LaneLoop for PaperScheme {
             );
             // q̈ = M⁻¹ (F − C q̇ − K q).
             acc[b..b + n].copy_from_slice(&f);
-            self.damping.mul_add_pair_lanes(
+            self.matrices.damping.mul_add_pair_lanes(
                 simd,
                 -1.0,
                 &q_dot,
-                &self.stiffness,
+                &self.matrices.stiffness,
                 &q,
                 &mut acc[b..b + n],
             );
-            self.m_factor.solve_lanes(simd, &mut acc);
+            self.matrices.m_factor.solve_lanes(simd, &mut acc);
             if step == 0 {
                 for (((p, &x), &v), &a) in q_prev
                     .as_flattened_mut()
@@ -349,8 +349,8 @@ impl super::dispatch::LaneLoop for PaperScheme {
             // Eq. 43: A q_{i+1} = Δt² F_i + (2M − Δt² K) q_i + (Δt/2 C − M) q_{i−1}.
             displacement_update(
                 simd,
-                [&self.b_current, &self.b_previous],
-                &self.a_factor,
+                [&self.matrices.b_current, &self.matrices.b_previous],
+                &self.matrices.a_factor,
                 dt2,
                 &f,
                 [&q, &q_prev],
@@ -538,12 +538,12 @@ impl super::CentralScheme {
         // One system for every lane (an ensemble): the force laws over the lanes at once.
         let uniform = systems.iter().all(|s| std::ptr::eq(*s, system));
         let n = starts[0].0.len();
-        let b = self.b_current.bandwidth();
+        let b = self.matrices.b_current.bandwidth();
         let (h, h2) = (self.dt, self.dt * self.dt);
         let kk = self.unknowns.len();
         let ns = self.n_system;
         let motor = system.motor();
-        let ord = &self.ord;
+        let ord = &self.matrices.ord;
         let map = ord.old_to_new();
         let top_row = motor.and_then(|(_, d)| d).map(|d| map[d]);
 
@@ -556,12 +556,13 @@ impl super::CentralScheme {
         let mut q_next = padded::<W>(n, b);
         let mut vel = padded::<W>(n, b);
         {
+            let mut banded = self.matrices.banded();
             let mut start = [(); 3].map(|_| PaddedVector::zeros(n, b));
             for l in 0..W {
                 let [qs, qp, qpp] = &mut start;
                 let (ql, vl) = starts[l];
                 assert_eq!(ql.len(), n, "every lane's start has the scheme's DOFs");
-                self.start(systems[l], ql, vl, qs, qp, qpp);
+                self.start(&mut banded, systems[l], (ql, vl), [qs, qp, qpp]);
                 for r in 0..n {
                     q[r + b][l] = qs.inner()[r];
                     q_prev[r + b][l] = qp.inner()[r];
@@ -640,8 +641,8 @@ impl super::CentralScheme {
             }
             displacement_update(
                 simd,
-                [&self.b_current, &self.b_previous],
-                &self.a_factor,
+                [&self.matrices.b_current, &self.matrices.b_previous],
+                &self.matrices.a_factor,
                 h2,
                 &f,
                 [&q, &q_prev],

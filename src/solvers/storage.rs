@@ -1,24 +1,80 @@
 //! A single run's storage (docs/model.md §2, §12): the vectors of a fixed-step loop with the
 //! scheme's band products and solves on them, either banded in the internal (reverse
 //! Cuthill–McKee) order ([`Banded`]) or lane-interleaved ([`Interleaved`], see
-//! [`crate::linalg::interleaved`]). Both give the same numbers; the interleaved storage runs the
+//! [`crate::linalg::interleaved`]). Both give the same finite numbers; the interleaved storage runs the
 //! products and substitutions as whole-vector operations without gathering rows, and is used
 //! wherever the model's fields fit the factors' lanes (the paper's model does).
 
+use super::central_difference::Dynamics;
+use crate::linalg::banded::NotPositiveDefinite;
 use crate::linalg::interleaved::{LaneBand, LaneFactor, LaneLayout, LaneVector};
 use crate::linalg::{BandedCholesky, BandedMatrix, Ordering, PaddedVector, SolveWork};
 
-/// A fixed-step scheme's matrices in the internal order: `A = M + Δt/2 C` and `M` factored,
-/// `2M − Δt² K`, `Δt/2 C − M`, `C` and `K`.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct SchemeMatrices<'a> {
-    pub(super) ord: &'a Ordering,
-    pub(super) a_factor: &'a BandedCholesky,
-    pub(super) m_factor: &'a BandedCholesky,
-    pub(super) b_current: &'a BandedMatrix,
-    pub(super) b_previous: &'a BandedMatrix,
-    pub(super) damping: &'a BandedMatrix,
-    pub(super) stiffness: &'a BandedMatrix,
+/// A fixed-step scheme's matrices in the internal (banded) order — `A = M + Δt/2 C` and `M`
+/// factored, `2M − Δt² K`, `Δt/2 C − M`, `C` and `K` — and the same lane-interleaved for single
+/// runs where the model's fields fit the factors' lanes. The paper and the `central` scheme
+/// both step with these.
+#[derive(Debug, Clone)]
+pub(super) struct SchemeMatrices {
+    pub(super) ord: Ordering,
+    pub(super) a_factor: BandedCholesky,
+    pub(super) m_factor: BandedCholesky,
+    /// `2M − Δt² K`.
+    pub(super) b_current: BandedMatrix,
+    /// `Δt/2 C − M`.
+    pub(super) b_previous: BandedMatrix,
+    pub(super) damping: BandedMatrix,
+    pub(super) stiffness: BandedMatrix,
+    interleaved: Option<Interleaved>,
+}
+
+impl SchemeMatrices {
+    /// Renumbers `system`'s DOFs by reverse Cuthill–McKee, forms the matrices for step `dt` and
+    /// factors `A`, then `M`.
+    pub(super) fn new(system: &impl Dynamics, dt: f64) -> Result<Self, NotPositiveDefinite> {
+        let (m, k, c) = (system.mass(), system.stiffness(), system.damping());
+        let ord = Ordering::reverse_cuthill_mckee(&[m, k, c]);
+        let b = ord.bandwidth(m).max(ord.bandwidth(k)).max(ord.bandwidth(c));
+        let a = m.linear_combination(1.0, c, 0.5 * dt);
+        let a_factor = BandedCholesky::new(&a, &ord, b)?;
+        let m_factor = BandedCholesky::new(m, &ord, b)?;
+        let mut matrices = Self {
+            a_factor,
+            m_factor,
+            b_current: BandedMatrix::new(&m.linear_combination(2.0, k, -dt * dt), &ord, b),
+            b_previous: BandedMatrix::new(&c.linear_combination(0.5 * dt, m, -1.0), &ord, b),
+            damping: BandedMatrix::new(c, &ord, b),
+            stiffness: BandedMatrix::new(k, &ord, b),
+            ord,
+            interleaved: None,
+        };
+        matrices.interleaved = Interleaved::new(&matrices);
+        Ok(matrices)
+    }
+
+    /// Half-bandwidth of the internal order.
+    pub(super) fn bandwidth(&self) -> usize {
+        self.stiffness.bandwidth()
+    }
+
+    /// The banded storage, with its solves' workspaces.
+    pub(super) fn banded(&self) -> Banded<'_> {
+        Banded {
+            m: self,
+            a_work: self.a_factor.solve_work(),
+            m_work: self.m_factor.solve_work(),
+        }
+    }
+
+    /// The lane-interleaved storage, where the model's fields fit the lanes.
+    pub(super) fn interleaved(&self) -> Option<&Interleaved> {
+        self.interleaved.as_ref()
+    }
+
+    /// Keeps single runs in the banded storage (the same numbers; to compare the two).
+    pub(super) fn keep_banded(&mut self) {
+        self.interleaved = None;
+    }
 }
 
 /// The storage of a single run's vectors with the scheme's products and solves on it.
@@ -54,21 +110,12 @@ pub(super) trait StepAlgebra {
     );
 }
 
-/// The banded storage in the internal order, with the solves' workspaces.
+/// The banded storage in the internal order, with the solves' workspaces
+/// ([`SchemeMatrices::banded`]).
 pub(super) struct Banded<'a> {
-    m: SchemeMatrices<'a>,
+    m: &'a SchemeMatrices,
     a_work: SolveWork,
     m_work: SolveWork,
-}
-
-impl<'a> Banded<'a> {
-    pub(super) fn new(m: SchemeMatrices<'a>) -> Self {
-        Self {
-            m,
-            a_work: m.a_factor.solve_work(),
-            m_work: m.m_factor.solve_work(),
-        }
-    }
 }
 
 impl StepAlgebra for Banded<'_> {
@@ -159,18 +206,18 @@ pub(super) struct Interleaved {
 
 impl Interleaved {
     /// `m` interleaved, if every matrix fits the factors' lanes.
-    pub(super) fn new(m: SchemeMatrices<'_>) -> Option<Self> {
-        let layout = LaneLayout::new(m.ord, m.a_factor)?;
+    fn new(m: &SchemeMatrices) -> Option<Self> {
+        let layout = LaneLayout::new(&m.ord, &m.a_factor)?;
         let internal = (0..m.ord.len())
             .map(|r| (layout.slot_of(m.ord.old(r)), m.ord.old(r)))
             .collect();
         Some(Self {
-            a_factor: LaneFactor::new(m.a_factor, &layout)?,
-            m_factor: LaneFactor::new(m.m_factor, &layout)?,
-            b_current: LaneBand::new(m.b_current, &layout)?,
-            b_previous: LaneBand::new(m.b_previous, &layout)?,
-            damping: LaneBand::new(m.damping, &layout)?,
-            stiffness: LaneBand::new(m.stiffness, &layout)?,
+            a_factor: LaneFactor::new(&m.a_factor, &layout)?,
+            m_factor: LaneFactor::new(&m.m_factor, &layout)?,
+            b_current: LaneBand::new(&m.b_current, &layout)?,
+            b_previous: LaneBand::new(&m.b_previous, &layout)?,
+            damping: LaneBand::new(&m.damping, &layout)?,
+            stiffness: LaneBand::new(&m.stiffness, &layout)?,
             internal,
             layout,
         })
