@@ -27,6 +27,12 @@ pub trait Probe: Sync {
     fn channels(&self) -> &[&'static str];
     /// Writes the channels of `view` into `out` (length `channels().len()`).
     fn record(&self, view: &StepView<'_>, out: &mut [f64]);
+    /// The DOFs whose `q` and `q̇` [`Probe::record`] reads, when it reads only a few: a batched
+    /// run then copies just those into the views it shows ([`LaneObserver::reads`]). `None`:
+    /// all.
+    fn reads(&self) -> Option<&[usize]> {
+        None
+    }
 }
 
 /// The ensemble to run.
@@ -369,6 +375,10 @@ impl<P: Probe> LaneObserver for PathRecorder<'_, P> {
 
     fn lanes_kept(&self) -> usize {
         self.paths.len()
+    }
+
+    fn reads(&self) -> Option<&[usize]> {
+        self.probe.reads()
     }
 }
 

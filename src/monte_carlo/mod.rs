@@ -46,17 +46,33 @@ pub struct DrillStringProbe {
     bit_u: usize,
     bit_theta: usize,
     bit_lateral: Option<(usize, usize)>,
+    /// The DOFs [`Probe::record`] reads, the first `n_reads` of them.
+    reads: [usize; 5],
+    n_reads: usize,
 }
 
 impl DrillStringProbe {
     /// The probe of `model`'s key DOFs.
     pub fn new(model: &Model) -> Self {
         let d = &model.dofs;
+        let mut reads = [0; 5];
+        let mut n_reads = 0;
+        let lateral = d.bit_lateral.map(|(a, b)| [a, b]);
+        for dof in [Some(d.bit_theta), d.top_theta, Some(d.bit_u)]
+            .into_iter()
+            .flatten()
+            .chain(lateral.into_iter().flatten())
+        {
+            reads[n_reads] = dof;
+            n_reads += 1;
+        }
         Self {
             top_theta: d.top_theta,
             bit_u: d.bit_u,
             bit_theta: d.bit_theta,
             bit_lateral: d.bit_lateral,
+            reads,
+            n_reads,
         }
     }
 }
@@ -64,6 +80,10 @@ impl DrillStringProbe {
 impl Probe for DrillStringProbe {
     fn channels(&self) -> &[&'static str] {
         &MC_CHANNELS
+    }
+
+    fn reads(&self) -> Option<&[usize]> {
+        Some(&self.reads[..self.n_reads])
     }
 
     #[inline]
