@@ -255,15 +255,8 @@ pub fn simulate_with_progress(
     let n_steps = req.n_steps();
     let recorder = TimeSeriesRecorder::new(model, req.output_every(), n_steps);
     let never = AtomicBool::new(false);
-    let (mut result, recorder) = simulate_into(
-        model,
-        req,
-        noise,
-        recorder,
-        &mut |_| Ok(()),
-        progress,
-        &never,
-    )?;
+    let (mut result, recorder) =
+        simulate_into(model, req, noise, recorder, None, progress, &never)?;
     result.series = recorder.finish();
     Ok(result)
 }
@@ -282,18 +275,20 @@ pub fn simulate_streaming<S: RowSink>(
     progress: impl FnMut(f64),
     stop: &AtomicBool,
 ) -> Result<(RunResult, S), RunError> {
-    simulate_streaming_with(model, req, noise, sink, &mut |_| Ok(()), progress, stop)
+    simulate_streaming_with(model, req, noise, sink, None, progress, stop)
 }
 
 /// [`simulate_streaming`] with a second observer `extra` called at every step after the time
 /// series has recorded it (e.g. a [`crate::output::profile::ProfileRecorder`] writing the
-/// along-string profile); an error from it ends the run with [`RunError::Output`].
+/// along-string profile); an error from it ends the run with [`RunError::Output`]. `extra` is
+/// shown every DOF at every step; without it the run fills, between output steps, only the few
+/// entries its window metrics read ([`crate::solvers::Observer::reads`]).
 pub fn simulate_streaming_with<S: RowSink>(
     model: &Model,
     req: &RunRequest,
     noise: &mut impl NoiseSource,
     sink: S,
-    extra: &mut dyn FnMut(&crate::solvers::StepView<'_>) -> std::io::Result<()>,
+    extra: Option<&mut dyn FnMut(&crate::solvers::StepView<'_>) -> std::io::Result<()>>,
     progress: impl FnMut(f64),
     stop: &AtomicBool,
 ) -> Result<(RunResult, S), RunError> {
@@ -307,7 +302,7 @@ fn simulate_into<S: RowSink>(
     req: &RunRequest,
     noise: &mut impl NoiseSource,
     mut recorder: Recorder<S>,
-    extra: &mut dyn FnMut(&crate::solvers::StepView<'_>) -> std::io::Result<()>,
+    mut extra: Option<&mut dyn FnMut(&crate::solvers::StepView<'_>) -> std::io::Result<()>>,
     mut progress: impl FnMut(f64),
     stop: &AtomicBool,
 ) -> Result<(RunResult, Recorder<S>), RunError> {
@@ -327,7 +322,8 @@ fn simulate_into<S: RowSink>(
     let progress_every = (n_steps / 100).clamp(1, 10_000);
     let mut write_error: Option<std::io::Error> = None;
     let mut stopped_at: Option<f64> = None;
-    let mut observer = |v: &crate::solvers::StepView<'_>| {
+    let extra_reads_all = extra.is_some();
+    let observer = |v: &crate::solvers::StepView<'_>| {
         if v.step.is_multiple_of(progress_every) {
             progress(v.time);
         }
@@ -335,7 +331,10 @@ fn simulate_into<S: RowSink>(
             stopped_at = Some(v.time);
             return ControlFlow::Break(());
         }
-        if let Err(e) = recorder.observe(v, kn).and_then(|()| extra(v)) {
+        let observed = recorder
+            .observe(v, kn)
+            .and_then(|()| extra.as_mut().map_or(Ok(()), |x| x(v)));
+        if let Err(e) = observed {
             write_error = Some(e);
             return ControlFlow::Break(());
         }
@@ -350,6 +349,19 @@ fn simulate_into<S: RowSink>(
             );
         }
         ControlFlow::Continue(())
+    };
+    // Between output steps the recorder reads nothing and the windows the bit's speed and
+    // lateral displacement; an extra observer reads everything.
+    let mut observer = crate::solvers::ReadsBetween {
+        dofs: std::iter::once(bit_theta)
+            .chain(bit_lateral.into_iter().flat_map(|(a, b)| [a, b]))
+            .collect(),
+        every: if extra_reads_all {
+            1
+        } else {
+            req.output_every()
+        },
+        observe: observer,
     };
     let numerical =
         |e: crate::linalg::banded::NotPositiveDefinite| RunError::Numerical(e.to_string());

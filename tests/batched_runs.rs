@@ -433,3 +433,179 @@ fn single_runs_give_the_same_bits_in_the_interleaved_and_the_banded_storage() {
         }
     }
 }
+
+/// The fixed-step single runs evaluate the drill string's forces through its force laws over
+/// lanes (one lane, read from the storage), so those laws must give the natural-order laws'
+/// bits: `forces_lanes` against `forces`, `explicit_forces_lanes` against `explicit_forces`
+/// and `implicit_law_lane` against `implicit_law`, lane by lane, in states that put lateral
+/// nodes at the wall and the bit on and off the rock, with the rows stored in a scrambled order.
+#[test]
+fn the_drill_strings_force_laws_over_lanes_give_its_natural_laws_bits() {
+    use drillsim::model::Lanes;
+    let mut systems = vec![
+        drill_string("mc-s0-200.toml", |_| {}),
+        drill_string("hook-load-0.8.toml", |_| {}),
+        drill_string("stick-slip-15.toml", |_| {}),
+        drill_string("mc-s0-200.toml", |c| {
+            c.model.geometric_stiffness = GeometricStiffness::Dynamic;
+        }),
+    ];
+    let model = Model::new(&tuned_well()).expect("model");
+    let st = solve_static(&model, &model.schedule.initial()).expect("static");
+    let v0 = initial_velocity(&model);
+    systems.push((model, st.q0, v0));
+    let bits = |x: &[f64]| x.iter().map(|y| y.to_bits()).collect::<Vec<_>>();
+    let report_bits = |r: &ForceReport| [r.wob, r.tob, r.motor_torque].map(f64::to_bits);
+    let mut contacts = 0;
+    for (k, (model, q0, v0)) in systems.iter().enumerate() {
+        let n = q0.len();
+        // Row of DOF d: a fixed scramble (n + 3 rows, the last three unused).
+        let map: Vec<usize> = (0..n).map(|d| (d * 37 + 11) % n).collect();
+        assert!(map.iter().collect::<std::collections::HashSet<_>>().len() == n);
+        let op = Dynamics::set_point_at_step(model, 0, 1e-3);
+        for trial in 0..6u64 {
+            let wiggle = |i: usize, l: usize, s: u64| {
+                ((i as f64 + 1.0) * 0.618 * (s + trial + l as u64 + 1) as f64).sin()
+            };
+            // Lane l: displacements up to 10 cm off the static state (beyond the wall's
+            // clearance), rates up to 5 rad/s or m/s.
+            let states: Vec<(Vec<f64>, Vec<f64>)> = (0..LANES)
+                .map(|l| {
+                    let q = (0..n).map(|i| q0[i] + 0.1 * wiggle(i, l, 1)).collect();
+                    let v = (0..n).map(|i| v0[i] + 5.0 * wiggle(i, l, 2)).collect();
+                    (q, v)
+                })
+                .collect();
+            let mut rows_q = vec![[0.0; LANES]; n + 3];
+            let mut rows_v = vec![[0.0; LANES]; n + 3];
+            for (l, (q, v)) in states.iter().enumerate() {
+                for d in 0..n {
+                    rows_q[map[d]][l] = q[d];
+                    rows_v[map[d]][l] = v[d];
+                }
+            }
+            let lanes = |rows| Lanes { map: &map, rows };
+            let current: [f64; LANES] = std::array::from_fn(|l| 100.0 + 10.0 * l as f64);
+            let noise: [f64; LANES] = std::array::from_fn(|l| 50.0 * wiggle(0, l, 3));
+            let mut scratch = vec![0.0; 3 * n];
+            let mut f = vec![[0.0; LANES]; n + 3];
+            let mut reports = [ForceReport::default(); LANES];
+            Dynamics::forces_lanes(
+                model,
+                op,
+                lanes(&rows_q[..]),
+                lanes(&rows_v[..]),
+                &current,
+                &noise,
+                &mut f,
+                &mut reports,
+                &mut scratch,
+            );
+            let mut g = vec![[0.0; LANES]; n + 3];
+            model.explicit_forces_lanes(
+                op,
+                lanes(&rows_q[..]),
+                lanes(&rows_v[..]),
+                &noise,
+                &mut g,
+                &mut scratch,
+            );
+            for (l, (q, v)) in states.iter().enumerate() {
+                let case = format!("system {k}, trial {trial}, lane {l}");
+                let mut f_nat = vec![0.0; n];
+                let r = Dynamics::forces(model, op, q, v, current[l], noise[l], &mut f_nat);
+                let lane: Vec<f64> = (0..n).map(|d| f[map[d]][l]).collect();
+                assert_eq!(bits(&lane), bits(&f_nat), "{case}: forces");
+                assert_eq!(report_bits(&reports[l]), report_bits(&r), "{case}: report");
+                model.explicit_forces(op, q, v, noise[l], &mut f_nat);
+                let lane: Vec<f64> = (0..n).map(|d| g[map[d]][l]).collect();
+                assert_eq!(bits(&lane), bits(&f_nat), "{case}: explicit forces");
+                // The implicit law at a few rates of the bit.
+                let mut law = model.implicit_law(op, q);
+                let mut law_lane = model.implicit_law_lane(op, lanes(&rows_q[..]), l, &mut scratch);
+                for rates in [
+                    [v[model.dofs.bit_u], v[model.dofs.bit_theta]],
+                    [0.3, -2.0],
+                    [-0.1, 25.0],
+                ] {
+                    let (mut fa, mut da) = (vec![0.0; 2], vec![0.0; 4]);
+                    let (mut fb, mut db) = (vec![0.0; 2], vec![0.0; 4]);
+                    let ra = law(&rates, &mut fa, &mut da);
+                    let rb = law_lane(&rates, &mut fb, &mut db);
+                    assert_eq!(bits(&fa), bits(&fb), "{case}: implicit forces");
+                    assert_eq!(bits(&da), bits(&db), "{case}: their derivatives");
+                    assert_eq!(
+                        report_bits(&ra),
+                        report_bits(&rb),
+                        "{case}: implicit report"
+                    );
+                }
+                // The states reach the wall (the contact laws are exercised).
+                contacts += model
+                    .lateral_nodes
+                    .iter()
+                    .filter(|nd| q[nd.v].hypot(q[nd.w]) > nd.clearance)
+                    .count();
+            }
+        }
+    }
+    assert!(contacts > 0, "no state reached the wall");
+}
+
+/// An observer that reads a few DOFs between its full steps ([`drillsim::solvers::ReadsBetween`])
+/// is shown those DOFs' values at every step and everything at its full steps, as a run that
+/// shows everything every step; the run itself does not change.
+#[test]
+fn an_observer_reading_a_few_dofs_sees_them_as_a_full_view_does() {
+    use drillsim::solvers::ReadsBetween;
+    let (model, q0, v0) = drill_string("mc-s0-200.toml", |_| {});
+    let dofs = vec![model.dofs.bit_theta, model.dofs.bit_u, 7, 40];
+    for (kind, dt) in [
+        (IntegratorKind::Paper, 2e-4),
+        (IntegratorKind::Central, 7.69e-4),
+    ] {
+        let mut scheme = FixedStep::new(kind, &model, dt).expect("scheme");
+        let mut full = Vec::new();
+        let mut noise = white(200.0, dt, None)(0);
+        let end_full = scheme.run(&model, &q0, &v0, 2000, &mut noise, &mut |v: &StepView<
+            '_,
+        >| {
+            full.push(fingerprint(v));
+            ControlFlow::Continue(())
+        });
+        let mut partial = Vec::new();
+        let mut noise = white(200.0, dt, None)(0);
+        let mut observer = ReadsBetween {
+            observe: |v: &StepView<'_>| {
+                let mut seen = vec![v.step, v.current.to_bits(), v.forces.wob.to_bits()];
+                if v.step.is_multiple_of(9) {
+                    seen.extend(v.q.iter().chain(v.q_dot).map(|x| x.to_bits()));
+                } else {
+                    seen.extend(
+                        dofs.iter()
+                            .flat_map(|&d| [v.q[d], v.q_dot[d]])
+                            .map(f64::to_bits),
+                    );
+                }
+                partial.push(seen);
+                ControlFlow::Continue(())
+            },
+            dofs: dofs.clone(),
+            every: 9,
+        };
+        let end_partial = scheme.run(&model, &q0, &v0, 2000, &mut noise, &mut observer);
+        assert_eq!(end_full, end_partial, "{kind:?}");
+        assert_eq!(full.len(), partial.len());
+        let n = q0.len();
+        for (k, (a, b)) in full.iter().zip(&partial).enumerate() {
+            let (q, v) = (&a[7..7 + n], &a[7 + n..]);
+            let mut expected = vec![a[0], a[2], a[4]];
+            if k % 9 == 0 {
+                expected.extend(q.iter().chain(v));
+            } else {
+                expected.extend(dofs.iter().flat_map(|&d| [q[d], v[d]]));
+            }
+            assert_eq!(&expected, b, "{kind:?}: step {k}");
+        }
+    }
+}

@@ -270,7 +270,11 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         &req,
         &mut NoNoise,
         sink,
-        &mut observe_profile,
+        if args.profile {
+            Some(&mut observe_profile)
+        } else {
+            None
+        },
         |t| {
             if let Some(b) = &bar {
                 b.set_position((t * 1000.0).round() as u64);

@@ -23,7 +23,7 @@ use super::central_difference::{
 use super::storage::{SchemeMatrices, StepAlgebra};
 use crate::linalg::PaddedVector;
 use crate::linalg::banded::NotPositiveDefinite;
-use crate::model::ForceReport;
+use crate::model::{ForceReport, Lanes};
 
 /// Newton tolerance on the implicit forces, relative to `1 + |f|`.
 const NEWTON_TOL: f64 = 1e-11;
@@ -221,10 +221,12 @@ impl CentralScheme {
         let ns = self.n_system;
         let motor = system.motor();
 
-        // Natural-order views for forces and observers.
+        // Natural-order views for observers (the forces read the storage through `slots`).
         let mut q_nat = q0.to_vec();
         let mut v_nat = vec![0.0; n];
-        let mut f_nat = vec![0.0; n];
+        let slots: Vec<usize> = (0..n).map(|d| alg.position(d)).collect();
+        let top_slot = motor.and_then(|(_, d)| d).map(|d| slots[d]);
+        let mut scratch = vec![0.0; 3 * n];
         // Internal storage.
         let mut q = alg.zeros();
         let mut q_prev = alg.zeros();
@@ -265,10 +267,9 @@ impl CentralScheme {
                 g_ranges.push((lo, hi));
             }
         }
-        let rate_rows: Option<Vec<(usize, usize)>> = self.rate_rows.as_ref().map(|rows| {
+        let rate_slots: Option<Vec<usize>> = self.rate_rows.as_ref().map(|rows| {
             rows.iter()
-                .map(|&r| self.matrices.ord.old(r))
-                .map(|d| (alg.position(d), d))
+                .map(|&r| alg.position(self.matrices.ord.old(r)))
                 .collect()
         });
 
@@ -284,23 +285,34 @@ impl CentralScheme {
         for step in 0..=n_steps {
             let time = step as f64 * h;
             let op = system.set_point_at_step(step, h);
-            // Explicit forces at (q_i, BDF2 velocity).
+            // Explicit forces at (q_i, BDF2 velocity), the rates in `work` (the other slots keep
+            // what they held, which nothing reads).
             {
                 let (qi, qp, qpp) = (A::values(&q), A::values(&q_prev), A::values(&q_prev2));
                 let bdf2 = |r: usize| (3.0 * qi[r] - 4.0 * qp[r] + qpp[r]) / (2.0 * h);
-                match &rate_rows {
-                    // The other rates keep the last central ones, which nothing reads.
-                    Some(rows) => rows.iter().for_each(|&(r, d)| v_nat[d] = bdf2(r)),
-                    None => {
-                        let vp = A::values_mut(&mut work);
-                        (0..len).for_each(|r| vp[r] = bdf2(r));
-                        alg.scatter(&work, &mut v_nat);
-                    }
+                let vp = A::values_mut(&mut work);
+                match &rate_slots {
+                    Some(rows) => rows.iter().for_each(|&r| vp[r] = bdf2(r)),
+                    None => (0..len).for_each(|r| vp[r] = bdf2(r)),
                 }
             }
             let noise_torque = noise.next_torque();
-            system.explicit_forces(op, &q_nat, &v_nat, noise_torque, &mut f_nat);
-            alg.gather(&f_nat, &mut f);
+            // `explicit_forces` (bit-identical: `explicit_forces_lanes` of one lane), read from
+            // and written to the storage.
+            system.explicit_forces_lanes(
+                op,
+                Lanes {
+                    map: &slots,
+                    rows: A::values(&q).as_chunks::<1>().0,
+                },
+                Lanes {
+                    map: &slots,
+                    rows: A::values(&work).as_chunks::<1>().0,
+                },
+                &[noise_torque],
+                A::values_mut(&mut f).as_chunks_mut::<1>().0,
+                &mut scratch,
+            );
             // Linear part of eq. 43.
             alg.next_displacement(h2, &f, &q, &q_prev, &mut q_next);
 
@@ -318,7 +330,15 @@ impl CentralScheme {
                 &v0,
                 &mut fu,
                 &mut newton_work,
-                system.implicit_law(op, &q_nat),
+                system.implicit_law_lane(
+                    op,
+                    Lanes {
+                        map: &slots,
+                        rows: A::values(&q).as_chunks::<1>().0,
+                    },
+                    0,
+                    &mut scratch,
+                ),
             );
             let Some((mut report, current, drive_torque)) = solved else {
                 return Err(Divergence {
@@ -340,15 +360,6 @@ impl CentralScheme {
                     }
                 }
             }
-            // Central velocity q̇_i.
-            {
-                let (qn, qp) = (A::values(&q_next), A::values(&q_prev));
-                let v = A::values_mut(&mut work);
-                for r in 0..len {
-                    v[r] = (qn[r] - qp[r]) / (2.0 * h);
-                }
-            }
-            alg.scatter(&work, &mut v_nat);
             report.motor_torque = match &motor {
                 Some((td, _)) if td.speed_control.is_none() => td.torque(current),
                 Some(_) => drive_torque,
@@ -364,6 +375,25 @@ impl CentralScheme {
                 current,
                 &report,
             )?;
+            // The observer's view: q_i and the central velocity q̇_i of what it reads.
+            {
+                let (qi, qn, qp) = (A::values(&q), A::values(&q_next), A::values(&q_prev));
+                let central = |s: usize| (qn[s] - qp[s]) / (2.0 * h);
+                match observer.reads(step) {
+                    Some(dofs) => {
+                        for &d in dofs {
+                            q_nat[d] = qi[slots[d]];
+                            v_nat[d] = central(slots[d]);
+                        }
+                    }
+                    None => {
+                        for ((x, v), &s) in q_nat.iter_mut().zip(v_nat.iter_mut()).zip(&slots) {
+                            *x = qi[s];
+                            *v = central(s);
+                        }
+                    }
+                }
+            }
             let view = StepView {
                 step,
                 time,
@@ -382,7 +412,10 @@ impl CentralScheme {
             }
             // Advance.
             drive.current_prev = current;
-            drive.top_speed_prev = motor.and_then(|(_, d)| d).map_or(0.0, |d| v_nat[d]);
+            // The central rate q̇_i of the top (the observer's, when it is shown).
+            drive.top_speed_prev = top_slot.map_or(0.0, |s| {
+                (A::values(&q_next)[s] - A::values(&q_prev)[s]) / (2.0 * h)
+            });
             if let Some(pi) = motor.as_ref().and_then(|(td, _)| td.speed_control.as_ref()) {
                 drive.frozen_prev = pi.frozen(current, voltage - drive.top_speed_prev);
             }
@@ -390,7 +423,6 @@ impl CentralScheme {
             std::mem::swap(&mut q_prev2, &mut q_prev);
             std::mem::swap(&mut q_prev, &mut q);
             std::mem::swap(&mut q, &mut q_next);
-            alg.scatter(&q, &mut q_nat);
         }
         Ok(RunEnd {
             steps: n_steps,

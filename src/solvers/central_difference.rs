@@ -374,6 +374,63 @@ pub struct StepView<'a> {
 pub trait Observer {
     /// Called at steps 0, 1, …, N. Returning `Break` stops the run.
     fn observe(&mut self, view: &StepView<'_>) -> ControlFlow<()>;
+
+    /// The DOFs whose `q` and `q̇` the observer reads at step `step`, when it reads only a few:
+    /// a fixed-step run then fills just those entries of the view it shows (the others are left
+    /// as they were and mean nothing), instead of renumbering both whole vectors every step.
+    /// `None` (the default): all.
+    fn reads(&self, _step: u64) -> Option<&[usize]> {
+        None
+    }
+}
+
+/// An observer `observe` that reads only the DOFs `dofs` except at every `every`-th step, where
+/// it reads them all ([`Observer::reads`]): e.g. a run that records whole rows at its output
+/// steps and tracks a few channels at every step in between.
+pub struct ReadsBetween<F> {
+    /// The observer.
+    pub observe: F,
+    /// What it reads between its full steps.
+    pub dofs: Vec<usize>,
+    /// Its full steps: the multiples of this (≥ 1).
+    pub every: u64,
+}
+
+impl<F: FnMut(&StepView<'_>) -> ControlFlow<()>> Observer for ReadsBetween<F> {
+    #[inline(always)]
+    fn observe(&mut self, view: &StepView<'_>) -> ControlFlow<()> {
+        (self.observe)(view)
+    }
+
+    #[inline(always)]
+    fn reads(&self, step: u64) -> Option<&[usize]> {
+        (!step.is_multiple_of(self.every.max(1))).then_some(&self.dofs[..])
+    }
+}
+
+/// Fills the natural-order view `q_nat`, `q_dot_nat` from a storage's values `q`, `q_dot`
+/// (`slots[d]`: where DOF `d` is stored) with what `reads` names, or all.
+#[inline(always)]
+pub(super) fn fill_view(
+    reads: Option<&[usize]>,
+    slots: &[usize],
+    (q, q_dot): (&[f64], &[f64]),
+    (q_nat, q_dot_nat): (&mut [f64], &mut [f64]),
+) {
+    match reads {
+        Some(dofs) => {
+            for &d in dofs {
+                q_nat[d] = q[slots[d]];
+                q_dot_nat[d] = q_dot[slots[d]];
+            }
+        }
+        None => {
+            for ((x, v), &s) in q_nat.iter_mut().zip(q_dot_nat.iter_mut()).zip(slots) {
+                *x = q[s];
+                *v = q_dot[s];
+            }
+        }
+    }
 }
 
 impl<F: FnMut(&StepView<'_>) -> ControlFlow<()>> Observer for F {
@@ -509,10 +566,12 @@ impl PaperScheme {
         let motor = model.motor();
         let top_theta = motor.and_then(|(_, d)| d);
 
-        // Natural-order views for forces and observers.
+        // Natural-order views for observers (the forces read the storage through `slots`).
         let mut q_nat = q0.to_vec();
         let mut q_dot_nat = q_dot0.to_vec();
-        let mut f_nat = vec![0.0; n];
+        let slots: Vec<usize> = (0..n).map(|d| alg.position(d)).collect();
+        let top_slot = top_theta.map(|d| slots[d]);
+        let mut scratch = vec![0.0; 3 * n];
         // Internal storage.
         let mut q = alg.zeros();
         let mut q_prev = alg.zeros();
@@ -530,15 +589,26 @@ impl PaperScheme {
             let time = step as f64 * dt;
             let op_index = model.set_point_at_step(step, dt);
             let noise_torque = noise.next_torque();
-            let report = model.forces(
+            // The forces of `forces` (bit-identical: `forces_lanes` of one lane), read from and
+            // written to the storage.
+            let mut reports = [ForceReport::default()];
+            model.forces_lanes(
                 op_index,
-                &q_nat,
-                &q_dot_nat,
-                current,
-                noise_torque,
-                &mut f_nat,
+                Lanes {
+                    map: &slots,
+                    rows: A::values(&q).as_chunks::<1>().0,
+                },
+                Lanes {
+                    map: &slots,
+                    rows: A::values(&q_dot).as_chunks::<1>().0,
+                },
+                &[current],
+                &[noise_torque],
+                A::values_mut(&mut f).as_chunks_mut::<1>().0,
+                &mut reports,
+                &mut scratch,
             );
-            alg.gather(&f_nat, &mut f);
+            let [report] = reports;
             alg.acceleration(&f, &q, &q_dot, &mut acc);
             if step == 0 {
                 // Step 4: q₋₁ = q₀ − Δt q̇₀ + Δt²/2 q̈₀.
@@ -555,6 +625,12 @@ impl PaperScheme {
                 let bad = || alg.first_not_finite(&q);
                 check_finite_at(model, bad, step, time, A::values(&q), current, &report)?;
             }
+            fill_view(
+                observer.reads(step),
+                &slots,
+                (A::values(&q), A::values(&q_dot)),
+                (&mut q_nat, &mut q_dot_nat),
+            );
             let view = StepView {
                 step,
                 time,
@@ -579,7 +655,7 @@ impl PaperScheme {
             alg.next_displacement(dt2, &f, &q, &q_prev, &mut q_next);
             // Eq. 51 (leapfrog current) with V_c and φ̇_top at t_i (q̇_i, before eq. 48).
             if let Some((td, _)) = &motor {
-                let top_speed_i = top_theta.map_or(0.0, |d| q_dot_nat[d]);
+                let top_speed_i = top_slot.map_or(0.0, |s| A::values(&q_dot)[s]);
                 let voltage = model.command_voltage(op_index);
                 let current_next = match &td.speed_control {
                     None => {
@@ -597,8 +673,6 @@ impl PaperScheme {
             }
             std::mem::swap(&mut q_prev, &mut q);
             std::mem::swap(&mut q, &mut q_next);
-            alg.scatter(&q, &mut q_nat);
-            alg.scatter(&q_dot, &mut q_dot_nat);
         }
         Ok(RunEnd {
             steps: n_steps,

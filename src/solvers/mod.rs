@@ -14,7 +14,8 @@ mod storage;
 
 pub use central::CentralScheme;
 pub use central_difference::{
-    Divergence, Dynamics, NoNoise, NoiseSource, Observer, PaperScheme, RunEnd, StepView,
+    Divergence, Dynamics, NoNoise, NoiseSource, Observer, PaperScheme, ReadsBetween, RunEnd,
+    StepView,
 };
 pub use fixed_step::FixedStep;
 pub use stability::{StabilityLimits, limits, paper_limits};

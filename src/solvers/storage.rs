@@ -85,8 +85,6 @@ pub(super) trait StepAlgebra {
     fn zeros(&self) -> Self::V;
     /// `x` (natural order) into `v`.
     fn gather(&self, x: &[f64], v: &mut Self::V);
-    /// `v` into `x` (natural order).
-    fn scatter(&self, v: &Self::V, x: &mut [f64]);
     /// The stored values (with the padding slots a storage keeps among them).
     fn values(v: &Self::V) -> &[f64];
     /// The stored values, mutable; padding slots must stay zero.
@@ -128,11 +126,6 @@ impl StepAlgebra for Banded<'_> {
     #[inline(always)]
     fn gather(&self, x: &[f64], v: &mut PaddedVector) {
         self.m.ord.gather(x, v.inner_mut());
-    }
-
-    #[inline(always)]
-    fn scatter(&self, v: &PaddedVector, x: &mut [f64]) {
-        self.m.ord.scatter(v.inner(), x);
     }
 
     #[inline(always)]
@@ -234,11 +227,6 @@ impl StepAlgebra for &Interleaved {
     #[inline(always)]
     fn gather(&self, x: &[f64], v: &mut LaneVector) {
         self.layout.gather(x, v);
-    }
-
-    #[inline(always)]
-    fn scatter(&self, v: &LaneVector, x: &mut [f64]) {
-        self.layout.scatter(v, x);
     }
 
     #[inline(always)]
