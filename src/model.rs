@@ -371,7 +371,9 @@ impl<const W: usize> Lanes<'_, W> {
 impl Model {
     /// [`Self::forces`] for `W` independent states side by side ([`Lanes`]; `f` in the same
     /// numbering): lane `l` gets exactly the operations of `forces` on its own state, in the same
-    /// order, so the result is bit-identical to `W` separate calls. Does not allocate.
+    /// order, so the result is bit-identical to `W` separate calls. With `weighted` true, `f`
+    /// holds the weights already (`Dynamics::weight_rows`) and they are not written again.
+    /// Does not allocate.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     pub fn forces_lanes<const W: usize>(
@@ -381,10 +383,10 @@ impl Model {
         q_dot: Lanes<'_, W>,
         current: &[f64; W],
         noise_torque: &[f64; W],
-        f: &mut [[f64; W]],
+        (f, weighted): (&mut [[f64; W]], bool),
         report: &mut [ForceReport; W],
     ) {
-        self.forces_except_bit_and_motor_lanes(op, q, q_dot, noise_torque, f);
+        self.forces_except_bit_and_motor_lanes(op, q, q_dot, noise_torque, (f, weighted));
         let d = &self.dofs;
         let map = q.map;
         let (bu, bt) = (map[d.bit_u], map[d.bit_theta]);
@@ -429,7 +431,7 @@ impl Model {
     }
 
     /// [`Self::forces_except_bit_and_motor`] for `W` states side by side ([`Lanes`]),
-    /// bit-identical lane by lane.
+    /// bit-identical lane by lane (`weighted` as for [`Self::forces_lanes`]).
     #[inline(always)]
     pub fn forces_except_bit_and_motor_lanes<const W: usize>(
         &self,
@@ -437,11 +439,14 @@ impl Model {
         q: Lanes<'_, W>,
         q_dot: Lanes<'_, W>,
         noise_torque: &[f64; W],
-        f: &mut [[f64; W]],
+        (f, weighted): (&mut [[f64; W]], bool),
     ) {
         let map = q.map;
-        for (&g, &r) in self.gravity.vector.iter().zip(map) {
-            f[r] = [g; W];
+        // With `weighted` the caller has copied the weights in (`Dynamics::weight_rows`).
+        if !weighted {
+            for (&g, &r) in self.gravity.vector.iter().zip(map) {
+                f[r] = [g; W];
+            }
         }
         let d = &self.dofs;
         if let Some(top_u) = d.top_u {

@@ -498,6 +498,7 @@ fn the_drill_strings_force_laws_over_lanes_give_its_natural_laws_bits() {
                 &current,
                 &noise,
                 &mut f,
+                false,
                 &mut reports,
                 &mut scratch,
             );
@@ -508,8 +509,44 @@ fn the_drill_strings_force_laws_over_lanes_give_its_natural_laws_bits() {
                 lanes(&rows_v[..]),
                 &noise,
                 &mut g,
+                false,
                 &mut scratch,
             );
+            // The same with the weights copied in first (`weighted`, as the step loops do).
+            let weights = model.weight_rows::<LANES>(&map, n + 3).expect("weights");
+            let (mut fw, mut gw) = (weights.clone(), weights);
+            let mut reports_w = [ForceReport::default(); LANES];
+            Dynamics::forces_lanes(
+                model,
+                op,
+                lanes(&rows_q[..]),
+                lanes(&rows_v[..]),
+                &current,
+                &noise,
+                &mut fw,
+                true,
+                &mut reports_w,
+                &mut scratch,
+            );
+            model.explicit_forces_lanes(
+                op,
+                lanes(&rows_q[..]),
+                lanes(&rows_v[..]),
+                &noise,
+                &mut gw,
+                true,
+                &mut scratch,
+            );
+            let rows_bits = |x: &[[f64; LANES]]| bits(x.as_flattened());
+            assert_eq!(rows_bits(&fw), rows_bits(&f), "system {k}: weighted forces");
+            assert_eq!(
+                rows_bits(&gw),
+                rows_bits(&g),
+                "system {k}: weighted explicit forces"
+            );
+            for l in 0..LANES {
+                assert_eq!(report_bits(&reports_w[l]), report_bits(&reports[l]));
+            }
             for (l, (q, v)) in states.iter().enumerate() {
                 let case = format!("system {k}, trial {trial}, lane {l}");
                 let mut f_nat = vec![0.0; n];

@@ -18,7 +18,7 @@
 //! (see [`super::stability`]).
 
 use super::central_difference::{
-    Divergence, Dynamics, NoiseSource, Observer, RunEnd, StepView, check_finite_at,
+    Divergence, Dynamics, NoiseSource, Observer, RunEnd, StepView, check_finite_at, copy_weights,
 };
 use super::storage::{SchemeMatrices, StepAlgebra};
 use crate::linalg::PaddedVector;
@@ -267,6 +267,7 @@ impl CentralScheme {
                 g_ranges.push((lo, hi));
             }
         }
+        let weights = system.weight_rows::<1>(&slots, len);
         let rate_slots: Option<Vec<usize>> = self.rate_rows.as_ref().map(|rows| {
             rows.iter()
                 .map(|&r| alg.position(self.matrices.ord.old(r)))
@@ -299,6 +300,7 @@ impl CentralScheme {
             let noise_torque = noise.next_torque();
             // `explicit_forces` (bit-identical: `explicit_forces_lanes` of one lane), read from
             // and written to the storage.
+            let weighted = copy_weights(weights.as_deref(), A::values_mut(&mut f));
             system.explicit_forces_lanes(
                 op,
                 Lanes {
@@ -311,6 +313,7 @@ impl CentralScheme {
                 },
                 &[noise_torque],
                 A::values_mut(&mut f).as_chunks_mut::<1>().0,
+                weighted,
                 &mut scratch,
             );
             // Linear part of eq. 43.

@@ -42,10 +42,34 @@ pub trait Dynamics {
     /// Human-readable name of a DOF, for divergence messages.
     fn describe_dof(&self, dof: usize) -> String;
 
+    /// The forces that depend on nothing that changes in a run (the drill string's weights,
+    /// docs/model.md §6), natural order, when the system's force laws over lanes can take them
+    /// as given: a step loop then copies them into `f` in its own numbering once per step
+    /// ([`Self::weight_rows`]) and calls [`Self::forces_lanes`] or
+    /// [`Self::explicit_forces_lanes`] with `weighted = true`, which add the rest onto them
+    /// instead of writing each weight through the DOF map. `None` (the default): the laws over
+    /// lanes write every force.
+    fn lane_weights(&self) -> Option<&[f64]> {
+        None
+    }
+
+    /// [`Self::lane_weights`] in every lane of `rows` rows numbered by `map` (`map[d]`: the row
+    /// of DOF `d`; other rows zero), or `None`.
+    fn weight_rows<const W: usize>(&self, map: &[usize], rows: usize) -> Option<Vec<[f64; W]>> {
+        let weights = self.lane_weights()?;
+        let mut out = vec![[0.0; W]; rows];
+        for (&g, &r) in weights.iter().zip(map) {
+            out[r] = [g; W];
+        }
+        Some(out)
+    }
+
     /// [`Self::forces`] for `W` states side by side ([`Lanes`]: DOF `d` of lane `l` at
     /// `q.rows[q.map[d]][l]`, `f` in the same numbering), lane by lane bit-identical to `W`
-    /// calls of `forces`. The default gathers each lane into `scratch` (at least `3n` long) and
-    /// calls `forces`; the drill string overrides it with force laws written over the lanes.
+    /// calls of `forces`. With `weighted`, `f` holds [`Self::weight_rows`] on entry (a system
+    /// whose [`Self::lane_weights`] is `None` ignores it). The default gathers each lane into
+    /// `scratch` (at least `3n` long) and calls `forces`, writing every force; the drill string
+    /// overrides it with force laws written over the lanes.
     #[allow(clippy::too_many_arguments)]
     #[inline]
     fn forces_lanes<const W: usize>(
@@ -56,16 +80,20 @@ pub trait Dynamics {
         current: &[f64; W],
         noise_torque: &[f64; W],
         f: &mut [[f64; W]],
+        weighted: bool,
         report: &mut [ForceReport; W],
         scratch: &mut [f64],
     ) {
+        let _ = weighted;
         each_lane(q, q_dot, f, scratch, |l, qn, vn, fnat| {
             report[l] = self.forces(index, qn, vn, current[l], noise_torque[l], fnat);
         });
     }
 
     /// [`Self::explicit_forces`] for `W` states side by side ([`Lanes`]), lane by lane
-    /// bit-identical; the default gathers each lane into `scratch` (at least `3n` long).
+    /// bit-identical (`weighted` as for [`Self::forces_lanes`]); the default gathers each lane
+    /// into `scratch` (at least `3n` long).
+    #[allow(clippy::too_many_arguments)]
     #[inline]
     fn explicit_forces_lanes<const W: usize>(
         &self,
@@ -74,8 +102,10 @@ pub trait Dynamics {
         q_dot: Lanes<'_, W>,
         noise_torque: &[f64; W],
         f: &mut [[f64; W]],
+        weighted: bool,
         scratch: &mut [f64],
     ) {
+        let _ = weighted;
         each_lane(q, q_dot, f, scratch, |l, qn, vn, fnat| {
             self.explicit_forces(index, qn, vn, noise_torque[l], fnat);
         });
@@ -235,6 +265,7 @@ impl Dynamics for Model {
         current: &[f64; W],
         noise_torque: &[f64; W],
         f: &mut [[f64; W]],
+        weighted: bool,
         report: &mut [ForceReport; W],
         _scratch: &mut [f64],
     ) {
@@ -245,9 +276,12 @@ impl Dynamics for Model {
             q_dot,
             current,
             noise_torque,
-            f,
+            (f, weighted),
             report,
         );
+    }
+    fn lane_weights(&self) -> Option<&[f64]> {
+        Some(&self.gravity.vector)
     }
     fn implicit_dofs(&self) -> Vec<usize> {
         vec![self.dofs.bit_u, self.dofs.bit_theta]
@@ -263,6 +297,7 @@ impl Dynamics for Model {
         q_dot: Lanes<'_, W>,
         noise_torque: &[f64; W],
         f: &mut [[f64; W]],
+        weighted: bool,
         _scratch: &mut [f64],
     ) {
         self.forces_except_bit_and_motor_lanes(
@@ -270,7 +305,7 @@ impl Dynamics for Model {
             q,
             q_dot,
             noise_torque,
-            f,
+            (f, weighted),
         );
     }
     #[inline]
@@ -405,6 +440,19 @@ impl<F: FnMut(&StepView<'_>) -> ControlFlow<()>> Observer for ReadsBetween<F> {
     #[inline(always)]
     fn reads(&self, step: u64) -> Option<&[usize]> {
         (!step.is_multiple_of(self.every.max(1))).then_some(&self.dofs[..])
+    }
+}
+
+/// Copies a single run's weights ([`Dynamics::weight_rows`]) into its storage's `f`: whether
+/// there were any (the `weighted` of [`Dynamics::forces_lanes`]).
+#[inline(always)]
+pub(super) fn copy_weights(weights: Option<&[[f64; 1]]>, f: &mut [f64]) -> bool {
+    match weights {
+        Some(w) => {
+            f.copy_from_slice(w.as_flattened());
+            true
+        }
+        None => false,
     }
 }
 
@@ -581,6 +629,7 @@ impl PaperScheme {
         let mut acc = alg.zeros();
         alg.gather(q0, &mut q);
         alg.gather(q_dot0, &mut q_dot);
+        let weights = model.weight_rows::<1>(&slots, A::values(&f).len());
 
         let mut current = motor.map_or(0.0, |(td, _)| td.initial_state());
         let mut current_prev = current;
@@ -592,6 +641,7 @@ impl PaperScheme {
             // The forces of `forces` (bit-identical: `forces_lanes` of one lane), read from and
             // written to the storage.
             let mut reports = [ForceReport::default()];
+            let weighted = copy_weights(weights.as_deref(), A::values_mut(&mut f));
             model.forces_lanes(
                 op_index,
                 Lanes {
@@ -605,6 +655,7 @@ impl PaperScheme {
                 &[current],
                 &[noise_torque],
                 A::values_mut(&mut f).as_chunks_mut::<1>().0,
+                weighted,
                 &mut reports,
                 &mut scratch,
             );

@@ -241,6 +241,7 @@ impl super::dispatch::LaneLoop for PaperScheme {
         let mut q_next = padded::<W>(n, b);
         let mut acc = padded::<W>(n, b);
         let mut f = vec![[0.0; W]; n];
+        let weights = model.weight_rows::<W>(&map, n);
         for d in 0..n {
             q[map[d] + b] = [q0[d]; W];
             q_dot[map[d] + b] = [q_dot0[d]; W];
@@ -268,6 +269,9 @@ impl super::dispatch::LaneLoop for PaperScheme {
             for (t, noise) in noise_torque.iter_mut().zip(noises.iter_mut()) {
                 *t = noise.next_torque();
             }
+            if let Some(w) = &weights {
+                f.copy_from_slice(w);
+            }
             model.forces_lanes(
                 op_index,
                 Lanes {
@@ -281,6 +285,7 @@ impl super::dispatch::LaneLoop for PaperScheme {
                 &current,
                 &noise_torque,
                 &mut f,
+                weights.is_some(),
                 &mut report,
                 &mut scratch,
             );
@@ -571,6 +576,12 @@ impl super::CentralScheme {
             }
         }
         let mut f = vec![[0.0; W]; n];
+        // The weights, copied in once per step (the lanes' common system only).
+        let weights = if uniform {
+            system.weight_rows::<W>(&map, n)
+        } else {
+            None
+        };
         let mut scratch = vec![0.0; 3 * n];
         let (mut q_nat, mut v_nat) = (vec![0.0; n], vec![0.0; n]);
         let mut lane_q = vec![0.0; n];
@@ -627,7 +638,19 @@ impl super::CentralScheme {
                 },
             );
             if uniform {
-                system.explicit_forces_lanes(op[0], lq, lv, &noise_torque, &mut f, &mut scratch);
+                if let Some(w) = &weights {
+                    f.copy_from_slice(w);
+                }
+                let weighted = weights.is_some();
+                system.explicit_forces_lanes(
+                    op[0],
+                    lq,
+                    lv,
+                    &noise_torque,
+                    &mut f,
+                    weighted,
+                    &mut scratch,
+                );
             } else {
                 super::central_difference::each_lane(
                     lq,
