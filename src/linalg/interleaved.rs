@@ -237,6 +237,49 @@ impl LaneFactor {
             (w0, w1, w2) = (w1, w2, s);
         }
     }
+
+    /// [`Self::solve`] of `x` and `other`'s of `y` in one pass, group by group, so the two
+    /// sweeps' dependency chains overlap (each vector gets exactly the operations of its
+    /// `solve`). Both factors are of one layout.
+    #[inline(always)]
+    pub fn solve_with(&self, x: &mut LaneVector, other: &LaneFactor, y: &mut LaneVector) {
+        let groups = self.inv.len();
+        debug_assert_eq!(other.inv.len(), groups, "factors of another layout");
+        debug_assert_eq!(x.data.len(), groups + 2 * PAD, "a vector of another layout");
+        debug_assert_eq!(y.data.len(), groups + 2 * PAD, "a vector of another layout");
+        let xb = &mut x.data[PAD..PAD + groups];
+        let yb = &mut y.data[PAD..PAD + groups];
+        let zero = [0.0f64; LANES];
+        let (mut a0, mut a1, mut a2) = (zero, zero, zero);
+        let (mut b0, mut b1, mut b2) = (zero, zero, zero);
+        for (((xg, yg), (rx, dx)), (ry, dy)) in xb
+            .iter_mut()
+            .zip(yb.iter_mut())
+            .zip(self.fwd.iter().zip(&self.inv))
+            .zip(other.fwd.iter().zip(&other.inv))
+        {
+            let s = lane_row(xg, rx, dx, [&a0, &a1, &a2]);
+            let t = lane_row(yg, ry, dy, [&b0, &b1, &b2]);
+            (*xg, *yg) = (s, t);
+            (a0, a1, a2) = (a1, a2, s);
+            (b0, b1, b2) = (b1, b2, t);
+        }
+        let (mut a0, mut a1, mut a2) = (zero, zero, zero);
+        let (mut b0, mut b1, mut b2) = (zero, zero, zero);
+        for (((xg, yg), (rx, dx)), (ry, dy)) in xb
+            .iter_mut()
+            .zip(yb.iter_mut())
+            .zip(self.bwd.iter().zip(&self.inv))
+            .zip(other.bwd.iter().zip(&other.inv))
+            .rev()
+        {
+            let s = lane_row(xg, rx, dx, [&a0, &a1, &a2]);
+            let t = lane_row(yg, ry, dy, [&b0, &b1, &b2]);
+            (*xg, *yg) = (s, t);
+            (a0, a1, a2) = (a1, a2, s);
+            (b0, b1, b2) = (b1, b2, t);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -374,6 +417,18 @@ mod tests {
         }
         let vals = v.values();
         assert!((0..vals.len()).all(|k| layout.rows[k] < n || vals[k] == 0.0));
+        // Two solves in one pass: each vector its own solve's bits.
+        let other = BandedCholesky::new(&blocks(true, 1.9), &ord, bw).unwrap();
+        let other = LaneFactor::new(&other, &layout).expect("a factor of the same structure");
+        let rhs2 = dense_product(&a, &x1.iter().map(|x| 1.0 - x).collect::<Vec<_>>());
+        let (mut v1, mut v2) = (lanes(&rhs), lanes(&rhs2));
+        factor.solve_with(&mut v1, &other, &mut v2);
+        let mut w2 = lanes(&rhs2);
+        other.solve(&mut w2);
+        let bits = |v: &LaneVector| v.values().iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&v1), bits(&v));
+        assert_eq!(bits(&v2), bits(&w2));
+        assert_ne!(bits(&v1), bits(&v2));
     }
 
     #[test]

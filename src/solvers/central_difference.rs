@@ -660,7 +660,20 @@ impl PaperScheme {
                 &mut scratch,
             );
             let [report] = reports;
-            alg.acceleration(&f, &q, &q_dot, &mut acc);
+            // q̈_i, and (but at the first and the last step) the linear part of eq. 43, whose two
+            // solves a storage may run side by side.
+            let fused = step > 0 && step < n_steps;
+            if fused {
+                alg.acceleration_and_next_displacement(
+                    dt2,
+                    &f,
+                    [&q, &q_dot, &q_prev],
+                    &mut acc,
+                    &mut q_next,
+                );
+            } else {
+                alg.acceleration(&f, &q, &q_dot, &mut acc);
+            }
             if step == 0 {
                 // Step 4: q₋₁ = q₀ − Δt q̇₀ + Δt²/2 q̈₀.
                 for ((p, &x), (&v, &a)) in A::values_mut(&mut q_prev)
@@ -702,8 +715,11 @@ impl PaperScheme {
                 break;
             }
 
-            // Eq. 43: A q_{i+1} = Δt² F_i + (2M − Δt² K) q_i + (Δt/2 C − M) q_{i−1}.
-            alg.next_displacement(dt2, &f, &q, &q_prev, &mut q_next);
+            // Eq. 43: A q_{i+1} = Δt² F_i + (2M − Δt² K) q_i + (Δt/2 C − M) q_{i−1} (at step 0
+            // here, once q₋₁ is known).
+            if !fused {
+                alg.next_displacement(dt2, &f, &q, &q_prev, &mut q_next);
+            }
             // Eq. 51 (leapfrog current) with V_c and φ̇_top at t_i (q̇_i, before eq. 48).
             if let Some((td, _)) = &motor {
                 let top_speed_i = top_slot.map_or(0.0, |s| A::values(&q_dot)[s]);

@@ -106,6 +106,21 @@ pub(super) trait StepAlgebra {
         q_prev: &Self::V,
         out: &mut Self::V,
     );
+    /// [`Self::acceleration`] into `acc` and [`Self::next_displacement`] into `out`, with the
+    /// same bits; a storage may run the two solves side by side.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn acceleration_and_next_displacement(
+        &mut self,
+        dt2: f64,
+        f: &Self::V,
+        [q, q_dot, q_prev]: [&Self::V; 3],
+        acc: &mut Self::V,
+        out: &mut Self::V,
+    ) {
+        self.acceleration(f, q, q_dot, acc);
+        self.next_displacement(dt2, f, q, q_prev, out);
+    }
 }
 
 /// The banded storage in the internal order, with the solves' workspaces
@@ -276,5 +291,21 @@ impl StepAlgebra for &Interleaved {
         self.b_current
             .pair_onto::<false, true>(dt2, f, q, &self.b_previous, q_prev, out);
         self.a_factor.solve(out);
+    }
+
+    #[inline(always)]
+    fn acceleration_and_next_displacement(
+        &mut self,
+        dt2: f64,
+        f: &LaneVector,
+        [q, q_dot, q_prev]: [&LaneVector; 3],
+        acc: &mut LaneVector,
+        out: &mut LaneVector,
+    ) {
+        self.damping
+            .pair_onto::<true, false>(0.0, f, q_dot, &self.stiffness, q, acc);
+        self.b_current
+            .pair_onto::<false, true>(dt2, f, q, &self.b_previous, q_prev, out);
+        self.m_factor.solve_with(acc, &self.a_factor, out);
     }
 }
