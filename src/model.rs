@@ -439,6 +439,24 @@ impl Model {
         q: Lanes<'_, W>,
         q_dot: Lanes<'_, W>,
         noise_torque: &[f64; W],
+        f: (&mut [[f64; W]], bool),
+    ) {
+        let loads = ([op.hook_load; W], [op.static_wob; W]);
+        self.forces_except_bit_and_motor_lanes_at(loads, q, q_dot, noise_torque, f);
+    }
+
+    /// [`Self::forces_except_bit_and_motor_lanes`] with each lane at an operating point of its
+    /// own, of which these forces read the hook load and the static WOB (`loads`: per lane):
+    /// lane `l` is bit-identical to `forces_except_bit_and_motor` at an operating point with
+    /// those two. For models with the same force laws ([`Self::same_explicit_laws`]), e.g. the
+    /// points of a stability map.
+    #[inline(always)]
+    pub fn forces_except_bit_and_motor_lanes_at<const W: usize>(
+        &self,
+        (hook_load, static_wob): ([f64; W], [f64; W]),
+        q: Lanes<'_, W>,
+        q_dot: Lanes<'_, W>,
+        noise_torque: &[f64; W],
         (f, weighted): (&mut [[f64; W]], bool),
     ) {
         let map = q.map;
@@ -452,14 +470,14 @@ impl Model {
         if let Some(top_u) = d.top_u {
             let r = map[top_u];
             for l in 0..W {
-                f[r][l] -= op.hook_load;
+                f[r][l] -= hook_load[l];
             }
         }
         let bt = map[d.bit_theta];
         for l in 0..W {
             f[bt][l] += noise_torque[l];
         }
-        self.geometric.add_to_lanes(op.static_wob, q, f);
+        self.geometric.add_to_lanes(&static_wob, q, f);
         for s in &self.unbalances {
             let (rv, rw, rt) = (map[s.dofs.v], map[s.dofs.w], map[s.dofs.theta]);
             for l in 0..W {
@@ -494,6 +512,20 @@ impl Model {
                 f[rt][l] += c[2][l];
             }
         }
+    }
+
+    /// Whether `other`'s forces except the bit's and the motor's are this model's at every
+    /// state, given the same hook load and static WOB: the same weights, key DOFs, geometric
+    /// stiffness, unbalances, wall and lateral nodes (everything
+    /// [`Self::forces_except_bit_and_motor_lanes_at`] reads besides the operating point).
+    pub fn same_explicit_laws(&self, other: &Model) -> bool {
+        std::ptr::eq(self, other)
+            || (self.gravity.vector == other.gravity.vector
+                && self.dofs == other.dofs
+                && self.geometric == other.geometric
+                && self.unbalances == other.unbalances
+                && self.wall == other.wall
+                && self.lateral_nodes == other.lateral_nodes)
     }
 
     /// [`Self::bit_rock`] at the bit's displacement `x`, twist `phi` and their rates.

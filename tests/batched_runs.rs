@@ -589,6 +589,85 @@ fn the_drill_strings_force_laws_over_lanes_give_its_natural_laws_bits() {
     assert!(contacts > 0, "no state reached the wall");
 }
 
+/// The drill string's explicit forces over lanes of their own systems
+/// (`Dynamics::explicit_forces_lanes_each`, a stability map's batches): each lane the natural law
+/// of its own system at its own set point, bit for bit — systems that differ in hook load and
+/// static WOB (one law over the lanes; the static geometric stiffness, whose axial force is
+/// `hanging − static WOB`, makes the static WOB matter), and systems whose laws differ (wall
+/// friction: each lane its own law).
+#[test]
+fn explicit_forces_over_lanes_of_their_own_systems_are_each_systems_own() {
+    use drillsim::model::Lanes;
+    for (edit_last, same_laws) in [(false, true), (true, false)] {
+        let systems: Vec<(Model, Vec<f64>, Vec<f64>)> = (0..LANES)
+            .map(|l| {
+                drill_string("mc-s0-200.toml", |c| {
+                    // Static: the axial force of the geometric stiffness is the set point's
+                    // (`hanging − static WOB`), so each lane's static WOB enters its forces.
+                    c.model.geometric_stiffness = GeometricStiffness::Static;
+                    c.operation.hook_load_ratio = 0.5 + 0.05 * l as f64;
+                    if edit_last && l == LANES - 1 {
+                        c.borehole.friction_coefficient *= 2.0;
+                    }
+                })
+            })
+            .collect();
+        let refs: [&Model; LANES] = std::array::from_fn(|l| &systems[l].0);
+        let same = refs.iter().all(|m| refs[0].same_explicit_laws(m));
+        assert_eq!(same, same_laws);
+        let hooks: Vec<u64> = refs
+            .iter()
+            .map(|m| m.schedule.point(0).hook_load.to_bits())
+            .collect();
+        assert!(hooks.windows(2).all(|w| w[0] != w[1]), "hook loads differ");
+        let n = systems[0].1.len();
+        let map: Vec<usize> = (0..n).map(|d| (d * 37 + 11) % n).collect();
+        let wiggle = |i: usize, l: usize, s: u64| {
+            ((i as f64 + 1.0) * 0.618 * (s + l as u64 + 1) as f64).sin()
+        };
+        let mut rows_q = vec![[0.0; LANES]; n];
+        let mut rows_v = vec![[0.0; LANES]; n];
+        for (l, (_, q0, v0)) in systems.iter().enumerate() {
+            for d in 0..n {
+                rows_q[map[d]][l] = q0[d] + 0.1 * wiggle(d, l, 1);
+                rows_v[map[d]][l] = v0[d] + 5.0 * wiggle(d, l, 2);
+            }
+        }
+        let noise: [f64; LANES] = std::array::from_fn(|l| 30.0 * wiggle(0, l, 3));
+        let index = [0usize; LANES];
+        let mut f = vec![[0.0; LANES]; n];
+        let mut scratch = vec![0.0; 3 * n];
+        Model::explicit_forces_lanes_each(
+            &refs,
+            &index,
+            Lanes {
+                map: &map,
+                rows: &rows_q,
+            },
+            Lanes {
+                map: &map,
+                rows: &rows_v,
+            },
+            &noise,
+            &mut f,
+            &mut scratch,
+        );
+        for l in 0..LANES {
+            let q: Vec<f64> = (0..n).map(|d| rows_q[map[d]][l]).collect();
+            let v: Vec<f64> = (0..n).map(|d| rows_v[map[d]][l]).collect();
+            let mut want = vec![0.0; n];
+            refs[l].explicit_forces(0, &q, &v, noise[l], &mut want);
+            for d in 0..n {
+                assert_eq!(
+                    f[map[d]][l].to_bits(),
+                    want[d].to_bits(),
+                    "same laws {same_laws}, lane {l}, DOF {d}"
+                );
+            }
+        }
+    }
+}
+
 /// An observer that reads a few DOFs between its full steps ([`drillsim::solvers::ReadsBetween`])
 /// is shown those DOFs' values at every step and everything at its full steps, as a run that
 /// shows everything every step; the run itself does not change.
@@ -597,11 +676,16 @@ fn an_observer_reading_a_few_dofs_sees_them_as_a_full_view_does() {
     use drillsim::solvers::ReadsBetween;
     let (model, q0, v0) = drill_string("mc-s0-200.toml", |_| {});
     let dofs = vec![model.dofs.bit_theta, model.dofs.bit_u, 7, 40];
-    for (kind, dt) in [
-        (IntegratorKind::Paper, 2e-4),
-        (IntegratorKind::Central, 7.69e-4),
+    for (kind, dt, banded) in [
+        (IntegratorKind::Paper, 2e-4, false),
+        (IntegratorKind::Central, 7.69e-4, false),
+        (IntegratorKind::Paper, 2e-4, true),
+        (IntegratorKind::Central, 7.69e-4, true),
     ] {
         let mut scheme = FixedStep::new(kind, &model, dt).expect("scheme");
+        if banded {
+            scheme.keep_banded_storage();
+        }
         let mut full = Vec::new();
         let mut noise = white(200.0, dt, None)(0);
         let end_full = scheme.run(&model, &q0, &v0, 2000, &mut noise, &mut |v: &StepView<

@@ -327,7 +327,7 @@ fn map_checks_its_grid_and_output_folder_before_any_work() {
 /// The points of a `central` map over set points run side by side, up to eight in a batch
 /// (`CentralScheme::run_lanes_each`, docs/model.md §14): every point's metrics equal, to the
 /// last bit, those of the same point run on its own (`drillsim::simulation::simulate`), for
-/// five points (one batch, padded) on one thread and on two (batches of four and one).
+/// ten points (five speeds × two hook loads) on one thread and on two.
 #[test]
 fn batched_map_points_equal_single_runs_bit_for_bit() {
     use drillsim::model::Model;
@@ -336,13 +336,16 @@ fn batched_map_points_equal_single_runs_bit_for_bit() {
     let case = common::example_case("stick-slip-15.toml");
     let mut req = request(1);
     req.speeds = vec![8.0, 15.0, 22.0, 30.0, 45.0];
+    // Two hook loads: a batch's points differ in hook load and static WOB too (the explicit
+    // forces run over the lanes at each point's own operating point).
+    req.hook_load_ratios = vec![0.6, 0.8];
     req.duration = 6.0;
     req.window = Window { t0: 3.0, t1: 6.0 };
     let one = run_map(&case, &req).unwrap();
     req.threads = 2;
     let two = run_map(&case, &req).unwrap();
     assert_eq!(one, two);
-    assert_eq!(one.len(), 5);
+    assert_eq!(one.len(), 10);
     let bits = |m: &drillsim::output::WindowMetrics| format!("{:?}", serde_json::to_value(m));
     for p in &one {
         let c = case_at(

@@ -147,11 +147,11 @@ impl GeometricForce {
 
 impl GeometricForce {
     /// [`Self::add_to`] for `W` states side by side ([`crate::model::Lanes`]; `f` in the same
-    /// numbering), bit-identical lane by lane.
+    /// numbering), lane `l` at the static WOB `static_wob[l]`, bit-identical lane by lane.
     #[inline]
     pub fn add_to_lanes<const W: usize>(
         &self,
-        static_wob: f64,
+        static_wob: &[f64; W],
         q: crate::model::Lanes<'_, W>,
         f: &mut [[f64; W]],
     ) {
@@ -166,7 +166,7 @@ impl GeometricForce {
                 let n = if dynamic {
                     el.axial_stiffness * (at(el.u[1]) - at(el.u[0]))
                 } else {
-                    el.hanging - static_wob
+                    el.hanging - static_wob[l]
                 };
                 for (b, dofs) in [(&el.unit_vy, &el.vy), (&el.unit_wz, &el.wz)] {
                     // The same sums as `apply_free_block` and `apply_block`: a clamped DOF

@@ -57,6 +57,7 @@ pub trait Dynamics {
     /// of DOF `d`; other rows zero), or `None`.
     fn weight_rows<const W: usize>(&self, map: &[usize], rows: usize) -> Option<Vec<[f64; W]>> {
         let weights = self.lane_weights()?;
+        debug_assert_eq!(weights.len(), map.len(), "one row per DOF");
         let mut out = vec![[0.0; W]; rows];
         for (&g, &r) in weights.iter().zip(map) {
             out[r] = [g; W];
@@ -67,8 +68,9 @@ pub trait Dynamics {
     /// [`Self::forces`] for `W` states side by side ([`Lanes`]: DOF `d` of lane `l` at
     /// `q.rows[q.map[d]][l]`, `f` in the same numbering), lane by lane bit-identical to `W`
     /// calls of `forces`. With `weighted`, `f` holds [`Self::weight_rows`] on entry (a system
-    /// whose [`Self::lane_weights`] is `None` ignores it). The default gathers each lane into
-    /// `scratch` (at least `3n` long) and calls `forces`, writing every force; the drill string
+    /// whose [`Self::lane_weights`] is `None` ignores it). The default ignores `weighted` for any
+    /// system: it gathers each lane into `scratch` (at least `3n` long) and calls `forces`,
+    /// which writes every force (weights included); the drill string
     /// overrides it with force laws written over the lanes.
     #[allow(clippy::too_many_arguments)]
     #[inline]
@@ -141,6 +143,29 @@ pub trait Dynamics {
         }
         let qn: &'a [f64] = qn;
         move |v, f, dfdv| self.implicit_forces(index, qn, v, f, dfdv)
+    }
+
+    /// [`Self::explicit_forces_lanes`] with a system and a set point of its own for each lane
+    /// (`systems[l]` at `index[l]`): lane `l` bit-identical to `systems[l].explicit_forces`.
+    /// The default gathers each lane into `scratch` (at least `3n` long) and calls its own
+    /// system's law; the drill string runs its laws over the lanes when every system has the
+    /// first one's.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn explicit_forces_lanes_each<const W: usize>(
+        systems: &[&Self; W],
+        index: &[usize; W],
+        q: Lanes<'_, W>,
+        q_dot: Lanes<'_, W>,
+        noise_torque: &[f64; W],
+        f: &mut [[f64; W]],
+        scratch: &mut [f64],
+    ) where
+        Self: Sized,
+    {
+        each_lane(q, q_dot, f, scratch, |l, qn, vn, fnat| {
+            systems[l].explicit_forces(index[l], qn, vn, noise_torque[l], fnat);
+        });
     }
 
     /// DOFs whose forces depend stiffly on their rates and are solved implicitly by the `central`
@@ -283,6 +308,30 @@ impl Dynamics for Model {
     fn lane_weights(&self) -> Option<&[f64]> {
         Some(&self.gravity.vector)
     }
+    #[inline(always)]
+    fn explicit_forces_lanes_each<const W: usize>(
+        systems: &[&Self; W],
+        index: &[usize; W],
+        q: Lanes<'_, W>,
+        q_dot: Lanes<'_, W>,
+        noise_torque: &[f64; W],
+        f: &mut [[f64; W]],
+        scratch: &mut [f64],
+    ) {
+        let first = systems[0];
+        if systems.iter().all(|s| first.same_explicit_laws(s)) {
+            let points: [_; W] = std::array::from_fn(|l| systems[l].schedule.point(index[l]));
+            let loads = (
+                std::array::from_fn(|l| points[l].hook_load),
+                std::array::from_fn(|l| points[l].static_wob),
+            );
+            first.forces_except_bit_and_motor_lanes_at(loads, q, q_dot, noise_torque, (f, false));
+        } else {
+            each_lane(q, q_dot, f, scratch, |l, qn, vn, fnat| {
+                systems[l].explicit_forces(index[l], qn, vn, noise_torque[l], fnat);
+            });
+        }
+    }
     fn implicit_dofs(&self) -> Vec<usize> {
         vec![self.dofs.bit_u, self.dofs.bit_theta]
     }
@@ -393,9 +442,10 @@ pub struct StepView<'a> {
     pub time: f64,
     /// Index of the operating point in force.
     pub operating_point: usize,
-    /// `q_i`.
+    /// `q_i`, node-major. Where the observer names the DOFs it reads ([`Observer::reads`]), only
+    /// those entries are current at this step; the others hold values of an earlier step.
     pub q: &'a [f64],
-    /// `q̇_i`.
+    /// `q̇_i`, node-major; current entries as for `q`.
     pub q_dot: &'a [f64],
     /// Motor current `I_i` [A].
     pub current: f64,
@@ -502,8 +552,9 @@ pub struct Divergence {
 /// The paper's scheme, factored for one model and step.
 ///
 /// Internally the DOFs are renumbered by reverse Cuthill–McKee so every matrix is banded with a
-/// small half-bandwidth (3 for the paper case); vectors handed to forces and observers stay in the
-/// node-major order of docs/model.md §2.
+/// small half-bandwidth (3 for the paper case). The force laws read and write the step loop's own
+/// storage through its DOF map (`Dynamics::forces_lanes` over one lane, no gather or scatter);
+/// observers see node-major vectors (docs/model.md §2), filled with the DOFs they read.
 pub struct PaperScheme {
     pub(super) dt: f64,
     pub(super) matrices: SchemeMatrices,

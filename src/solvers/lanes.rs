@@ -652,14 +652,14 @@ impl super::CentralScheme {
                     &mut scratch,
                 );
             } else {
-                super::central_difference::each_lane(
+                S::explicit_forces_lanes_each(
+                    systems,
+                    &op,
                     lq,
                     lv,
+                    &noise_torque,
                     &mut f,
                     &mut scratch,
-                    |l, qn, vn, fl| {
-                        systems[l].explicit_forces(op[l], qn, vn, noise_torque[l], fl);
-                    },
                 );
             }
             displacement_update(
