@@ -730,3 +730,79 @@ fn an_observer_reading_a_few_dofs_sees_them_as_a_full_view_does() {
         }
     }
 }
+
+/// A Monte Carlo probe that names the DOFs it reads (`Probe::reads`: the views of a batch are
+/// filled with those only) records the same paths and statistics, bit for bit, as the same probe
+/// shown whole views, on both schemes — including a group that diverges part-way.
+#[test]
+fn a_probe_naming_its_dofs_records_what_it_records_from_whole_views() {
+    use drillsim::monte_carlo::engine::run_ensemble;
+    use drillsim::monte_carlo::{DrillStringProbe, EnsembleSpec, EnsembleStatus, Probe};
+    /// The drill string's probe, shown every DOF (the trait's default `reads`).
+    struct Whole(DrillStringProbe);
+    impl Probe for Whole {
+        fn channels(&self) -> &[&'static str] {
+            self.0.channels()
+        }
+        fn record(&self, v: &StepView<'_>, out: &mut [f64]) {
+            self.0.record(v, out);
+        }
+    }
+    let (model, q0, v0) = drill_string("mc-s0-200.toml", |_| {});
+    let probe = DrillStringProbe::new(&model);
+    let reads = probe.reads().expect("the probe names its DOFs");
+    assert!(reads.len() <= 5 && reads.len() < q0.len());
+    for (integrator, dt, s0) in [
+        (IntegratorKind::Paper, 2e-4, 200.0),
+        (IntegratorKind::Central, 7.69e-4, 200.0),
+        // Large enough that some samples leave the band of the paper scheme (or not: either way
+        // the two must agree).
+        (IntegratorKind::Paper, 2e-4, 2e7),
+    ] {
+        let spec = EnsembleSpec {
+            samples: 11,
+            s0,
+            seed: 3,
+            threads: 2,
+            integrator,
+            dt,
+            n_steps: 1500,
+            output_every: 7,
+            keep_paths: 11,
+        };
+        let named = run_ensemble(&model, &q0, &v0, &spec, &probe, &mut |_, _| {});
+        let whole = run_ensemble(
+            &model,
+            &q0,
+            &v0,
+            &spec,
+            &Whole(DrillStringProbe::new(&model)),
+            &mut |_, _| {},
+        );
+        match (named, whole) {
+            (Ok(a), Ok(b)) => {
+                let case = format!("{integrator:?}, S0 {s0}");
+                eprintln!("{case}: {:?}", a.status);
+                assert_eq!(a.status, b.status, "{case}");
+                if s0 < 1e3 {
+                    assert_eq!(a.status, EnsembleStatus::Ok, "{case}");
+                }
+                assert_eq!(a.paths.len(), 11, "{case}");
+                let bits = |p: &[Vec<f64>]| -> Vec<u64> {
+                    p.iter().flatten().map(|x| x.to_bits()).collect()
+                };
+                assert_eq!(bits(&a.paths), bits(&b.paths), "{case}: paths");
+                assert_eq!(
+                    format!("{:?}", a.stats),
+                    format!("{:?}", b.stats),
+                    "{case}: statistics"
+                );
+                // The paths move (the comparison is not between constants).
+                let first = &a.paths[0];
+                assert!(first.iter().any(|&x| x != first[0]), "{case}");
+            }
+            (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+            (a, b) => panic!("one ran, one did not: {:?} / {:?}", a.err(), b.err()),
+        }
+    }
+}
