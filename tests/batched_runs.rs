@@ -733,7 +733,7 @@ fn an_observer_reading_a_few_dofs_sees_them_as_a_full_view_does() {
 
 /// A Monte Carlo probe that names the DOFs it reads (`Probe::reads`: the views of a batch are
 /// filled with those only) records the same paths and statistics, bit for bit, as the same probe
-/// shown whole views, on both schemes — including a group that diverges part-way.
+/// shown whole views, on both schemes and under mild and violent noise.
 #[test]
 fn a_probe_naming_its_dofs_records_what_it_records_from_whole_views() {
     use drillsim::monte_carlo::engine::run_ensemble;
@@ -755,9 +755,8 @@ fn a_probe_naming_its_dofs_records_what_it_records_from_whole_views() {
     for (integrator, dt, s0) in [
         (IntegratorKind::Paper, 2e-4, 200.0),
         (IntegratorKind::Central, 7.69e-4, 200.0),
-        // Large enough that some samples leave the band of the paper scheme (or not: either way
-        // the two must agree).
-        (IntegratorKind::Paper, 2e-4, 2e7),
+        // Violent noise: bit bounce and wall contact in most samples.
+        (IntegratorKind::Paper, 2e-4, 2e12),
     ] {
         let spec = EnsembleSpec {
             samples: 11,
@@ -782,7 +781,6 @@ fn a_probe_naming_its_dofs_records_what_it_records_from_whole_views() {
         match (named, whole) {
             (Ok(a), Ok(b)) => {
                 let case = format!("{integrator:?}, S0 {s0}");
-                eprintln!("{case}: {:?}", a.status);
                 assert_eq!(a.status, b.status, "{case}");
                 if s0 < 1e3 {
                     assert_eq!(a.status, EnsembleStatus::Ok, "{case}");
@@ -791,7 +789,13 @@ fn a_probe_naming_its_dofs_records_what_it_records_from_whole_views() {
                 let bits = |p: &[Vec<f64>]| -> Vec<u64> {
                     p.iter().flatten().map(|x| x.to_bits()).collect()
                 };
-                assert_eq!(bits(&a.paths), bits(&b.paths), "{case}: paths");
+                let (pa, pb) = (bits(&a.paths), bits(&b.paths));
+                assert_eq!(pa.len(), pb.len(), "{case}: path lengths");
+                let first_diff = pa.iter().zip(&pb).position(|(x, y)| x != y);
+                assert_eq!(
+                    first_diff, None,
+                    "{case}: paths differ (first at this entry)"
+                );
                 assert_eq!(
                     format!("{:?}", a.stats),
                     format!("{:?}", b.stats),
