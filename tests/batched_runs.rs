@@ -554,6 +554,52 @@ fn the_drill_strings_force_laws_over_lanes_give_its_natural_laws_bits() {
                 let lane: Vec<f64> = (0..n).map(|d| f[map[d]][l]).collect();
                 assert_eq!(bits(&lane), bits(&f_nat), "{case}: forces");
                 assert_eq!(report_bits(&reports[l]), report_bits(&r), "{case}: report");
+                // One lane (`W = 1`, what the single runs call), weighted and not.
+                let one = |x: &[f64]| {
+                    let mut rows = vec![[0.0; 1]; n + 3];
+                    for d in 0..n {
+                        rows[map[d]] = [x[d]];
+                    }
+                    rows
+                };
+                let (q1, v1) = (one(q), one(v));
+                for weighted in [false, true] {
+                    let mut f1 = if weighted {
+                        model.weight_rows::<1>(&map, n + 3).expect("weights")
+                    } else {
+                        vec![[0.0; 1]; n + 3]
+                    };
+                    let mut r1 = [ForceReport::default(); 1];
+                    Dynamics::forces_lanes(
+                        model,
+                        op,
+                        Lanes {
+                            map: &map,
+                            rows: &q1,
+                        },
+                        Lanes {
+                            map: &map,
+                            rows: &v1,
+                        },
+                        &[current[l]],
+                        &[noise[l]],
+                        &mut f1,
+                        weighted,
+                        &mut r1,
+                        &mut scratch,
+                    );
+                    let lane1: Vec<f64> = (0..n).map(|d| f1[map[d]][0]).collect();
+                    assert_eq!(
+                        bits(&lane1),
+                        bits(&f_nat),
+                        "{case}: one lane, weighted {weighted}"
+                    );
+                    assert_eq!(
+                        report_bits(&r1[0]),
+                        report_bits(&r),
+                        "{case}: one lane's report"
+                    );
+                }
                 model.explicit_forces(op, q, v, noise[l], &mut f_nat);
                 let lane: Vec<f64> = (0..n).map(|d| g[map[d]][l]).collect();
                 assert_eq!(bits(&lane), bits(&f_nat), "{case}: explicit forces");
@@ -808,5 +854,115 @@ fn a_probe_naming_its_dofs_records_what_it_records_from_whole_views() {
             (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
             (a, b) => panic!("one ran, one did not: {:?} / {:?}", a.err(), b.err()),
         }
+    }
+}
+
+/// A run with a second observer (`simulate_streaming_with(…, Some(extra), …)`, as `run --profile`
+/// does: every DOF shown at every step) records the same time series and window metrics, bit for
+/// bit, as the run without one, which fills only the DOFs its window metrics read between output
+/// steps; and the second observer sees every step with every DOF current (its `q` at each step
+/// is the displacement a full-view run shows).
+#[test]
+fn a_run_with_a_second_observer_records_what_it_records_without() {
+    use drillsim::output::RowSink;
+    use drillsim::output::Window;
+    use drillsim::simulation::{RunRequest, simulate_streaming_with};
+    use std::sync::atomic::AtomicBool;
+    #[derive(Default)]
+    struct Rows(Vec<u64>, usize);
+    impl RowSink for Rows {
+        fn row(&mut self, values: &[f64]) -> std::io::Result<()> {
+            self.0.extend(values.iter().map(|x| x.to_bits()));
+            self.1 += 1;
+            Ok(())
+        }
+    }
+    let (model, q0, v0) = drill_string("mc-s0-200.toml", |_| {});
+    let never = AtomicBool::new(false);
+    for (kind, dt) in [
+        (IntegratorKind::Paper, 2e-4),
+        (IntegratorKind::Central, 7.69e-4),
+    ] {
+        let mut req = RunRequest::from_model(&model);
+        req.integrator = kind;
+        req.dt = dt;
+        req.duration = 2.0;
+        req.output_interval = 50.0 * dt;
+        req.windows = vec![Window { t0: 0.5, t1: 2.0 }, Window { t0: 1.0, t1: 1.5 }];
+        let mut quiet = WhiteNoise::new(200.0, dt, 7, 0);
+        let (plain, plain_rows) = simulate_streaming_with(
+            &model,
+            &req,
+            &mut quiet,
+            Rows::default(),
+            None,
+            |_| {},
+            &never,
+        )
+        .expect("run");
+        let mut seen: Vec<Vec<u64>> = Vec::new();
+        let mut extra = |v: &StepView<'_>| -> std::io::Result<()> {
+            seen.push(
+                v.q.iter()
+                    .chain(v.q_dot.iter())
+                    .map(|x| x.to_bits())
+                    .collect(),
+            );
+            Ok(())
+        };
+        let mut noisy = WhiteNoise::new(200.0, dt, 7, 0);
+        let (with, with_rows) = simulate_streaming_with(
+            &model,
+            &req,
+            &mut noisy,
+            Rows::default(),
+            Some(&mut extra),
+            |_| {},
+            &never,
+        )
+        .expect("run");
+        let case = format!("{kind:?}");
+        assert_eq!(plain.status, with.status, "{case}");
+        assert_eq!(plain.steps, with.steps, "{case}");
+        assert!(plain_rows.1 > 10, "{case}: rows");
+        assert_eq!(plain_rows.1, with_rows.1, "{case}: rows");
+        assert!(
+            plain_rows.0 == with_rows.0,
+            "{case}: the time series differ"
+        );
+        assert_eq!(
+            format!("{:?}", serde_json::to_value(&plain.windows).unwrap()),
+            format!("{:?}", serde_json::to_value(&with.windows).unwrap()),
+            "{case}: window metrics"
+        );
+        // The second observer saw every step, each with the full state of a full-view run.
+        assert_eq!(seen.len() as u64, with.steps + 1, "{case}: steps seen");
+        let mut scheme = FixedStep::new(kind, &model, dt).expect("scheme");
+        let mut full = Vec::new();
+        let mut noise = WhiteNoise::new(200.0, dt, 7, 0);
+        scheme
+            .run(
+                &model,
+                &q0,
+                &v0,
+                with.steps,
+                &mut noise,
+                &mut |v: &StepView<'_>| {
+                    full.push(
+                        v.q.iter()
+                            .chain(v.q_dot.iter())
+                            .map(|x| x.to_bits())
+                            .collect::<Vec<u64>>(),
+                    );
+                    ControlFlow::Continue(())
+                },
+            )
+            .expect("full-view run");
+        assert_eq!(full.len(), seen.len(), "{case}");
+        let first_diff = full.iter().zip(&seen).position(|(a, b)| a != b);
+        assert_eq!(
+            first_diff, None,
+            "{case}: the second observer's views (first differing step)"
+        );
     }
 }
