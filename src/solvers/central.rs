@@ -19,6 +19,7 @@
 
 use super::central_difference::{
     Divergence, Dynamics, NoiseSource, Observer, RunEnd, StepView, check_finite_at, copy_weights,
+    fill_view,
 };
 use super::storage::{SchemeMatrices, StepAlgebra};
 use crate::linalg::PaddedVector;
@@ -300,7 +301,10 @@ impl CentralScheme {
             let noise_torque = noise.next_torque();
             // `explicit_forces` (bit-identical: `explicit_forces_lanes` of one lane), read from
             // and written to the storage.
-            let weighted = copy_weights(weights.as_deref(), A::values_mut(&mut f));
+            let weighted = copy_weights(
+                weights.as_deref(),
+                A::values_mut(&mut f).as_chunks_mut::<1>().0,
+            );
             system.explicit_forces_lanes(
                 op,
                 Lanes {
@@ -382,20 +386,12 @@ impl CentralScheme {
             {
                 let (qi, qn, qp) = (A::values(&q), A::values(&q_next), A::values(&q_prev));
                 let central = |s: usize| (qn[s] - qp[s]) / (2.0 * h);
-                match observer.reads(step) {
-                    Some(dofs) => {
-                        for &d in dofs {
-                            q_nat[d] = qi[slots[d]];
-                            v_nat[d] = central(slots[d]);
-                        }
-                    }
-                    None => {
-                        for ((x, v), &s) in q_nat.iter_mut().zip(v_nat.iter_mut()).zip(&slots) {
-                            *x = qi[s];
-                            *v = central(s);
-                        }
-                    }
-                }
+                fill_view(
+                    observer.reads(step),
+                    &slots,
+                    (|s| qi[s], central),
+                    (&mut q_nat, &mut v_nat),
+                );
             }
             let view = StepView {
                 step,

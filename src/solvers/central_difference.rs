@@ -163,9 +163,7 @@ pub trait Dynamics {
     ) where
         Self: Sized,
     {
-        each_lane(q, q_dot, f, scratch, |l, qn, vn, fnat| {
-            systems[l].explicit_forces(index[l], qn, vn, noise_torque[l], fnat);
-        });
+        each_systems_explicit_forces(systems, index, q, q_dot, noise_torque, f, scratch);
     }
 
     /// DOFs whose forces depend stiffly on their rates and are solved implicitly by the `central`
@@ -327,9 +325,7 @@ impl Dynamics for Model {
             );
             first.forces_except_bit_and_motor_lanes_at(loads, q, q_dot, noise_torque, (f, false));
         } else {
-            each_lane(q, q_dot, f, scratch, |l, qn, vn, fnat| {
-                systems[l].explicit_forces(index[l], qn, vn, noise_torque[l], fnat);
-            });
+            each_systems_explicit_forces(systems, index, q, q_dot, noise_torque, f, scratch);
         }
     }
     fn implicit_dofs(&self) -> Vec<usize> {
@@ -493,39 +489,60 @@ impl<F: FnMut(&StepView<'_>) -> ControlFlow<()>> Observer for ReadsBetween<F> {
     }
 }
 
-/// Copies a single run's weights ([`Dynamics::weight_rows`]) into its storage's `f`: whether
-/// there were any (the `weighted` of [`Dynamics::forces_lanes`]).
+/// [`Dynamics::explicit_forces_lanes_each`] lane by lane: each lane's own system's
+/// `explicit_forces`, gathered through `scratch` (at least `3n` long).
+#[inline]
+fn each_systems_explicit_forces<S: Dynamics, const W: usize>(
+    systems: &[&S; W],
+    index: &[usize; W],
+    q: Lanes<'_, W>,
+    q_dot: Lanes<'_, W>,
+    noise_torque: &[f64; W],
+    f: &mut [[f64; W]],
+    scratch: &mut [f64],
+) {
+    each_lane(q, q_dot, f, scratch, |l, qn, vn, fnat| {
+        systems[l].explicit_forces(index[l], qn, vn, noise_torque[l], fnat);
+    });
+}
+
+/// Copies a step loop's weights ([`Dynamics::weight_rows`]) into its storage's `f` (`W` lanes a
+/// row; a single run has one): whether there were any (the `weighted` of
+/// [`Dynamics::forces_lanes`]).
 #[inline(always)]
-pub(super) fn copy_weights(weights: Option<&[[f64; 1]]>, f: &mut [f64]) -> bool {
+pub(super) fn copy_weights<const W: usize>(
+    weights: Option<&[[f64; W]]>,
+    f: &mut [[f64; W]],
+) -> bool {
     match weights {
         Some(w) => {
-            f.copy_from_slice(w.as_flattened());
+            f.copy_from_slice(w);
             true
         }
         None => false,
     }
 }
 
-/// Fills the natural-order view `q_nat`, `q_dot_nat` from a storage's values `q`, `q_dot`
-/// (`slots[d]`: where DOF `d` is stored) with what `reads` names, or all.
+/// Fills the natural-order view `q_nat`, `q_dot_nat` with what `reads` names, or all: DOF `d`
+/// from `q(slots[d])` and `q_dot(slots[d])` (a storage's values, or a rate formed from them).
 #[inline(always)]
 pub(super) fn fill_view(
     reads: Option<&[usize]>,
     slots: &[usize],
-    (q, q_dot): (&[f64], &[f64]),
+    (q, q_dot): (impl Fn(usize) -> f64, impl Fn(usize) -> f64),
     (q_nat, q_dot_nat): (&mut [f64], &mut [f64]),
 ) {
     match reads {
         Some(dofs) => {
             for &d in dofs {
-                q_nat[d] = q[slots[d]];
-                q_dot_nat[d] = q_dot[slots[d]];
+                q_nat[d] = q(slots[d]);
+                q_dot_nat[d] = q_dot(slots[d]);
             }
         }
         None => {
             for ((x, v), &s) in q_nat.iter_mut().zip(q_dot_nat.iter_mut()).zip(slots) {
-                *x = q[s];
-                *v = q_dot[s];
+                *x = q(s);
+                *v = q_dot(s);
             }
         }
     }
@@ -692,7 +709,10 @@ impl PaperScheme {
             // The forces of `forces` (bit-identical: `forces_lanes` of one lane), read from and
             // written to the storage.
             let mut reports = [ForceReport::default()];
-            let weighted = copy_weights(weights.as_deref(), A::values_mut(&mut f));
+            let weighted = copy_weights(
+                weights.as_deref(),
+                A::values_mut(&mut f).as_chunks_mut::<1>().0,
+            );
             model.forces_lanes(
                 op_index,
                 Lanes {
@@ -740,12 +760,15 @@ impl PaperScheme {
                 let bad = || alg.first_not_finite(&q);
                 check_finite_at(model, bad, step, time, A::values(&q), current, &report)?;
             }
-            fill_view(
-                observer.reads(step),
-                &slots,
-                (A::values(&q), A::values(&q_dot)),
-                (&mut q_nat, &mut q_dot_nat),
-            );
+            {
+                let (qi, vi) = (A::values(&q), A::values(&q_dot));
+                fill_view(
+                    observer.reads(step),
+                    &slots,
+                    (|s| qi[s], |s| vi[s]),
+                    (&mut q_nat, &mut q_dot_nat),
+                );
+            }
             let view = StepView {
                 step,
                 time,

@@ -13,7 +13,7 @@
 
 use super::central_difference::{
     CHECK_SUMS, Divergence, Dynamics, NoiseSource, PaperScheme, StepView, check_finite,
-    combine_sums,
+    combine_sums, copy_weights,
 };
 use crate::linalg::{BandedCholesky, BandedMatrix, Ordering};
 use crate::model::{ForceReport, Lanes};
@@ -269,9 +269,7 @@ impl super::dispatch::LaneLoop for PaperScheme {
             for (t, noise) in noise_torque.iter_mut().zip(noises.iter_mut()) {
                 *t = noise.next_torque();
             }
-            if let Some(w) = &weights {
-                f.copy_from_slice(w);
-            }
+            let weighted = copy_weights(weights.as_deref(), &mut f);
             model.forces_lanes(
                 op_index,
                 Lanes {
@@ -285,7 +283,7 @@ impl super::dispatch::LaneLoop for PaperScheme {
                 &current,
                 &noise_torque,
                 &mut f,
-                weights.is_some(),
+                weighted,
                 &mut report,
                 &mut scratch,
             );
@@ -638,10 +636,7 @@ impl super::CentralScheme {
                 },
             );
             if uniform {
-                if let Some(w) = &weights {
-                    f.copy_from_slice(w);
-                }
-                let weighted = weights.is_some();
+                let weighted = copy_weights(weights.as_deref(), &mut f);
                 system.explicit_forces_lanes(
                     op[0],
                     lq,
