@@ -6,7 +6,7 @@ use crate::case::{Case, tube_area};
 use crate::fe::assembly::{PlacedStabilizer, place_stabilizers};
 use crate::fe::{Dof, GlobalMatrices, Mesh, assemble};
 use crate::forces::bit_rock::{BitLaw, RockContact};
-use crate::forces::borehole::WallContact;
+use crate::forces::borehole::{WallContact, contact_onset_sq, off_wall};
 use crate::forces::geometric::GeometricForce;
 use crate::forces::gravity::{GravityLoads, gravity_loads};
 use crate::forces::stabilizer::{unbalance_force, wall_friction_torque};
@@ -44,6 +44,9 @@ pub struct LateralNode {
     pub theta: usize,
     /// Wall clearance at the node [m] (docs/model.md §8).
     pub clearance: f64,
+    /// [`crate::forces::borehole::contact_onset_sq`] of `clearance`: the force loops skip the
+    /// wall law's square root below it, with the law's result.
+    pub contact_onset_sq: f64,
 }
 
 /// An unbalanced stabilizer in the force loop.
@@ -194,6 +197,7 @@ impl Model {
                     w: n.dof(Dof::W)?,
                     theta: n.dof(Dof::ThetaU)?,
                     clearance: n.clearance,
+                    contact_onset_sq: contact_onset_sq(n.clearance),
                 })
             })
             .collect();
@@ -324,9 +328,13 @@ impl Model {
         }
         // Borehole wall (§8).
         for n in &self.lateral_nodes {
-            let c = self
-                .wall
-                .force_at(n.clearance, q[n.v], q[n.w], q_dot[n.theta]);
+            let c = self.wall.force_at_node(
+                n.clearance,
+                n.contact_onset_sq,
+                q[n.v],
+                q[n.w],
+                q_dot[n.theta],
+            );
             f[n.v] += c.f_v;
             f[n.w] += c.f_w;
             f[n.theta] += c.torque;
@@ -499,12 +507,20 @@ impl Model {
         for n in &self.lateral_nodes {
             let (rv, rw, rt) = (map[n.v], map[n.w], map[n.theta]);
             let (v, w, td) = (q.rows[rv], q.rows[rw], q_dot.rows[rt]);
+            // Off the wall in every lane (the common case, decided over the lanes together
+            // without square roots): the law's zeros, added as the law's result would be.
             let mut c = [[0.0; W]; 3];
+            let mut touches = false;
             for l in 0..W {
-                let fc = self.wall.force_at(n.clearance, v[l], w[l], td[l]);
-                c[0][l] = fc.f_v;
-                c[1][l] = fc.f_w;
-                c[2][l] = fc.torque;
+                touches |= !off_wall(n.contact_onset_sq, v[l], w[l]);
+            }
+            if touches {
+                for l in 0..W {
+                    let fc = self.wall.force_at(n.clearance, v[l], w[l], td[l]);
+                    c[0][l] = fc.f_v;
+                    c[1][l] = fc.f_w;
+                    c[2][l] = fc.torque;
+                }
             }
             for l in 0..W {
                 f[rv][l] += c[0][l];
