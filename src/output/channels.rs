@@ -185,7 +185,8 @@ pub const EXP_MAX_LEN: usize = 24;
 
 /// Writes `v` into `out` exactly as `format!("{v:e}")` does — the shortest digits that read back
 /// as `v`, laid out `d.ddde±x` (`0e0`, `-1.5e-7`, `NaN`, `inf`) — and returns the length. The
-/// digits come from `ryu`, several times faster than `core::fmt`'s, and only their
+/// digits come from `zmij` (Schubfach; about twice as fast as `ryu` here and many times faster
+/// than `core::fmt`), and only their
 /// layout is changed here (ties take `core::fmt`'s path, see below); a test checks the two agree
 /// on every kind of double.
 pub fn write_exp(v: f64, out: &mut [u8; EXP_MAX_LEN + 1]) -> usize {
@@ -200,71 +201,79 @@ pub fn write_exp(v: f64, out: &mut [u8; EXP_MAX_LEN + 1]) -> usize {
         out[..s.len()].copy_from_slice(s);
         return s.len();
     }
-    let mut buf = ryu::Buffer::new();
+    let mut buf = zmij::Buffer::new();
     let text = buf.format_finite(v).as_bytes();
-    let (negative, text) = match text.split_first() {
-        Some((b'-', rest)) => (true, rest),
-        _ => (false, text),
-    };
-    // `text` is `ddd.ddd` or `d.dddde±x`: the digits, where the point stands among them, and
-    // the exponent.
-    let (mantissa, mut exponent) = match text.iter().position(|&c| c == b'e' || c == b'E') {
-        Some(p) => {
-            let e = std::str::from_utf8(&text[p + 1..])
-                .ok()
-                .and_then(|e| e.trim_start_matches('+').parse::<i32>().ok())
-                .expect("ryu writes an integer exponent");
-            (&text[..p], e)
-        }
-        None => (text, 0),
-    };
-    let mut digits = [0u8; 32];
-    let (mut count, mut point) = (0usize, None);
-    for &c in mantissa {
-        if c == b'.' {
-            point = Some(count);
-        } else {
-            digits[count] = c;
-            count += 1;
-        }
-    }
-    let point = point.unwrap_or(count);
     let mut n = 0;
-    if negative {
-        out[0] = b'-';
-        n = 1;
-    }
-    let lead = digits[..count].iter().take_while(|&&c| c == b'0').count();
-    if lead == count {
-        out[n..n + 3].copy_from_slice(b"0e0");
-        return n + 3;
-    }
-    // The value is 0.d₁d₂… × 10^point × 10^exponent; in `d.ddd` form the first nonzero digit
-    // leads.
-    exponent += point as i32 - lead as i32 - 1;
-    let significant = &digits[lead..count];
-    let last = significant
-        .iter()
-        .rposition(|&c| c != b'0')
-        .expect("a nonzero digit");
+    let body = match text.split_first() {
+        Some((b'-', rest)) => {
+            out[0] = b'-';
+            n = 1;
+            rest
+        }
+        _ => text,
+    };
+    // `zmij` writes the shortest digits (so no trailing zeros among them) either as
+    // `d.ddde±x` / `de±x` — `{:e}`'s own layout but for the `+` of a positive exponent — or, for
+    // moderate exponents, in fixed notation `iii.fff` / `0.000fff`, which is laid out anew.
     // Where the exact value lies halfway between two candidates of 16 or 17 digits that both
-    // read back as `v`, `ryu` takes the even one and `core::fmt` (today) the one above — the
+    // read back as `v`, `zmij` takes the even one and `core::fmt` (today) the one above — the
     // test pins 2⁻²⁵ = 2.98023223876953125e-8, written 2.9802322387695313e-8 — : only an even
     // last digit can be such a tie, and only a value whose exact decimal expansion is that
     // short; those few take `core::fmt`'s own path.
-    if last + 1 >= 16 && (significant[last] - b'0').is_multiple_of(2) && short_in_decimal(v) {
-        use std::io::Write as _;
-        let mut cursor = std::io::Cursor::new(&mut out[..]);
-        write!(cursor, "{v:e}").expect("a double fits the buffer");
-        return cursor.position() as usize;
+    let is_tie = |count: usize, last: u8| {
+        count >= 16 && (last - b'0').is_multiple_of(2) && short_in_decimal(v)
+    };
+    // The text, padded with ASCII zeros (neither a point nor an `e`) so that the searches and
+    // copies below have fixed lengths.
+    let len = body.len();
+    let mut t = [b'0'; 32];
+    t[..len].copy_from_slice(body);
+    if let Some(e) = find_byte(&t, b'e') {
+        let count = e - usize::from(e > 1);
+        if is_tie(count, t[e - 1]) {
+            return write_exp_core_fmt(v, out);
+        }
+        let (head, exp) = body.split_at(e + 1);
+        let exp = exp.strip_prefix(b"+").unwrap_or(exp);
+        out[n..n + head.len()].copy_from_slice(head);
+        n += head.len();
+        out[n..n + exp.len()].copy_from_slice(exp);
+        return n + exp.len();
     }
-    out[n] = significant[0];
-    n += 1;
-    if last > 0 {
-        out[n] = b'.';
-        out[n + 1..n + 1 + last].copy_from_slice(&significant[1..=last]);
-        n += 1 + last;
+    let point = find_byte(&t, b'.').expect("zmij writes a point in fixed notation");
+    // The significant digits, `d[..count]`, and the decimal exponent of the first.
+    let mut d = [b'0'; 24];
+    let (count, exponent) = if point == 1 && t[0] == b'0' {
+        // `0.000fff`
+        // Fixed notation has at most five zeros after the point but for 0 (`0.0`).
+        let word = u64::from_le_bytes(t[2..10].try_into().expect("8 bytes")) ^ ZEROS;
+        let lead = (word.trailing_zeros() / 8) as usize;
+        if word == 0 || 2 + lead >= len {
+            out[n..n + 3].copy_from_slice(b"0e0");
+            return n + 3;
+        }
+        debug_assert!(lead < 8, "fixed notation only for exponents from −5");
+        d.copy_from_slice(&t[2 + lead..26 + lead]);
+        (len - 2 - lead, -(lead as i32) - 1)
+    } else {
+        // `iii.fff`: the digits without the point, then without trailing zeros.
+        d.copy_from_slice(&t[..24]);
+        d[point..].copy_from_slice(&t[point + 1..25]);
+        let mut count = len - 1;
+        while d[count - 1] == b'0' {
+            count -= 1;
+        }
+        (count, point as i32 - 1)
+    };
+    if is_tie(count, d[count - 1]) {
+        return write_exp_core_fmt(v, out);
     }
+    // `d.ddd` (the copy takes every digit there can be; what lies past `count` is overwritten
+    // or not returned), then `e` and the exponent (fixed notation: |e| < 100).
+    out[n] = d[0];
+    out[n + 1] = b'.';
+    out[n + 2..n + 19].copy_from_slice(&d[1..18]);
+    n += if count > 1 { count + 1 } else { 1 };
     out[n] = b'e';
     n += 1;
     if exponent < 0 {
@@ -272,17 +281,41 @@ pub fn write_exp(v: f64, out: &mut [u8; EXP_MAX_LEN + 1]) -> usize {
         n += 1;
     }
     let e = exponent.unsigned_abs();
-    let width = if e >= 100 {
-        3
-    } else if e >= 10 {
-        2
-    } else {
-        1
-    };
-    for k in 0..width {
-        out[n + width - 1 - k] = b'0' + (e / 10u32.pow(k as u32) % 10) as u8;
+    debug_assert!(e < 100);
+    if e >= 10 {
+        out[n] = b'0' + (e / 10) as u8;
+        n += 1;
     }
-    n + width
+    out[n] = b'0' + (e % 10) as u8;
+    n + 1
+}
+
+/// Eight ASCII zeros.
+const ZEROS: u64 = 0x3030_3030_3030_3030;
+
+/// The first position of `byte` in `t`, eight bytes at a time: `x` has a zero byte where `t`
+/// has `byte`, and `(x − 0x01…01) & !x & 0x80…80` has its lowest set bit in the first zero byte
+/// of `x` (a borrow can only mark bytes above it).
+#[inline(always)]
+fn find_byte(t: &[u8; 32], byte: u8) -> Option<usize> {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    for (w, chunk) in t.chunks_exact(8).enumerate() {
+        let x = u64::from_le_bytes(chunk.try_into().expect("8 bytes")) ^ (ONES * u64::from(byte));
+        let z = x.wrapping_sub(ONES) & !x & (ONES << 7);
+        if z != 0 {
+            return Some(8 * w + (z.trailing_zeros() / 8) as usize);
+        }
+    }
+    None
+}
+
+/// `{v:e}` by `core::fmt`, for the ties of [`write_exp`].
+#[cold]
+fn write_exp_core_fmt(v: f64, out: &mut [u8; EXP_MAX_LEN + 1]) -> usize {
+    use std::io::Write as _;
+    let mut cursor = std::io::Cursor::new(&mut out[..]);
+    write!(cursor, "{v:e}").expect("a double fits the buffer");
+    cursor.position() as usize
 }
 
 /// Values reserved up front by an in-memory recorder at most (128 MiB); a longer series grows
