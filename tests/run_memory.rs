@@ -96,6 +96,7 @@ fn streamed_run_memory_does_not_grow_with_duration() {
 }
 
 /// A writer that fails like a full disk once `room` bytes are written, counting the calls after.
+#[derive(Debug)]
 struct FullDisk {
     room: usize,
     calls_after_full: usize,
@@ -146,6 +147,76 @@ fn a_disk_that_fills_stops_the_run_with_an_output_error() {
         Err(e) => panic!("expected an output error, got {e}"),
         Ok(_) => panic!("a full disk must fail the run"),
     }
+}
+
+#[test]
+fn a_disk_that_fills_fails_the_run_written_in_the_background() {
+    // The same full disk behind `run`'s writer thread: the error comes back with the writer's
+    // own cause, either from a later row (the run stops) or from the finish.
+    let _serial = SERIAL.lock().unwrap();
+    let (case, _) = parse_case(BUILTIN_CASE_NAME, BUILTIN_CASE_TOML).unwrap();
+    let model = Model::new(&case).unwrap();
+    let never = AtomicBool::new(false);
+    let columns = drillsim::output::channels::series_columns(&model);
+    let disk = FullDisk {
+        room: 50_000,
+        calls_after_full: 0,
+    };
+    let sink = drillsim::output::BackgroundCsvSink::new(disk, &columns).unwrap();
+    let e = match simulate_streaming(
+        &model,
+        &request(&model, 2.0),
+        &mut NoNoise,
+        sink,
+        |_| {},
+        &never,
+    ) {
+        Err(drillsim::simulation::RunError::Output(e)) => e,
+        Err(e) => panic!("expected an output error, got {e}"),
+        Ok((_, sink)) => sink.finish().expect_err("a full disk must fail the run"),
+    };
+    assert_eq!(e.raw_os_error(), Some(28), "{e}");
+}
+
+#[test]
+fn streamed_run_in_the_background_writes_the_same_bytes_in_bounded_memory() {
+    // `run`'s sink: the file of a CsvSink byte for byte, and a peak that does not grow with
+    // the duration.
+    let _serial = SERIAL.lock().unwrap();
+    let (case, _) = parse_case(BUILTIN_CASE_NAME, BUILTIN_CASE_TOML).unwrap();
+    let model = Model::new(&case).unwrap();
+    let never = AtomicBool::new(false);
+    let columns = drillsim::output::channels::series_columns(&model);
+    let direct = {
+        let sink = CsvSink::new(Vec::new(), &columns).unwrap();
+        let req = request(&model, 0.5);
+        let (_, sink) =
+            simulate_streaming(&model, &req, &mut NoNoise, sink, |_| {}, &never).unwrap();
+        sink.finish().unwrap()
+    };
+    let background = {
+        let sink = drillsim::output::BackgroundCsvSink::new(Vec::new(), &columns).unwrap();
+        let req = request(&model, 0.5);
+        let (_, sink) =
+            simulate_streaming(&model, &req, &mut NoNoise, sink, |_| {}, &never).unwrap();
+        sink.finish().unwrap()
+    };
+    assert!(direct.len() > 100_000);
+    assert!(direct == background, "the two files differ");
+    let peak = |duration: f64| {
+        peak_during(|| {
+            let sink = drillsim::output::BackgroundCsvSink::new(std::io::sink(), &columns).unwrap();
+            let req = request(&model, duration);
+            let (_, sink) =
+                simulate_streaming(&model, &req, &mut NoNoise, sink, |_| {}, &never).unwrap();
+            sink.finish().unwrap();
+        })
+    };
+    let (s1, s2) = (peak(0.5), peak(2.0));
+    assert!(
+        s2 <= s1 + 64 * 1024,
+        "streaming in the background: peak {s1} bytes for 0.5 s but {s2} bytes for 2 s"
+    );
 }
 
 #[test]

@@ -5,10 +5,10 @@ use clap::Args;
 use drillsim::case::validate::fmt_num;
 use drillsim::case::{IntegratorKind, StepSize};
 use drillsim::model::Model;
-use drillsim::output::CsvSink;
 use drillsim::output::Window;
 use drillsim::output::files::write_json;
 use drillsim::output::profile::{ProfileRecorder, write_envelope_csv};
+use drillsim::output::{BackgroundCsvSink, CsvSink};
 use drillsim::simulation::{
     RunError, RunRequest, RunStatus, check_request, simulate_streaming_with,
 };
@@ -229,8 +229,10 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             args.out.display()
         ))
     };
-    let sink = std::fs::File::create(&series_path)
-        .and_then(|f| CsvSink::new(std::io::BufWriter::with_capacity(1 << 16, f), &columns));
+    // Formatted and written beside the step loop (a thread of its own), the same bytes.
+    let sink = std::fs::File::create(&series_path).and_then(|f| {
+        BackgroundCsvSink::new(std::io::BufWriter::with_capacity(1 << 16, f), &columns)
+    });
     let sink = match sink {
         Ok(s) => s,
         Err(e) => {
