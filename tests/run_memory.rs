@@ -121,26 +121,40 @@ fn libc_enospc() -> i32 {
     28
 }
 
-#[test]
-fn a_disk_that_fills_stops_the_run_with_an_output_error() {
-    let _serial = SERIAL.lock().unwrap();
+/// The paper case's model, its time-series columns and a disk with room for 50 kB.
+fn paper_model_and_full_disk() -> (Model, Vec<String>, FullDisk) {
     let (case, _) = parse_case(BUILTIN_CASE_NAME, BUILTIN_CASE_TOML).unwrap();
     let model = Model::new(&case).unwrap();
-    let never = AtomicBool::new(false);
     let columns = drillsim::output::channels::series_columns(&model);
     let disk = FullDisk {
         room: 50_000,
         calls_after_full: 0,
     };
-    let sink = CsvSink::new(disk, &columns).unwrap();
-    match simulate_streaming(
-        &model,
-        &request(&model, 2.0),
+    (model, columns, disk)
+}
+
+/// Two seconds of `model` streamed into `sink`.
+fn two_seconds_into<S: drillsim::output::RowSink>(
+    model: &Model,
+    sink: S,
+) -> Result<(drillsim::simulation::RunResult, S), drillsim::simulation::RunError> {
+    let never = AtomicBool::new(false);
+    simulate_streaming(
+        model,
+        &request(model, 2.0),
         &mut NoNoise,
         sink,
         |_| {},
         &never,
-    ) {
+    )
+}
+
+#[test]
+fn a_disk_that_fills_stops_the_run_with_an_output_error() {
+    let _serial = SERIAL.lock().unwrap();
+    let (model, columns, disk) = paper_model_and_full_disk();
+    let sink = CsvSink::new(disk, &columns).unwrap();
+    match two_seconds_into(&model, sink) {
         Err(drillsim::simulation::RunError::Output(e)) => {
             assert_eq!(e.raw_os_error(), Some(28), "{e}")
         }
@@ -154,23 +168,9 @@ fn a_disk_that_fills_fails_the_run_written_in_the_background() {
     // The same full disk behind `run`'s writer thread: the error comes back with the writer's
     // own cause, either from a later row (the run stops) or from the finish.
     let _serial = SERIAL.lock().unwrap();
-    let (case, _) = parse_case(BUILTIN_CASE_NAME, BUILTIN_CASE_TOML).unwrap();
-    let model = Model::new(&case).unwrap();
-    let never = AtomicBool::new(false);
-    let columns = drillsim::output::channels::series_columns(&model);
-    let disk = FullDisk {
-        room: 50_000,
-        calls_after_full: 0,
-    };
+    let (model, columns, disk) = paper_model_and_full_disk();
     let sink = drillsim::output::BackgroundCsvSink::new(disk, &columns).unwrap();
-    let e = match simulate_streaming(
-        &model,
-        &request(&model, 2.0),
-        &mut NoNoise,
-        sink,
-        |_| {},
-        &never,
-    ) {
+    let e = match two_seconds_into(&model, sink) {
         Err(drillsim::simulation::RunError::Output(e)) => e,
         Err(e) => panic!("expected an output error, got {e}"),
         Ok((_, sink)) => sink.finish().expect_err("a full disk must fail the run"),
