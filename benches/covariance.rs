@@ -19,7 +19,10 @@ use drillsim::output::Window;
 use drillsim::simulation::RunRequest;
 use std::time::Instant;
 
+mod common;
+
 fn main() {
+    println!("{}", common::host_line());
     let text = include_str!("../examples/qiu-yang-2013/mc-s0-200.toml");
     let (case, _) = parse_case("mc-s0-200.toml", text).expect("the example parses");
     let model = Model::new(&case).expect("the model builds");

@@ -55,7 +55,10 @@ fn metric_change(a: &WindowMetrics, b: &WindowMetrics) -> f64 {
         .fold(0.0, f64::max)
 }
 
+mod common;
+
 fn main() {
+    println!("{}", common::host_line());
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/qiu-yang-2013");
     for name in ["stick-slip-15.toml", "steady-30.toml"] {
         let text = std::fs::read_to_string(dir.join(name)).unwrap();

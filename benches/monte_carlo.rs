@@ -69,7 +69,10 @@ fn run(
     run_monte_carlo(model, &req, &mut |_, _| {}).expect("Monte Carlo runs")
 }
 
+mod common;
+
 fn main() {
+    println!("{}", common::host_line());
     let threads: usize = std::env::var("DRILLSIM_BENCH_THREADS")
         .ok()
         .and_then(|s| s.parse().ok())

@@ -19,7 +19,10 @@ fn stats(v: &mut [f64]) -> (f64, f64) {
     (v[0], v[v.len() / 2])
 }
 
+mod common;
+
 fn main() {
+    println!("{}", common::host_line());
     let runs: usize = std::env::var("DRILLSIM_BENCH_RUNS")
         .ok()
         .and_then(|s| s.parse().ok())

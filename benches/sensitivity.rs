@@ -66,7 +66,10 @@ fn compare(what: &str, a: serde_json::Value, b: serde_json::Value) -> f64 {
     worst
 }
 
+mod common;
+
 fn main() {
+    println!("{}", common::host_line());
     let g0 = 9.84_f64;
     let g1 = f64::from_bits(g0.to_bits() + 1);
     assert_eq!(g1, 9.840000000000002);

@@ -130,7 +130,10 @@ fn whole(args: &[&str], runs: usize) -> f64 {
     median(times)
 }
 
+mod common;
+
 fn main() {
+    println!("{}", common::host_line());
     let quick = std::env::var_os("DRILLSIM_BENCH_QUICK").is_some();
     let runs: usize = std::env::var("DRILLSIM_BENCH_RUNS")
         .ok()

@@ -14,7 +14,10 @@ use drillsim::uncertainty::{UqPlan, distributions, prepare_runs, run_uq};
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
+mod common;
+
 fn main() {
+    println!("{}", common::host_line());
     let text = include_str!("../examples/qiu-yang-2013/uq-stick-slip-15.toml");
     let (case, source) = parse_case("uq-stick-slip-15", text).expect("example parses");
     let nominal = Model::new(&case).expect("model");

@@ -137,3 +137,43 @@ pub(super) fn run_lanes<Sc: LaneLoop, S: Dynamics, N: NoiseSource, const W: usiz
         observer,
     })
 }
+
+/// The vectors the step loops run with on this machine, as [`run`] and [`run_lanes`] pick them
+/// (on x86-64: AVX2 where the processor has AVX2 and FMA, plain scalar code otherwise). Every
+/// choice gives the same bits; benchmarks print it beside their times.
+pub fn vector_path() -> &'static str {
+    struct Name;
+    impl pulp::WithSimd for Name {
+        type Output = &'static str;
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) -> &'static str {
+            match S::F64_LANES {
+                1 => "scalar",
+                2 => "128-bit vectors",
+                4 if cfg!(target_arch = "x86_64") => "256-bit vectors (AVX2, x86-64-v3)",
+                4 => "256-bit vectors",
+                _ => "512-bit vectors",
+            }
+        }
+    }
+    pulp::Arch::new().dispatch(Name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::vector_path;
+
+    /// The name follows the processor's own report of AVX2 and FMA (x86-64), which is what
+    /// pulp's `x86-v3` level needs.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn the_vector_path_follows_the_processor() {
+        let v3 = is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma");
+        let want = if v3 {
+            "256-bit vectors (AVX2, x86-64-v3)"
+        } else {
+            "scalar"
+        };
+        assert_eq!(vector_path(), want);
+    }
+}

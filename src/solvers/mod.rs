@@ -17,6 +17,7 @@ pub use central_difference::{
     Divergence, Dynamics, NoNoise, NoiseSource, Observer, PaperScheme, ReadsBetween, RunEnd,
     StepView,
 };
+pub use dispatch::vector_path;
 pub use fixed_step::FixedStep;
 pub use stability::{StabilityLimits, limits, paper_limits};
 pub use static_state::{StaticState, solve_static};
