@@ -359,9 +359,37 @@ impl BandedMatrix {
     }
 }
 
+/// Where the rows of [`BandedMatrix::mul_add_pair_lanes`] start.
+#[derive(Debug, Clone, Copy)]
+pub enum PairStart<'a, const W: usize> {
+    /// From `y` as it is: `y += …`.
+    Y,
+    /// From `f`, one row per row of `y`: `y = f + …` (copied, no arithmetic).
+    Copy(&'a [[f64; W]]),
+    /// From `s · f`: `y = s f + …`, each start the one product `s · f_i`.
+    Scaled(f64, &'a [[f64; W]]),
+}
+
+impl<const W: usize> PairStart<'_, W> {
+    /// Writes the start rows into `y` (nothing for [`PairStart::Y`]).
+    fn write(self, y: &mut [[f64; W]]) {
+        match self {
+            PairStart::Y => {}
+            PairStart::Copy(f) => y.copy_from_slice(f),
+            PairStart::Scaled(s, f) => {
+                for (r, fi) in y.iter_mut().zip(f) {
+                    *r = fi.map(|v| s * v);
+                }
+            }
+        }
+    }
+}
+
 impl BandedMatrix {
     /// `y += a · A x₁` then `y += a · B x₂` ([`Self::mul_add_lanes`] twice, `B = other`) in one
-    /// pass over the rows, bit-identical to the two calls: each row adds the same terms in the
+    /// pass over the rows, each row starting from `start` (`y` itself, or `f` or `s f` as
+    /// [`PairStart::write`] would put it there), bit-identical to writing the start and the two
+    /// calls: each row adds the same terms in the
     /// same order. With `a = ±1` the scale is exact, so `(a A_ik) x_k` is added or subtracted
     /// as `A_ik x_k` without the multiplication. Falls back to the two calls when the band
     /// structures differ or `a` is another number.
@@ -371,6 +399,7 @@ impl BandedMatrix {
         &self,
         simd: S,
         a: f64,
+        start: PairStart<'_, W>,
         x1: &[[f64; W]],
         other: &BandedMatrix,
         x2: &[[f64; W]],
@@ -386,6 +415,7 @@ impl BandedMatrix {
                 .zip(&other.segments)
                 .all(|(p, q)| (p.start, p.end, p.b) == (q.start, q.end, q.b));
         if !same || !(a == 1.0 || a == -1.0) {
+            start.write(y);
             self.mul_add_lanes(simd, a, x1, y);
             other.mul_add_lanes(simd, a, x2, y);
             return;
@@ -395,12 +425,27 @@ impl BandedMatrix {
             let (w1, w2) = (&x1[window.clone()], &x2[window]);
             let ys = &mut y[s1.start..s1.end];
             let (c1, c2) = (&s1.coeffs[..], &s2.coeffs[..]);
+            let (scale, from) = match start {
+                PairStart::Y => (1.0, &[][..]),
+                PairStart::Copy(f) => (1.0, &f[s1.start..s1.end]),
+                PairStart::Scaled(sc, f) => (sc, &f[s1.start..s1.end]),
+            };
+            macro_rules! call {
+                ($nd:literal, $neg:literal, $start:literal) => {
+                    mul_add_pair_lanes_of::<S, W, $nd, $neg, $start>(
+                        simd, scale, from, c1, w1, c2, w2, ys,
+                    )
+                };
+            }
             macro_rules! pair {
                 ($nd:literal) => {
-                    if a < 0.0 {
-                        mul_add_pair_lanes_of::<S, W, $nd, true>(simd, c1, w1, c2, w2, ys)
-                    } else {
-                        mul_add_pair_lanes_of::<S, W, $nd, false>(simd, c1, w1, c2, w2, ys)
+                    match (a < 0.0, start) {
+                        (true, PairStart::Y) => call!($nd, true, 0),
+                        (true, PairStart::Copy(_)) => call!($nd, true, 1),
+                        (true, PairStart::Scaled(..)) => call!($nd, true, 2),
+                        (false, PairStart::Y) => call!($nd, false, 0),
+                        (false, PairStart::Copy(_)) => call!($nd, false, 1),
+                        (false, PairStart::Scaled(..)) => call!($nd, false, 2),
                     }
                 };
             }
@@ -416,10 +461,20 @@ impl BandedMatrix {
 }
 
 /// Two products into `y` over the lanes, row by row: the `ND` terms `c1_k x1[i + k]` then the
-/// `ND` terms `c2_k x2[i + k]`, each added (or, with `NEG`, subtracted) in order.
+/// `ND` terms `c2_k x2[i + k]`, each added (or, with `NEG`, subtracted) in order, onto `y[i]`
+/// (`START` 0), `from[i]` (1) or `scale · from[i]` (2).
 #[inline(always)]
-fn mul_add_pair_lanes_of<S: Simd, const W: usize, const ND: usize, const NEG: bool>(
+#[allow(clippy::too_many_arguments)]
+fn mul_add_pair_lanes_of<
+    S: Simd,
+    const W: usize,
+    const ND: usize,
+    const NEG: bool,
+    const START: u8,
+>(
     simd: S,
+    scale: f64,
+    from: &[[f64; W]],
     c1: &[f64],
     x1: &[[f64; W]],
     c2: &[f64],
@@ -428,16 +483,31 @@ fn mul_add_pair_lanes_of<S: Simd, const W: usize, const ND: usize, const NEG: bo
 ) {
     let nv = W / S::F64_LANES;
     assert_eq!(nv * S::F64_LANES, W, "the lanes fill whole vectors");
-    for ((((yi, r1), r2), w1), w2) in y
+    assert!(START == 0 || from.len() == y.len(), "a start row per row");
+    let s = simd.splat_f64s(scale);
+    for (i, ((((yi, r1), r2), w1), w2)) in y
         .iter_mut()
         .zip(c1.as_chunks::<ND>().0)
         .zip(c2.as_chunks::<ND>().0)
         .zip(x1.windows(ND))
         .zip(x2.windows(ND))
+        .enumerate()
     {
         let mut acc = [simd.splat_f64s(0.0); W];
         let (yv, _) = S::as_mut_simd_f64s(&mut yi[..]);
-        acc[..nv].copy_from_slice(&yv[..nv]);
+        match START {
+            0 => acc[..nv].copy_from_slice(&yv[..nv]),
+            _ => {
+                let (fv, _) = S::as_simd_f64s(&from[i][..]);
+                for j in 0..nv {
+                    acc[j] = if START == 1 {
+                        fv[j]
+                    } else {
+                        simd.mul_f64s(s, fv[j])
+                    };
+                }
+            }
+        }
         for (row, xs) in [(r1, w1), (r2, w2)] {
             for k in 0..ND {
                 let c = simd.splat_f64s(row[k]);
@@ -1284,21 +1354,77 @@ mod tests {
             // and another a (the fallback); the second matrix is the first scaled by 0.3.
             let other = BandedMatrix::new(&a.linear_combination(0.3, &a, 0.0), &ord, bw);
             let x2: Vec<[f64; W]> = xl.iter().map(|r| r.map(|v| 1.7 - 0.9 * v)).collect();
+            // Each start (y itself, a copy of f, s · f) against the start written row by row
+            // first, on the scalar path and on the one the dispatcher picks.
+            let f: Vec<[f64; W]> = (0..n)
+                .map(|i| std::array::from_fn(|l| ((i + 3 * l) as f64 * 0.61).sin() - 0.25))
+                .collect();
+            struct Pair<'a, const W: usize> {
+                band: &'a BandedMatrix,
+                other: &'a BandedMatrix,
+                scale: f64,
+                start: PairStart<'a, W>,
+                x: [&'a [[f64; W]]; 2],
+                y: Vec<[f64; W]>,
+            }
+            impl<const W: usize> pulp::WithSimd for Pair<'_, W> {
+                type Output = Vec<[f64; W]>;
+                #[inline(always)]
+                fn with_simd<S: Simd>(mut self, simd: S) -> Self::Output {
+                    let [x1, x2] = self.x;
+                    let (a, start) = (self.scale, self.start);
+                    self.band
+                        .mul_add_pair_lanes(simd, a, start, x1, self.other, x2, &mut self.y);
+                    self.y
+                }
+            }
+            let bits = |v: &[[f64; W]]| {
+                v.iter()
+                    .flat_map(|r| r.map(f64::to_bits))
+                    .collect::<Vec<_>>()
+            };
             for scale in [1.0, -1.0, 0.5] {
-                let (mut pair, mut two) = (y0.clone(), y0.clone());
-                band.mul_add_pair_lanes(pulp::Scalar::new(), scale, &xl, &other, &x2, &mut pair);
-                band.mul_add_lanes(pulp::Scalar::new(), scale, &xl, &mut two);
-                other.mul_add_lanes(pulp::Scalar::new(), scale, &x2, &mut two);
-                let bits = |v: &[[f64; W]]| {
-                    v.iter()
-                        .flat_map(|r| r.map(f64::to_bits))
-                        .collect::<Vec<_>>()
-                };
-                assert_eq!(
-                    bits(&pair),
-                    bits(&two),
-                    "b {bw} a {scale}: pair of products"
-                );
+                for start in [
+                    PairStart::Y,
+                    PairStart::Copy(&f),
+                    PairStart::Scaled(0.37, &f),
+                    PairStart::Scaled(-4e-8, &f),
+                ] {
+                    let mut two = match start {
+                        PairStart::Y => y0.clone(),
+                        PairStart::Copy(f) => f.to_vec(),
+                        PairStart::Scaled(s, f) => f
+                            .iter()
+                            .map(|r| std::array::from_fn(|l| s * r[l]))
+                            .collect(),
+                    };
+                    band.mul_add_lanes(pulp::Scalar::new(), scale, &xl, &mut two);
+                    other.mul_add_lanes(pulp::Scalar::new(), scale, &x2, &mut two);
+                    let pair = |arch: Option<pulp::Arch>| {
+                        let op = Pair {
+                            band: &band,
+                            other: &other,
+                            scale,
+                            start,
+                            x: [&xl, &x2],
+                            y: y0.clone(),
+                        };
+                        match arch {
+                            Some(arch) => arch.dispatch(op),
+                            None => pulp::WithSimd::with_simd(op, pulp::Scalar::new()),
+                        }
+                    };
+                    for (path, got) in [
+                        ("scalar", pair(None)),
+                        ("dispatched", pair(Some(pulp::Arch::new()))),
+                    ] {
+                        assert_eq!(
+                            bits(&got),
+                            bits(&two),
+                            "b {bw} a {scale} {start:?} {path}: pair of products"
+                        );
+                    }
+                }
             }
             for l in 0..W {
                 let mut x = PaddedVector::zeros(n, bw);

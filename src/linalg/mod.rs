@@ -8,6 +8,6 @@ pub mod interleaved;
 pub mod memory;
 pub mod sparse;
 
-pub use banded::{BandedCholesky, BandedMatrix, Ordering, PaddedVector, SolveWork};
+pub use banded::{BandedCholesky, BandedMatrix, Ordering, PaddedVector, PairStart, SolveWork};
 pub use cholesky::SparseCholesky;
 pub use sparse::{CsrMatrix, TripletBuilder};

@@ -15,7 +15,7 @@ use super::central_difference::{
     CHECK_SUMS, Divergence, Dynamics, NoiseSource, PaperScheme, StepView, check_finite,
     combine_sums, copy_weights,
 };
-use crate::linalg::{BandedCholesky, BandedMatrix, Ordering};
+use crate::linalg::{BandedCholesky, BandedMatrix, Ordering, PairStart};
 use crate::model::{ForceReport, Lanes};
 
 /// Runs per batch: 8 doubles, one AVX-512 register or two AVX2 ones.
@@ -93,14 +93,15 @@ fn displacement_update<S: pulp::Simd, const W: usize>(
     q_next: &mut [[f64; W]],
 ) {
     let (n, b) = (f.len(), b_current.bandwidth());
-    for (r, &fi) in q_next[b..b + n]
-        .as_flattened_mut()
-        .iter_mut()
-        .zip(f.as_flattened())
-    {
-        *r = dt2 * fi;
-    }
-    b_current.mul_add_pair_lanes(simd, 1.0, q, b_previous, q_prev, &mut q_next[b..b + n]);
+    b_current.mul_add_pair_lanes(
+        simd,
+        1.0,
+        PairStart::Scaled(dt2, f),
+        q,
+        b_previous,
+        q_prev,
+        &mut q_next[b..b + n],
+    );
     a_factor.solve_lanes(simd, q_next);
 }
 
@@ -288,10 +289,10 @@ impl super::dispatch::LaneLoop for PaperScheme {
                 &mut scratch,
             );
             // q̈ = M⁻¹ (F − C q̇ − K q).
-            acc[b..b + n].copy_from_slice(&f);
             self.matrices.damping.mul_add_pair_lanes(
                 simd,
                 -1.0,
+                PairStart::Copy(&f),
                 &q_dot,
                 &self.matrices.stiffness,
                 &q,
