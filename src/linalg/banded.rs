@@ -389,9 +389,10 @@ impl BandedMatrix {
     /// `y += a · A x₁` then `y += a · B x₂` ([`Self::mul_add_lanes`] twice, `B = other`) in one
     /// pass over the rows, each row starting from `start` (`y` itself, or `f` or `s f` as
     /// [`PairStart::write`] would put it there), bit-identical to writing the start and the two
-    /// calls: each row adds the same terms in the same order. With `a = ±1` the scale is exact, so `(a A_ik) x_k` is added or subtracted
-    /// as `A_ik x_k` without the multiplication. Falls back to the two calls when the band
-    /// structures differ or `a` is another number.
+    /// calls: each row adds the same terms in the same order. With `a = ±1` the scale is exact,
+    /// so `(a A_ik) x_k` is added or subtracted as `A_ik x_k` without the multiplication. Falls
+    /// back to the start written first and the two calls when the band structures differ or `a`
+    /// is another number.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     pub fn mul_add_pair_lanes<S: Simd, const W: usize>(
