@@ -387,3 +387,105 @@ fn off_bottom_means_no_rock_contact_and_the_hook_carries_the_weight() {
     let end = s.point(s.index_at_step(10_000, 2e-4));
     assert!(end.off_bottom && end.static_wob == 0.0);
 }
+
+/// `--units field` on the console: every displacement (the static axial displacements, the
+/// buckled lateral table, the window's largest lateral excursion) in inches and the bending stress
+/// in psi, each the SI console value converted with 1 in = 0.0254 m and 1 psi = 1 lbf/in²
+/// (to the printed digits: five significant ones at the least); depths in ft and forces in klbf
+/// as before.
+#[test]
+fn field_console_gives_displacements_in_inches_and_stress_in_psi() {
+    let console = |args: &[&str]| -> String {
+        let o = Command::new(env!("CARGO_BIN_EXE_drillsim"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    // The number after `key` on the first line holding it, and the word after that number.
+    let after = |text: &str, key: &str| -> (f64, String) {
+        let rest = text
+            .lines()
+            .find_map(|l| l.split_once(key).map(|(_, r)| r.to_owned()))
+            .unwrap_or_else(|| panic!("no `{key}` in\n{text}"));
+        let mut words = rest.split_whitespace();
+        let v = words.next().unwrap().trim_end_matches([',', ';']);
+        let unit = words.next().unwrap_or("").trim_end_matches([',', ';']);
+        (v.parse().unwrap(), unit.to_owned())
+    };
+    let close = |field: f64, si: f64, factor: f64, what: &str| {
+        assert!(
+            (field - si * factor).abs() <= 1e-4 * (si * factor).abs(),
+            "{what}: {field} against {si} × {factor}"
+        );
+    };
+    let psi = LBF / (IN * IN);
+    let st = ["static", "--geometric-stiffness", "static"];
+    let (si, field) = (
+        console(&[&st[..], &["--units", "si"]].concat()),
+        console(&[&st[..], &["--units", "field"]].concat()),
+    );
+    for key in ["bit axial displacement", "top axial displacement"] {
+        let ((s, su), (f, fu)) = (after(&si, key), after(&field, key));
+        assert_eq!((su.as_str(), fu.as_str()), ("m", "in"), "{key}");
+        close(f, s, 1.0 / IN, key);
+    }
+    let ((s, su), (f, fu)) = (
+        after(&si, "largest bending stress"),
+        after(&field, "largest bending stress"),
+    );
+    assert_eq!((su.as_str(), fu.as_str()), ("Pa", "psi"));
+    close(f, s, 1.0 / psi, "bending stress");
+    // The lateral table: header units, then node 24's row (depth, v, w, contact force).
+    assert!(si.contains("depth [m]") && si.contains("v [m]") && si.contains("w [m]"));
+    assert!(field.contains("depth [ft]") && field.contains("v [in]") && field.contains("w [in]"));
+    let row = |text: &str| -> Vec<f64> {
+        let line = text
+            .lines()
+            .find(|l| l.trim_start().starts_with("24 "))
+            .unwrap_or_else(|| panic!("no row of node 24 in\n{text}"));
+        line.split_whitespace()
+            .skip(1)
+            .take(4)
+            .map(|w| w.parse().unwrap())
+            .collect()
+    };
+    let (rs, rf) = (row(&si), row(&field));
+    // Depths are printed to 0.01.
+    assert!(
+        (rf[0] - rs[0] / FT).abs() <= 0.006,
+        "depth {} against {}",
+        rf[0],
+        rs[0]
+    );
+    close(rf[1], rs[1], 1.0 / IN, "v");
+    close(rf[2], rs[2], 1.0 / IN, "w");
+    close(rf[3], rs[3], 1.0 / (1e3 * LBF), "contact force");
+
+    let dir = tempfile::tempdir().unwrap();
+    let run = |units: &str| {
+        let out = dir.path().join(units);
+        console(&[
+            "run",
+            "--duration",
+            "1",
+            "--window",
+            "0:1",
+            "--units",
+            units,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let ((s, su), (f, fu)) = (
+        after(&run("si"), "max lateral"),
+        after(&run("field"), "max lateral"),
+    );
+    assert_eq!((su.as_str(), fu.as_str()), ("m", "in"));
+    // Printed to four significant digits.
+    assert!(
+        (f - s / IN).abs() <= 1e-3 * (s / IN).abs(),
+        "max lateral {f} in against {s} m"
+    );
+}

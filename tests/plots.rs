@@ -405,7 +405,13 @@ fn map_folders_get_a_stability_map_figure() {
         &s(&dir),
         "--plots",
     ]);
-    assert!(String::from_utf8_lossy(&out.stdout).contains("1 figures"));
+    // The message names where the figures are, not the staging folder they were drawn in.
+    let said = format!(
+        "1 figures (PNG and SVG) in {}:",
+        dir.join("plots").display()
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains(&said), "{stdout}");
     check_figures(&dir, &[("stability_map", 1400, 900)]);
     std::fs::remove_dir_all(dir.join("plots")).unwrap();
     drillsim(&["plot", &s(&dir)]);

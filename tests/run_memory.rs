@@ -179,6 +179,43 @@ fn a_disk_that_fills_fails_the_run_written_in_the_background() {
 }
 
 #[test]
+fn a_disk_that_fills_under_the_profile_fails_the_run() {
+    // `run --profile`'s along-string rows go through a writer thread of their own too: the full
+    // disk's error comes back with its cause from a later step (the run stops) or the finish.
+    let _serial = SERIAL.lock().unwrap();
+    let (model, columns, disk) = paper_model_and_full_disk();
+    let req = request(&model, 2.0);
+    let profile_columns = drillsim::output::profile::ProfileRecorder::<CsvSink<Vec<u8>>>::columns();
+    let sink = drillsim::output::BackgroundCsvSink::new(disk, &profile_columns).unwrap();
+    let mut profile = drillsim::output::profile::ProfileRecorder::new(
+        &model,
+        req.output_every(),
+        req.dt,
+        &req.windows,
+        sink,
+    );
+    let never = AtomicBool::new(false);
+    let run = drillsim::simulation::simulate_streaming_with(
+        &model,
+        &req,
+        &mut NoNoise,
+        CsvSink::new(std::io::sink(), &columns).unwrap(),
+        Some(&mut |v: &drillsim::solvers::StepView<'_>| profile.observe(v)),
+        |_| {},
+        &never,
+    );
+    let e = match run {
+        Err(drillsim::simulation::RunError::Output(e)) => e,
+        Err(e) => panic!("expected an output error, got {e}"),
+        Ok(_) => profile
+            .into_sink()
+            .finish()
+            .expect_err("a full disk must fail the run"),
+    };
+    assert_eq!(e.raw_os_error(), Some(28), "{e}");
+}
+
+#[test]
 fn streamed_run_in_the_background_writes_the_same_bytes_in_bounded_memory() {
     // `run`'s sink: the file of a CsvSink byte for byte, and a peak that does not grow with
     // the duration.

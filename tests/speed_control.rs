@@ -855,6 +855,10 @@ fn mc_prints_field_units_on_request_and_keeps_its_files_si() {
     }
     let (si, field) = (&lines[0].0, &lines[1].0);
     assert!(field.contains(" rpm") && field.contains(" klbf") && field.contains(" kft·lbf"));
+    assert!(
+        field.contains(" in, y ") && si.contains(" m, y "),
+        "{field}\n{si}"
+    );
     assert_eq!(
         lines[0].1, lines[1].1,
         "stats.csv must not depend on --units"
@@ -867,6 +871,12 @@ fn mc_prints_field_units_on_request_and_keeps_its_files_si() {
             number(field, "bit speed mean "),
             rpm,
         ),
+        (
+            number(si, "std of bit axial "),
+            number(field, "std of bit axial "),
+            1.0 / 0.0254,
+        ),
+        (number(si, " z "), number(field, " z "), 1.0 / 0.0254),
         (
             number(si, "std of WOB "),
             number(field, "std of WOB "),

@@ -391,7 +391,8 @@ pub enum DisplayUnits {
     /// SI: m, N, N·m, rad/s.
     #[default]
     Si,
-    /// Field units: ft, klbf, kft·lbf, rpm (and ppg for densities, in for diameters).
+    /// Field units: ft for depths, in for displacements, klbf, kft·lbf, psi, rpm (and ppg for
+    /// densities, in for diameters).
     Field,
 }
 
@@ -409,15 +410,19 @@ impl DisplayUnits {
         match self {
             DisplayUnits::Si => &[
                 ("depth", "m"),
+                ("displacement", "m"),
                 ("force", "N"),
                 ("torque", "N·m"),
+                ("stress", "Pa"),
                 ("angular_velocity", "rad/s"),
                 ("density", "kg/m³"),
             ],
             DisplayUnits::Field => &[
                 ("depth", "ft"),
+                ("displacement", "in"),
                 ("force", "klbf"),
                 ("torque", "kft·lbf"),
+                ("stress", "psi"),
                 ("angular_velocity", "rpm"),
                 ("density", "ppg"),
             ],
@@ -429,6 +434,22 @@ impl DisplayUnits {
         match self {
             DisplayUnits::Si => (m, "m"),
             DisplayUnits::Field => (m / FOOT_M, "ft"),
+        }
+    }
+
+    /// A displacement [m] (axial, lateral, an excursion) in these units, with the unit.
+    pub fn displacement(self, m: f64) -> (f64, &'static str) {
+        match self {
+            DisplayUnits::Si => (m, "m"),
+            DisplayUnits::Field => (m / INCH_M, "in"),
+        }
+    }
+
+    /// A stress [Pa] in these units, with the unit.
+    pub fn stress(self, pa: f64) -> (f64, &'static str) {
+        match self {
+            DisplayUnits::Si => (pa, "Pa"),
+            DisplayUnits::Field => (pa / PSI_PA, "psi"),
         }
     }
 
@@ -552,6 +573,10 @@ pub const POUND_FORCE_N: f64 = 4.448_221_615_260_5;
 pub const POUND_KG: f64 = 0.453_592_37;
 /// The US gallon, exactly [m³] (display only).
 pub const US_GALLON_M3: f64 = 3.785_411_784e-3;
+/// The inch, exactly [m] (display only).
+pub const INCH_M: f64 = 0.0254;
+/// The psi (lbf/in²) [Pa] (display only).
+pub const PSI_PA: f64 = POUND_FORCE_N / (INCH_M * INCH_M);
 
 #[cfg(test)]
 mod tests {

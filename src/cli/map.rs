@@ -308,7 +308,11 @@ pub(super) fn finish(
     };
     write_json(&staging.join("summary.json"), &summary).map_err(io_err)?;
     if args.plots && !diverged {
-        super::plot::write_plots(&staging, &drillsim::plot::PlotOptions::default())?;
+        super::plot::write_plots_shown(
+            &staging,
+            &args.out,
+            &drillsim::plot::PlotOptions::default(),
+        )?;
     }
     dir.commit().map_err(|e| {
         CliError::Failure(miette::miette!(

@@ -85,8 +85,8 @@ pub struct McArgs {
     /// Overrides the case's `[model] geometric_stiffness`.
     #[arg(long, value_enum)]
     pub geometric_stiffness: Option<super::GeometricArg>,
-    /// Units of the console lines: `si` (default) or `field` (bit speed in rpm, WOB in klbf, TOB in
-    /// kft·lbf); the CSV and JSON files stay SI.
+    /// Units of the console lines: `si` (default) or `field` (bit speed in rpm, displacements in
+    /// inches, WOB in klbf, TOB in kft·lbf); the CSV and JSON files stay SI.
     #[arg(long, value_enum, default_value = "si")]
     pub units: super::UnitsArg,
     /// Also run every sample's linearised response on the same noise and report the
@@ -745,18 +745,19 @@ pub fn print_windows(
     let w_unit = units.angular_velocity(0.0).1;
     let (f_unit, t_unit) = (units.force(0.0).1, units.torque(0.0).1);
     let sp = |x: f64| units.angular_velocity(x).0;
+    let (x, x_unit) = (|m: f64| units.displacement(m).0, units.displacement(0.0).1);
     for w in windows {
         println!(
-            "window {}–{} s: bit speed mean {:.4} {w_unit}, std {:.4} ± {:.4} {w_unit}; std of bit axial {:.3e} m, \
-             y {:.3e} m, z {:.3e} m; std of WOB {:.3e} {f_unit}, TOB {:.3e} {t_unit}",
+            "window {}–{} s: bit speed mean {:.4} {w_unit}, std {:.4} ± {:.4} {w_unit}; std of bit axial {:.3e} {x_unit}, \
+             y {:.3e} {x_unit}, z {:.3e} {x_unit}; std of WOB {:.3e} {f_unit}, TOB {:.3e} {t_unit}",
             fmt_num(w.t0),
             fmt_num(w.t1),
             sp(w.mean_bit_speed),
             sp(w.std_bit_speed),
             sp(w.se_std_bit_speed),
-            w.std_bit_axial_m,
-            w.std_bit_y_m,
-            w.std_bit_z_m,
+            x(w.std_bit_axial_m),
+            x(w.std_bit_y_m),
+            x(w.std_bit_z_m),
             units.force(w.std_wob_n).0,
             units.torque(w.std_tob_nm).0
         );

@@ -415,7 +415,7 @@ pub enum UnitsArg {
     /// SI: m, N, N·m, rad/s.
     #[default]
     Si,
-    /// Field units: ft, klbf, kft·lbf, rpm, ppg.
+    /// Field units: ft (depths), in (displacements), klbf, kft·lbf, psi, rpm, ppg.
     Field,
 }
 

@@ -96,6 +96,16 @@ impl FigureProgress {
 /// what was written. `drillsim run --plots` and `drillsim mc --plots` call this after writing
 /// their outputs.
 pub fn write_plots(dir: &Path, opts: &PlotOptions) -> Result<Vec<WrittenFigure>, CliError> {
+    write_plots_shown(dir, dir, opts)
+}
+
+/// [`write_plots`] into a staging folder `dir` that will become `shown` (the message names
+/// `shown`, where the figures will be once the output is in place).
+pub fn write_plots_shown(
+    dir: &Path,
+    shown: &Path,
+    opts: &PlotOptions,
+) -> Result<Vec<WrittenFigure>, CliError> {
     let output = read_output(dir).map_err(plot_error)?;
     let total = drillsim::plot::figure_names(&output).len();
     let progress = FigureProgress::new(total, "figures");
@@ -107,7 +117,7 @@ pub fn write_plots(dir: &Path, opts: &PlotOptions) -> Result<Vec<WrittenFigure>,
     println!(
         "{} figures (PNG and SVG) in {}: {}",
         written.len(),
-        dir.join("plots").display(),
+        shown.join("plots").display(),
         written
             .iter()
             .map(|w| w.name.as_str())

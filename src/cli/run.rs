@@ -55,8 +55,8 @@ pub struct RunArgs {
     /// Overrides the case's `[model] geometric_stiffness`.
     #[arg(long, value_enum)]
     pub geometric_stiffness: Option<super::GeometricArg>,
-    /// Units of the console lines: `si` (default) or `field` (rpm, klbf, kft·lbf, ft); the CSV
-    /// and JSON files stay SI (summary.json's `units` entry says so).
+    /// Units of the console lines: `si` (default) or `field` (rpm, klbf, kft·lbf, ft, inches for
+    /// displacements); the CSV and JSON files stay SI (summary.json's `units` entry says so).
     #[arg(long, value_enum, default_value = "si")]
     pub units: super::UnitsArg,
     /// Also write the along-string profile: `profile.csv` (every node at every output time: u, v,
@@ -241,8 +241,9 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         }
     };
     let mut profile = if args.profile {
+        // Also on a thread of its own: 31 rows of 15 numbers per output time.
         let sink = std::fs::File::create(dir.staging().join("profile.csv")).and_then(|f| {
-            CsvSink::new(
+            BackgroundCsvSink::new(
                 std::io::BufWriter::with_capacity(1 << 16, f),
                 &profile_columns,
             )
@@ -436,7 +437,7 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         };
         println!(
             "window {}–{} s: bit speed {:.2}…{:.2} {speed_unit} (mean {:.2}), SSI {}, {}; period {}; \
-             WOB mean {} (min {}); TOB mean {}; bit bounce {:.1} %; max lateral {:.3e} m",
+             WOB mean {} (min {}); TOB mean {}; bit bounce {:.1} %; max lateral {:.3e} {}",
             fmt_num(w.t0),
             fmt_num(w.t1),
             sp(w.bit_speed.min),
@@ -454,7 +455,8 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             f3(w.wob.min),
             tq(w.tob.mean),
             100.0 * w.bit_bounce_fraction,
-            w.max_lateral_m
+            units.displacement(w.max_lateral_m).0,
+            units.displacement(0.0).1
         );
     }
     for w in &summary.warnings {

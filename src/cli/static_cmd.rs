@@ -3,6 +3,7 @@
 
 use super::{CliError, load_case};
 use clap::Args;
+use drillsim::case::units::DisplayUnits;
 use drillsim::geometric::GeometricStiffness;
 use drillsim::solvers::solve_static;
 use std::path::PathBuf;
@@ -15,7 +16,8 @@ pub struct StaticArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// Units of the table: `si` (default) or `field` (ft, klbf); JSON stays SI.
+    /// Units of the table: `si` (default) or `field` (ft for depths, in for displacements, klbf,
+    /// psi); JSON stays SI.
     #[arg(long, value_enum, default_value = "si")]
     pub units: super::UnitsArg,
     /// Geometric stiffness of the axial force (docs/model.md §17): with `static` or `dynamic`, a
@@ -53,7 +55,7 @@ pub fn run(args: StaticArgs) -> Result<(), CliError> {
         println!("{text}");
         return Ok(());
     }
-    let u: drillsim::case::units::DisplayUnits = args.units.into();
+    let u: DisplayUnits = args.units.into();
     let force = |n: f64| {
         let (v, unit) = u.force(n);
         format!("{v:>14.6e} {unit}")
@@ -71,13 +73,14 @@ pub fn run(args: StaticArgs) -> Result<(), CliError> {
     println!("  total weight W          {}", force(st.total_weight_n));
     println!("  hook load F_h           {}", force(st.hook_load_n));
     println!("  WOB_static              {}", force(st.wob_static_n));
+    let (disp, disp_unit) = (|m: f64| u.displacement(m).0, u.displacement(0.0).1);
     println!(
-        "  bit axial displacement  {:>14.6e} m",
-        st.bit_axial_displacement_m
+        "  bit axial displacement  {:>14.6e} {disp_unit}",
+        disp(st.bit_axial_displacement_m)
     );
     println!(
-        "  top axial displacement  {:>14.6e} m",
-        st.top_axial_displacement_m
+        "  top axial displacement  {:>14.6e} {disp_unit}",
+        disp(st.top_axial_displacement_m)
     );
     match st.neutral_point_depth_m {
         Some(d) => println!("  neutral point depth     {:>14.3} {depth_unit}", depth(d)),
@@ -118,11 +121,12 @@ pub fn run(args: StaticArgs) -> Result<(), CliError> {
 pub fn describe_lateral(
     gs: GeometricStiffness,
     st: &drillsim::solvers::StaticState,
-    u: drillsim::case::units::DisplayUnits,
+    u: DisplayUnits,
 ) -> String {
     use std::fmt::Write;
     let mut s = String::new();
     let (du, fu) = (u.depth(0.0).1, u.force(0.0).1);
+    let (xu, su) = (u.displacement(0.0).1, u.stress(0.0).1);
     if st.lateral.is_empty() {
         let _ = writeln!(s, "  lateral: the string has no lateral DOFs");
         return s;
@@ -159,19 +163,26 @@ pub fn describe_lateral(
     let _ = writeln!(
         s,
         "  lateral: BUCKLED and held by the wall, {shape}: {n} node{} touch{} it; largest \
-         contact force {:.4e} {fu} at {:.1} {du}; largest bending stress {:.4e} Pa = {:.1} MPa \
-         at {:.1} {du}",
+         contact force {:.4e} {fu} at {:.1} {du}; largest bending stress {} at {:.1} {du}",
         if n == 1 { "" } else { "s" },
         if n == 1 { "es" } else { "" },
         u.force(force).0,
         u.depth(at).0,
-        st.max_bending_stress_pa,
-        st.max_bending_stress_pa / 1e6,
+        match u {
+            DisplayUnits::Si => format!(
+                "{:.4e} Pa = {:.1} MPa",
+                st.max_bending_stress_pa,
+                st.max_bending_stress_pa / 1e6
+            ),
+            DisplayUnits::Field => format!("{:.4e} {su}", u.stress(st.max_bending_stress_pa).0),
+        },
         u.depth(st.max_bending_stress_depth_m.unwrap_or(f64::NAN)).0,
     );
     let _ = writeln!(
         s,
-        "  node   depth [{du}]          v [m]          w [m]   contact force [{fu}]"
+        "  node   depth [{du}]{:>15}{:>15}   contact force [{fu}]",
+        format!("v [{xu}]"),
+        format!("w [{xu}]")
     );
     let lateral_nodes = st
         .node_depth_m
@@ -188,8 +199,8 @@ pub fn describe_lateral(
             s,
             "  {j:>4} {:>11.2} {:>14.6e} {:>14.6e} {:>19.6e}{mark}",
             u.depth(p.depth_m).0,
-            p.v_m,
-            p.w_m,
+            u.displacement(p.v_m).0,
+            u.displacement(p.w_m).0,
             u.force(p.contact_force_n).0
         );
     }

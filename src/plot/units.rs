@@ -7,11 +7,7 @@
 //! [`crate::case::units`] (1 ft = 0.3048 m, 1 lbf = 4.4482216152605 N).
 
 use crate::case::units::{DisplayUnits, FOOT_M, POUND_FORCE_N};
-
-/// The inch, exactly [m].
-pub const INCH_M: f64 = 0.0254;
-/// The psi (lbf/in²) [Pa].
-pub const PSI_PA: f64 = POUND_FORCE_N / (INCH_M * INCH_M);
+pub use crate::case::units::{INCH_M, PSI_PA};
 
 impl DisplayUnits {
     /// Factor from rad/s and the unit of speed axes.
