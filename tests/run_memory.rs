@@ -60,15 +60,12 @@ fn streamed_run_memory_does_not_grow_with_duration() {
     let _serial = SERIAL.lock().unwrap();
     let (case, _) = parse_case(BUILTIN_CASE_NAME, BUILTIN_CASE_TOML).unwrap();
     let model = Model::new(&case).unwrap();
-    let never = AtomicBool::new(false);
     let streamed = |duration: f64| {
         peak_during(|| {
-            let req = request(&model, duration);
             let columns = drillsim::output::channels::series_columns(&model);
             let sink = CsvSink::new(std::io::sink(), &columns).unwrap();
-            let (_, sink) =
-                simulate_streaming(&model, &req, &mut NoNoise, sink, |_| {}, &never).unwrap();
-            assert_eq!(sink.rows(), req.n_steps() + 1);
+            let (_, sink) = streamed_into(&model, duration, sink).unwrap();
+            assert_eq!(sink.rows(), request(&model, duration).n_steps() + 1);
         })
     };
     let in_memory = |duration: f64| {
@@ -133,15 +130,16 @@ fn paper_model_and_full_disk() -> (Model, Vec<String>, FullDisk) {
     (model, columns, disk)
 }
 
-/// Two seconds of `model` streamed into `sink`.
-fn two_seconds_into<S: drillsim::output::RowSink>(
+/// `duration` seconds of `model` streamed into `sink` (the [`request`] of that duration).
+fn streamed_into<S: drillsim::output::RowSink>(
     model: &Model,
+    duration: f64,
     sink: S,
 ) -> Result<(drillsim::simulation::RunResult, S), drillsim::simulation::RunError> {
     let never = AtomicBool::new(false);
     simulate_streaming(
         model,
-        &request(model, 2.0),
+        &request(model, duration),
         &mut NoNoise,
         sink,
         |_| {},
@@ -154,7 +152,7 @@ fn a_disk_that_fills_stops_the_run_with_an_output_error() {
     let _serial = SERIAL.lock().unwrap();
     let (model, columns, disk) = paper_model_and_full_disk();
     let sink = CsvSink::new(disk, &columns).unwrap();
-    match two_seconds_into(&model, sink) {
+    match streamed_into(&model, 2.0, sink) {
         Err(drillsim::simulation::RunError::Output(e)) => {
             assert_eq!(e.raw_os_error(), Some(28), "{e}")
         }
@@ -170,7 +168,7 @@ fn a_disk_that_fills_fails_the_run_written_in_the_background() {
     let _serial = SERIAL.lock().unwrap();
     let (model, columns, disk) = paper_model_and_full_disk();
     let sink = drillsim::output::BackgroundCsvSink::new(disk, &columns).unwrap();
-    let e = match two_seconds_into(&model, sink) {
+    let e = match streamed_into(&model, 2.0, sink) {
         Err(drillsim::simulation::RunError::Output(e)) => e,
         Err(e) => panic!("expected an output error, got {e}"),
         Ok((_, sink)) => sink.finish().expect_err("a full disk must fail the run"),
@@ -222,31 +220,29 @@ fn streamed_run_in_the_background_writes_the_same_bytes_in_bounded_memory() {
     let _serial = SERIAL.lock().unwrap();
     let (case, _) = parse_case(BUILTIN_CASE_NAME, BUILTIN_CASE_TOML).unwrap();
     let model = Model::new(&case).unwrap();
-    let never = AtomicBool::new(false);
     let columns = drillsim::output::channels::series_columns(&model);
-    let direct = {
-        let sink = CsvSink::new(Vec::new(), &columns).unwrap();
-        let req = request(&model, 0.5);
-        let (_, sink) =
-            simulate_streaming(&model, &req, &mut NoNoise, sink, |_| {}, &never).unwrap();
-        sink.finish().unwrap()
-    };
-    let background = {
-        let sink = drillsim::output::BackgroundCsvSink::new(Vec::new(), &columns).unwrap();
-        let req = request(&model, 0.5);
-        let (_, sink) =
-            simulate_streaming(&model, &req, &mut NoNoise, sink, |_| {}, &never).unwrap();
-        sink.finish().unwrap()
-    };
+    let sink = CsvSink::new(Vec::new(), &columns).unwrap();
+    let direct = streamed_into(&model, 0.5, sink)
+        .unwrap()
+        .1
+        .finish()
+        .unwrap();
+    let sink = drillsim::output::BackgroundCsvSink::new(Vec::new(), &columns).unwrap();
+    let background = streamed_into(&model, 0.5, sink)
+        .unwrap()
+        .1
+        .finish()
+        .unwrap();
     assert!(direct.len() > 100_000);
     assert!(direct == background, "the two files differ");
     let peak = |duration: f64| {
         peak_during(|| {
             let sink = drillsim::output::BackgroundCsvSink::new(std::io::sink(), &columns).unwrap();
-            let req = request(&model, duration);
-            let (_, sink) =
-                simulate_streaming(&model, &req, &mut NoNoise, sink, |_| {}, &never).unwrap();
-            sink.finish().unwrap();
+            streamed_into(&model, duration, sink)
+                .unwrap()
+                .1
+                .finish()
+                .unwrap();
         })
     };
     let (s1, s2) = (peak(0.5), peak(2.0));
