@@ -152,9 +152,42 @@ impl LaneBand {
     /// by `s` first when `SCALED`: per row the start, then the terms of `A`, then those of `B`,
     /// each diagonal by diagonal from the farthest left, as [`BandedMatrix::mul_add_padded`]
     /// adds them with the scales `∓1` (the step loop's `F − C q̇ − K q` and
-    /// `Δt² F + (2M − Δt² K) q + (Δt/2 C − M) q₋`).
+    /// `Δt² F + (2M − Δt² K) q + (Δt/2 C − M) q₋`). Where the processor has AVX2 the rows are
+    /// formed with the seven groups of `x` and of `x₂` each row reads carried in registers from
+    /// row to row ([`pair_windowed_v3`]), otherwise by [`Self::pair_onto_portable`]; the same
+    /// operations in the same order either way.
     #[inline(always)]
     pub fn pair_onto<const NEG: bool, const SCALED: bool>(
+        &self,
+        s: f64,
+        f: &LaneVector,
+        x: &LaneVector,
+        other: &LaneBand,
+        x2: &LaneVector,
+        y: &mut LaneVector,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v3) = pulp::x86::V3::try_new() {
+            let groups = self.c.len();
+            let lens = [&f.data, &x.data, &x2.data, &y.data].map(|d| d.len());
+            assert!(lens == [groups + 2 * PAD; 4] && other.c.len() == groups);
+            v3.vectorize(PairWindowed::<NEG, SCALED> {
+                v3,
+                s,
+                from: &f.data[PAD..PAD + groups],
+                c: [&self.c, &other.c],
+                x: [&x.data, &x2.data],
+                y: &mut y.data[PAD..PAD + groups],
+            });
+            return;
+        }
+        self.pair_onto_portable::<NEG, SCALED>(s, f, x, other, x2, y);
+    }
+
+    /// [`Self::pair_onto`] in plain code (the compiler's vectorisation, `x` read from memory for
+    /// every term).
+    #[inline(always)]
+    pub fn pair_onto_portable<const NEG: bool, const SCALED: bool>(
         &self,
         s: f64,
         f: &LaneVector,
@@ -178,6 +211,78 @@ impl LaneBand {
             terms::<NEG>(&mut acc, &other.c[g], &x2.data[g..g + DIAGS]);
             *yg = acc;
         }
+    }
+}
+
+/// The rows of [`LaneBand::pair_onto`] in AVX2 registers (`pair_windowed_v3`): `from` and `y`
+/// are the body groups, `x` the padded vectors (three zero groups either side).
+#[cfg(target_arch = "x86_64")]
+struct PairWindowed<'a, const NEG: bool, const SCALED: bool> {
+    v3: pulp::x86::V3,
+    s: f64,
+    from: &'a [[f64; LANES]],
+    c: [&'a [[[f64; LANES]; DIAGS]]; 2],
+    x: [&'a [[f64; LANES]]; 2],
+    y: &'a mut [[f64; LANES]],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl<const NEG: bool, const SCALED: bool> pulp::NullaryFnOnce for PairWindowed<'_, NEG, SCALED> {
+    type Output = ();
+
+    #[inline(always)]
+    fn call(self) {
+        pair_windowed_v3::<NEG, SCALED>(self);
+    }
+}
+
+/// `pair_windowed_v3`: row `g` is the start (`from[g]`, or `s · from[g]`), then `∓ c₁[g][j] ·
+/// x₁[g + j]` for `j = 0..7`, then the same with `c₂` and `x₂`, one multiply and one add (or
+/// subtract) per term, as [`LaneBand::pair_onto_portable`] forms it. Row `g + 1` reads six of the
+/// seven groups of each vector row `g` read: they stay in registers (fourteen of the sixteen) and
+/// only the seventh of each is loaded, so a row makes 14 coefficient loads and 2 of `x` instead
+/// of 14 and 14. On processors whose loads of four doubles are two operations (128-bit load
+/// ports) the loads set the pace of this loop.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn pair_windowed_v3<const NEG: bool, const SCALED: bool>(k: PairWindowed<'_, NEG, SCALED>) {
+    let PairWindowed {
+        v3,
+        s,
+        from,
+        c: [c1, c2],
+        x: [x1, x2],
+        y,
+    } = k;
+    let groups = y.len();
+    assert!(from.len() == groups && c1.len() == groups && c2.len() == groups);
+    assert!(x1.len() == groups + 2 * PAD && x2.len() == groups + 2 * PAD);
+    let ld = |a: &[f64; LANES]| -> pulp::f64x4 { pulp::cast(*a) };
+    let sv = v3.splat_f64x4(s);
+    // The first six groups of each row's window; the seventh is loaded in the row.
+    let mut w1: [pulp::f64x4; DIAGS - 1] = std::array::from_fn(|j| ld(&x1[j]));
+    let mut w2: [pulp::f64x4; DIAGS - 1] = std::array::from_fn(|j| ld(&x2[j]));
+    for g in 0..groups {
+        let (last1, last2) = (ld(&x1[g + DIAGS - 1]), ld(&x2[g + DIAGS - 1]));
+        let mut acc = if SCALED {
+            v3.mul_f64x4(sv, ld(&from[g]))
+        } else {
+            ld(&from[g])
+        };
+        for (cg, w, last) in [(&c1[g], &w1, last1), (&c2[g], &w2, last2)] {
+            for j in 0..DIAGS {
+                let xj = if j < DIAGS - 1 { w[j] } else { last };
+                let p = v3.mul_f64x4(ld(&cg[j]), xj);
+                acc = if NEG {
+                    v3.sub_f64x4(acc, p)
+                } else {
+                    v3.add_f64x4(acc, p)
+                };
+            }
+        }
+        y[g] = pulp::cast(acc);
+        w1 = std::array::from_fn(|j| if j < DIAGS - 2 { w1[j + 1] } else { last1 });
+        w2 = std::array::from_fn(|j| if j < DIAGS - 2 { w2[j + 1] } else { last2 });
     }
 }
 
@@ -366,13 +471,18 @@ mod tests {
         for (neg, scaled) in [(false, true), (true, false)] {
             let s = 0.25;
             let mut y = layout.zeros();
+            let mut portable = layout.zeros();
             if neg {
                 l1.pair_onto::<true, false>(s, &fl, &x1l, &l2, &x2l, &mut y);
+                l1.pair_onto_portable::<true, false>(s, &fl, &x1l, &l2, &x2l, &mut portable);
             } else {
                 l1.pair_onto::<false, true>(s, &fl, &x1l, &l2, &x2l, &mut y);
+                l1.pair_onto_portable::<false, true>(s, &fl, &x1l, &l2, &x2l, &mut portable);
             }
             let mut got = vec![0.0; n];
             layout.scatter(&y, &mut got);
+            let mut got_portable = vec![0.0; n];
+            layout.scatter(&portable, &mut got_portable);
             // The banded products, as the step loop forms them.
             let mut r = PaddedVector::zeros(n, bw);
             ord.gather(&f, r.inner_mut());
@@ -386,6 +496,11 @@ mod tests {
             ord.scatter(r.inner(), &mut want);
             for i in 0..n {
                 assert_eq!(got[i].to_bits(), want[i].to_bits(), "row {i}, neg {neg}");
+                assert_eq!(
+                    got_portable[i].to_bits(),
+                    want[i].to_bits(),
+                    "portable, row {i}, neg {neg}"
+                );
                 let start = if scaled { s * f[i] } else { f[i] };
                 let dense = start + sign * (d1[i] + d2[i]);
                 assert!((got[i] - dense).abs() < 1e-12, "{} vs {dense}", got[i]);
