@@ -259,20 +259,35 @@ fn pair_windowed_v3<const NEG: bool, const SCALED: bool>(k: PairWindowed<'_, NEG
     assert!(x1.len() == groups + 2 * PAD && x2.len() == groups + 2 * PAD);
     let ld = |a: &[f64; LANES]| -> pulp::f64x4 { pulp::cast(*a) };
     let sv = v3.splat_f64x4(s);
-    // The first six groups of each row's window; the seventh is loaded in the row.
-    let mut w1: [pulp::f64x4; DIAGS - 1] = std::array::from_fn(|j| ld(&x1[j]));
-    let mut w2: [pulp::f64x4; DIAGS - 1] = std::array::from_fn(|j| ld(&x2[j]));
-    for g in 0..groups {
-        let (last1, last2) = (ld(&x1[g + DIAGS - 1]), ld(&x2[g + DIAGS - 1]));
+    // The windows: row `g` reads `x[g + j]` from slot `(g + j) % 7`, so six of its seven slots
+    // hold what row `g − 1` loaded, and it loads `x[g + 6]` into the seventh. Seven rows at a
+    // time with the slots named at compile time (`row::<R>` for `g % 7 = R`), so nothing moves
+    // between registers.
+    let mut w1: [pulp::f64x4; DIAGS] = std::array::from_fn(|j| ld(&x1[j.min(DIAGS - 2)]));
+    let mut w2: [pulp::f64x4; DIAGS] = std::array::from_fn(|j| ld(&x2[j.min(DIAGS - 2)]));
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn row<const NEG: bool, const SCALED: bool, const R: usize>(
+        v3: pulp::x86::V3,
+        sv: pulp::f64x4,
+        g: usize,
+        from: &[[f64; LANES]],
+        [c1, c2]: [&[[[f64; LANES]; DIAGS]]; 2],
+        [x1, x2]: [&[[f64; LANES]]; 2],
+        [w1, w2]: [&mut [pulp::f64x4; DIAGS]; 2],
+        y: &mut [[f64; LANES]],
+    ) {
+        let ld = |a: &[f64; LANES]| -> pulp::f64x4 { pulp::cast(*a) };
+        w1[(R + DIAGS - 1) % DIAGS] = ld(&x1[g + DIAGS - 1]);
+        w2[(R + DIAGS - 1) % DIAGS] = ld(&x2[g + DIAGS - 1]);
         let mut acc = if SCALED {
             v3.mul_f64x4(sv, ld(&from[g]))
         } else {
             ld(&from[g])
         };
-        for (cg, w, last) in [(&c1[g], &w1, last1), (&c2[g], &w2, last2)] {
+        for (cg, w) in [(&c1[g], &*w1), (&c2[g], &*w2)] {
             for j in 0..DIAGS {
-                let xj = if j < DIAGS - 1 { w[j] } else { last };
-                let p = v3.mul_f64x4(ld(&cg[j]), xj);
+                let p = v3.mul_f64x4(ld(&cg[j]), w[(R + j) % DIAGS]);
                 acc = if NEG {
                     v3.sub_f64x4(acc, p)
                 } else {
@@ -281,9 +296,26 @@ fn pair_windowed_v3<const NEG: bool, const SCALED: bool>(k: PairWindowed<'_, NEG
             }
         }
         y[g] = pulp::cast(acc);
-        w1 = std::array::from_fn(|j| if j < DIAGS - 2 { w1[j + 1] } else { last1 });
-        w2 = std::array::from_fn(|j| if j < DIAGS - 2 { w2[j + 1] } else { last2 });
     }
+    let (c, x) = ([c1, c2], [x1, x2]);
+    let mut g = 0;
+    while g + DIAGS <= groups {
+        macro_rules! rows {
+            ($($r:literal)*) => {
+                $(row::<NEG, SCALED, $r>(v3, sv, g + $r, from, c, x, [&mut w1, &mut w2], y);)*
+            };
+        }
+        rows!(0 1 2 3 4 5 6);
+        g += DIAGS;
+    }
+    macro_rules! rest {
+        ($($r:literal)*) => {
+            $(if g + $r < groups {
+                row::<NEG, SCALED, $r>(v3, sv, g + $r, from, c, x, [&mut w1, &mut w2], y);
+            })*
+        };
+    }
+    rest!(0 1 2 3 4 5);
 }
 
 /// `acc ∓= Σ_j c_j x_j` on every lane, `j` ascending, one multiply and one add (or subtract)
@@ -396,12 +428,18 @@ mod tests {
     /// over the natural order as a drill string's fields are (`dof(i) = 5 i mod 28`); `sym`
     /// makes the entries symmetric, `seed` varies them.
     fn blocks(sym: bool, seed: f64) -> CsrMatrix {
-        let sizes = [7usize, 3, 11, 1, 6];
+        blocks_of(&[7, 3, 11, 1, 6], sym, seed)
+    }
+
+    /// Decoupled blocks of half-bandwidth 3 of the given sizes, scattered as in [`blocks`]
+    /// (`dof(i) = 5 i mod n`, which needs `n` prime to 5).
+    fn blocks_of(sizes: &[usize], sym: bool, seed: f64) -> CsrMatrix {
         let n: usize = sizes.iter().sum();
+        assert_ne!(n % 5, 0);
         let dof = |i: usize| (5 * i) % n;
         let mut t = TripletBuilder::new(n);
         let mut start = 0;
-        for &m in &sizes {
+        for &m in sizes {
             for i in 0..m {
                 let r = start + i;
                 t.add(dof(r), dof(r), 8.0 + (seed * r as f64).sin());
@@ -544,6 +582,60 @@ mod tests {
         assert_eq!(bits(&v1), bits(&v));
         assert_eq!(bits(&v2), bits(&w2));
         assert_ne!(bits(&v1), bits(&v2));
+    }
+
+    #[test]
+    fn pair_products_of_any_length_are_the_portable_ones_bit_for_bit() {
+        // The longest lane 1 to 16 groups long: shorter than the seven rows the window kernel
+        // takes at a time, a multiple of them, and every remainder.
+        for longest in 1..=16usize {
+            let mut sizes = vec![longest, longest.div_ceil(2), 1, 1];
+            if (sizes.iter().sum::<usize>()) % 5 == 0 {
+                sizes.push(1);
+            }
+            let (a, b1, b2) = (
+                blocks_of(&sizes, true, 0.7),
+                blocks_of(&sizes, false, 1.3),
+                blocks_of(&sizes, false, 2.9),
+            );
+            let n = a.n();
+            let ord = Ordering::reverse_cuthill_mckee(&[&a, &b1, &b2]);
+            let bw = ord.bandwidth(&a).max(ord.bandwidth(&b1)).max(3);
+            let chol = BandedCholesky::new(&a, &ord, bw).unwrap();
+            let layout = LaneLayout::new(&ord, &chol).expect("the blocks fit the lanes");
+            assert_eq!(layout.groups, longest);
+            let band = |m: &CsrMatrix| LaneBand::new(&BandedMatrix::new(m, &ord, bw), &layout);
+            let (l1, l2) = (band(&b1).unwrap(), band(&b2).unwrap());
+            let lanes = |k: f64| {
+                let v: Vec<f64> = (0..n).map(|i| (k * i as f64 + 0.3).sin()).collect();
+                let mut l = layout.zeros();
+                layout.gather(&v, &mut l);
+                l
+            };
+            let (f, x1, x2) = (lanes(0.37), lanes(1.1), lanes(2.3));
+            let bits = |v: &LaneVector| v.data.iter().flatten().map(|x| x.to_bits()).collect();
+            let run = |neg: bool, portable: bool| -> Vec<u64> {
+                let mut y = layout.zeros();
+                match (neg, portable) {
+                    (true, false) => l1.pair_onto::<true, false>(0.0, &f, &x1, &l2, &x2, &mut y),
+                    (true, true) => {
+                        l1.pair_onto_portable::<true, false>(0.0, &f, &x1, &l2, &x2, &mut y)
+                    }
+                    (false, false) => {
+                        l1.pair_onto::<false, true>(-0.3, &f, &x1, &l2, &x2, &mut y)
+                    }
+                    (false, true) => {
+                        l1.pair_onto_portable::<false, true>(-0.3, &f, &x1, &l2, &x2, &mut y)
+                    }
+                }
+                bits(&y)
+            };
+            for neg in [true, false] {
+                let got = run(neg, false);
+                assert_eq!(got, run(neg, true), "{longest} groups, neg {neg}");
+                assert!(got.iter().any(|&b| b != 0), "a product that is not zero");
+            }
+        }
     }
 
     #[test]
