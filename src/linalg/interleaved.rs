@@ -621,9 +621,7 @@ mod tests {
                     (true, true) => {
                         l1.pair_onto_portable::<true, false>(0.0, &f, &x1, &l2, &x2, &mut y)
                     }
-                    (false, false) => {
-                        l1.pair_onto::<false, true>(-0.3, &f, &x1, &l2, &x2, &mut y)
-                    }
+                    (false, false) => l1.pair_onto::<false, true>(-0.3, &f, &x1, &l2, &x2, &mut y),
                     (false, true) => {
                         l1.pair_onto_portable::<false, true>(-0.3, &f, &x1, &l2, &x2, &mut y)
                     }
