@@ -6,9 +6,10 @@
 //! `g`-th rows of all lanes sit side by side in one vector register. A row's band neighbours in
 //! its own lane are then whole groups away, so
 //!
-//! - a band product is, per group of rows, seven whole-vector multiplies and adds (one per
-//!   diagonal; no fused multiply-add) kept in registers, and two products into the same vector
-//!   share one pass; and
+//! - a band product is, per group of rows, up to seven whole-vector multiplies and adds (one per
+//!   diagonal; no fused multiply-add, and none for a diagonal that is zero in every lane), two
+//!   products into the same vector share one pass ([`LanePair`]), and with AVX2 the groups of
+//!   `x` a row reads stay in registers for the next rows; and
 //! - a substitution sweep loads and stores one vector per group instead of gathering its rows
 //!   from the field blocks and scattering them back.
 //!
@@ -148,80 +149,155 @@ impl LaneBand {
         (captured == m.nonzeros()).then_some(Self { c })
     }
 
-    /// `y ← f − A x − B x₂` (`NEG`) or `y ← f + A x + B x₂`, with `B = other` and `f` scaled
-    /// by `s` first when `SCALED`: per row the start, then the terms of `A`, then those of `B`,
-    /// each diagonal by diagonal from the farthest left, as [`BandedMatrix::mul_add_padded`]
-    /// adds them with the scales `∓1` (the step loop's `F − C q̇ − K q` and
-    /// `Δt² F + (2M − Δt² K) q + (Δt/2 C − M) q₋`). Where the processor has AVX2 the rows are
-    /// formed with the seven groups of `x` and of `x₂` each row reads carried in registers from
-    /// row to row ([`pair_windowed_v3`]), otherwise by [`Self::pair_onto_portable`]; the same
-    /// operations in the same order either way.
+    /// The diagonals `lo..hi` of group `g` outside which every coefficient is zero (`(3, 3)`
+    /// for a group without any).
+    fn nonzero_diagonals(&self, g: usize) -> (usize, usize) {
+        let nonzero = |j: &usize| self.c[g][*j].iter().any(|&v| v != 0.0);
+        match (0..DIAGS).find(nonzero) {
+            Some(lo) => (lo, (0..DIAGS).rfind(nonzero).map_or(lo, |h| h) + 1),
+            None => (PAD, PAD),
+        }
+    }
+}
+
+/// The diagonals a group's rows of a [`LanePair`] go through: every coefficient of both bands
+/// outside them is zero, so their terms are left out. The four cover the paper model's groups:
+/// its lateral rows alternate between reaching three rows back and two ahead and the reverse
+/// (`From1`, `To6`), its axial and torsional rows are tridiagonal (`Mid`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Span {
+    /// Diagonals 0..7.
+    All,
+    /// 1..7.
+    From1,
+    /// 0..6.
+    To6,
+    /// 2..5.
+    Mid,
+}
+
+impl Span {
+    /// The narrowest span holding the diagonals `lo..hi`.
+    fn holding(lo: usize, hi: usize) -> Self {
+        if lo >= 2 && hi <= 5 {
+            Span::Mid
+        } else if lo >= 1 {
+            Span::From1
+        } else if hi <= 6 {
+            Span::To6
+        } else {
+            Span::All
+        }
+    }
+
+    fn range(self) -> std::ops::Range<usize> {
+        match self {
+            Span::All => 0..7,
+            Span::From1 => 1..7,
+            Span::To6 => 0..6,
+            Span::Mid => 2..5,
+        }
+    }
+}
+
+/// Two [`LaneBand`]s of one layout applied together ([`Self::onto`]), each group's rows going
+/// through the diagonals where either band has a nonzero coefficient.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LanePair {
+    a: LaneBand,
+    b: LaneBand,
+    spans: Vec<Span>,
+}
+
+impl LanePair {
+    /// `a` and `b` together; `None` if they are of layouts with different numbers of groups.
+    pub fn new(a: LaneBand, b: LaneBand) -> Option<Self> {
+        (a.c.len() == b.c.len()).then(|| {
+            let spans = (0..a.c.len())
+                .map(|g| {
+                    let ((l1, h1), (l2, h2)) = (a.nonzero_diagonals(g), b.nonzero_diagonals(g));
+                    Span::holding(l1.min(l2), h1.max(h2))
+                })
+                .collect();
+            Self { a, b, spans }
+        })
+    }
+
+    /// `y ← f − A x − B x₂` (`NEG`) or `y ← f + A x + B x₂`, with `f` scaled by `s` first when
+    /// `SCALED`: per row the start, then the terms of `A`, then those of `B`, each diagonal by
+    /// diagonal from the farthest left, as [`BandedMatrix::mul_add_padded`] adds them with the
+    /// scales `∓1` (the step loop's `F − C q̇ − K q` and `Δt² F + (2M − Δt² K) q + (Δt/2 C − M)
+    /// q₋`), leaving out the diagonals outside the group's span (their coefficients are zero in
+    /// every lane of both bands). Where the processor has AVX2 the rows are formed with the
+    /// seven groups of `x` and of `x₂` each row reads carried in registers from row to row
+    /// (`pair_windowed_v3`), otherwise by [`Self::onto_portable`]; the same operations in the
+    /// same order either way.
     #[inline(always)]
-    pub fn pair_onto<const NEG: bool, const SCALED: bool>(
+    pub fn onto<const NEG: bool, const SCALED: bool>(
         &self,
         s: f64,
         f: &LaneVector,
         x: &LaneVector,
-        other: &LaneBand,
         x2: &LaneVector,
         y: &mut LaneVector,
     ) {
         #[cfg(target_arch = "x86_64")]
         if let Some(v3) = pulp::x86::V3::try_new() {
-            let groups = self.c.len();
+            let groups = self.spans.len();
             let lens = [&f.data, &x.data, &x2.data, &y.data].map(|d| d.len());
-            assert!(lens == [groups + 2 * PAD; 4] && other.c.len() == groups);
+            assert!(lens == [groups + 2 * PAD; 4]);
             v3.vectorize(PairWindowed::<NEG, SCALED> {
                 v3,
                 s,
                 from: &f.data[PAD..PAD + groups],
-                c: [&self.c, &other.c],
+                c: [&self.a.c, &self.b.c],
+                spans: &self.spans,
                 x: [&x.data, &x2.data],
                 y: &mut y.data[PAD..PAD + groups],
             });
             return;
         }
-        self.pair_onto_portable::<NEG, SCALED>(s, f, x, other, x2, y);
+        self.onto_portable::<NEG, SCALED>(s, f, x, x2, y);
     }
 
-    /// [`Self::pair_onto`] in plain code (the compiler's vectorisation, `x` read from memory for
+    /// [`Self::onto`] in plain code (the compiler's vectorisation, `x` read from memory for
     /// every term).
     #[inline(always)]
-    pub fn pair_onto_portable<const NEG: bool, const SCALED: bool>(
+    pub fn onto_portable<const NEG: bool, const SCALED: bool>(
         &self,
         s: f64,
         f: &LaneVector,
         x: &LaneVector,
-        other: &LaneBand,
         x2: &LaneVector,
         y: &mut LaneVector,
     ) {
-        let groups = self.c.len();
+        let groups = self.spans.len();
         let lens = [&f.data, &x.data, &x2.data, &y.data].map(|d| d.len());
-        debug_assert!(lens == [groups + 2 * PAD; 4] && other.c.len() == groups);
+        debug_assert!(lens == [groups + 2 * PAD; 4]);
         let body = &mut y.data[PAD..PAD + groups];
-        for (g, yg) in body.iter_mut().enumerate() {
+        for (g, (yg, span)) in body.iter_mut().zip(&self.spans).enumerate() {
             let fg = &f.data[PAD + g];
             let mut acc: [f64; LANES] = if SCALED {
                 std::array::from_fn(|l| s * fg[l])
             } else {
                 *fg
             };
-            terms::<NEG>(&mut acc, &self.c[g], &x.data[g..g + DIAGS]);
-            terms::<NEG>(&mut acc, &other.c[g], &x2.data[g..g + DIAGS]);
+            terms::<NEG>(&mut acc, &self.a.c[g], &x.data[g..g + DIAGS], span.range());
+            terms::<NEG>(&mut acc, &self.b.c[g], &x2.data[g..g + DIAGS], span.range());
             *yg = acc;
         }
     }
 }
 
-/// The rows of [`LaneBand::pair_onto`] in AVX2 registers (`pair_windowed_v3`): `from` and `y`
-/// are the body groups, `x` the padded vectors (three zero groups either side).
+/// The rows of [`LanePair::onto`] in AVX2 registers (`pair_windowed_v3`): `from` and `y` are the
+/// body groups, `x` the padded vectors (three zero groups either side).
 #[cfg(target_arch = "x86_64")]
 struct PairWindowed<'a, const NEG: bool, const SCALED: bool> {
     v3: pulp::x86::V3,
     s: f64,
     from: &'a [[f64; LANES]],
     c: [&'a [[[f64; LANES]; DIAGS]]; 2],
+    spans: &'a [Span],
     x: [&'a [[f64; LANES]]; 2],
     y: &'a mut [[f64; LANES]],
 }
@@ -237,12 +313,12 @@ impl<const NEG: bool, const SCALED: bool> pulp::NullaryFnOnce for PairWindowed<'
 }
 
 /// `pair_windowed_v3`: row `g` is the start (`from[g]`, or `s · from[g]`), then `∓ c₁[g][j] ·
-/// x₁[g + j]` for `j = 0..7`, then the same with `c₂` and `x₂`, one multiply and one add (or
-/// subtract) per term, as [`LaneBand::pair_onto_portable`] forms it. Row `g + 1` reads six of the
-/// seven groups of each vector row `g` read: they stay in registers (fourteen of the sixteen) and
-/// only the seventh of each is loaded, so a row makes 14 coefficient loads and 2 of `x` instead
-/// of 14 and 14. On processors whose loads of four doubles are two operations (128-bit load
-/// ports) the loads set the pace of this loop.
+/// x₁[g + j]` for the diagonals `j` of the group's span, then the same with `c₂` and `x₂`, one
+/// multiply and one add (or subtract) per term, as [`LanePair::onto_portable`] forms it. Row
+/// `g + 1` reads six of the seven groups of each vector row `g` read: they stay in registers
+/// (fourteen of the sixteen) and only the seventh of each is loaded, so a row makes up to 14
+/// coefficient loads and 2 of `x` instead of 14 and 14. On processors whose loads of four
+/// doubles are two operations (128-bit load ports) the loads set the pace of this loop.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn pair_windowed_v3<const NEG: bool, const SCALED: bool>(k: PairWindowed<'_, NEG, SCALED>) {
@@ -251,23 +327,31 @@ fn pair_windowed_v3<const NEG: bool, const SCALED: bool>(k: PairWindowed<'_, NEG
         s,
         from,
         c: [c1, c2],
+        spans,
         x: [x1, x2],
         y,
     } = k;
     let groups = y.len();
     assert!(from.len() == groups && c1.len() == groups && c2.len() == groups);
+    assert!(spans.len() == groups);
     assert!(x1.len() == groups + 2 * PAD && x2.len() == groups + 2 * PAD);
     let ld = |a: &[f64; LANES]| -> pulp::f64x4 { pulp::cast(*a) };
     let sv = v3.splat_f64x4(s);
     // The windows: row `g` reads `x[g + j]` from slot `(g + j) % 7`, so six of its seven slots
     // hold what row `g − 1` loaded, and it loads `x[g + 6]` into the seventh. Seven rows at a
-    // time with the slots named at compile time (`row::<R>` for `g % 7 = R`), so nothing moves
-    // between registers.
+    // time with the slots named at compile time (`row::<R, ..>` for `g % 7 = R`), so nothing
+    // moves between registers; the span of each row picks one of four bodies.
     let mut w1: [pulp::f64x4; DIAGS] = std::array::from_fn(|j| ld(&x1[j.min(DIAGS - 2)]));
     let mut w2: [pulp::f64x4; DIAGS] = std::array::from_fn(|j| ld(&x2[j.min(DIAGS - 2)]));
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn row<const NEG: bool, const SCALED: bool, const R: usize>(
+    fn row<
+        const NEG: bool,
+        const SCALED: bool,
+        const R: usize,
+        const LO: usize,
+        const HI: usize,
+    >(
         v3: pulp::x86::V3,
         sv: pulp::f64x4,
         g: usize,
@@ -286,7 +370,7 @@ fn pair_windowed_v3<const NEG: bool, const SCALED: bool>(k: PairWindowed<'_, NEG
             ld(&from[g])
         };
         for (cg, w) in [(&c1[g], &*w1), (&c2[g], &*w2)] {
-            for j in 0..DIAGS {
+            for j in LO..HI {
                 let p = v3.mul_f64x4(ld(&cg[j]), w[(R + j) % DIAGS]);
                 acc = if NEG {
                     v3.sub_f64x4(acc, p)
@@ -298,11 +382,23 @@ fn pair_windowed_v3<const NEG: bool, const SCALED: bool>(k: PairWindowed<'_, NEG
         y[g] = pulp::cast(acc);
     }
     let (c, x) = ([c1, c2], [x1, x2]);
+    macro_rules! row_at {
+        ($g:expr, $r:literal) => {{
+            let g = $g;
+            let w = [&mut w1, &mut w2];
+            match spans[g] {
+                Span::All => row::<NEG, SCALED, $r, 0, 7>(v3, sv, g, from, c, x, w, y),
+                Span::From1 => row::<NEG, SCALED, $r, 1, 7>(v3, sv, g, from, c, x, w, y),
+                Span::To6 => row::<NEG, SCALED, $r, 0, 6>(v3, sv, g, from, c, x, w, y),
+                Span::Mid => row::<NEG, SCALED, $r, 2, 5>(v3, sv, g, from, c, x, w, y),
+            }
+        }};
+    }
     let mut g = 0;
     while g + DIAGS <= groups {
         macro_rules! rows {
             ($($r:literal)*) => {
-                $(row::<NEG, SCALED, $r>(v3, sv, g + $r, from, c, x, [&mut w1, &mut w2], y);)*
+                $(row_at!(g + $r, $r);)*
             };
         }
         rows!(0 1 2 3 4 5 6);
@@ -311,18 +407,23 @@ fn pair_windowed_v3<const NEG: bool, const SCALED: bool>(k: PairWindowed<'_, NEG
     macro_rules! rest {
         ($($r:literal)*) => {
             $(if g + $r < groups {
-                row::<NEG, SCALED, $r>(v3, sv, g + $r, from, c, x, [&mut w1, &mut w2], y);
+                row_at!(g + $r, $r);
             })*
         };
     }
     rest!(0 1 2 3 4 5);
 }
 
-/// `acc ∓= Σ_j c_j x_j` on every lane, `j` ascending, one multiply and one add (or subtract)
-/// per term.
+/// `acc ∓= Σ_j c_j x_j` on every lane over the diagonals `js`, ascending, one multiply and one add
+/// (or subtract) per term.
 #[inline(always)]
-fn terms<const NEG: bool>(acc: &mut [f64; LANES], c: &[[f64; LANES]; DIAGS], x: &[[f64; LANES]]) {
-    for j in 0..DIAGS {
+fn terms<const NEG: bool>(
+    acc: &mut [f64; LANES],
+    c: &[[f64; LANES]; DIAGS],
+    x: &[[f64; LANES]],
+    js: std::ops::Range<usize>,
+) {
+    for j in js {
         for l in 0..LANES {
             if NEG {
                 acc[l] -= c[j][l] * x[j][l];
@@ -428,23 +529,31 @@ mod tests {
     /// over the natural order as a drill string's fields are (`dof(i) = 5 i mod 28`); `sym`
     /// makes the entries symmetric, `seed` varies them.
     fn blocks(sym: bool, seed: f64) -> CsrMatrix {
-        blocks_of(&[7, 3, 11, 1, 6], sym, seed)
+        blocks_of(&[(7, 3), (3, 3), (11, 3), (1, 3), (6, 3)], sym, seed)
     }
 
-    /// Decoupled blocks of half-bandwidth 3 of the given sizes, scattered as in [`blocks`]
-    /// (`dof(i) = 5 i mod n`, which needs `n` prime to 5).
-    fn blocks_of(sizes: &[usize], sym: bool, seed: f64) -> CsrMatrix {
-        let n: usize = sizes.iter().sum();
+    /// Decoupled blocks of the given sizes and half-bandwidths (at most 3), scattered as in
+    /// [`blocks`] (`dof(i) = 5 i mod n`, which needs `n` prime to 5). A half-bandwidth of 0
+    /// stands for the paper's lateral blocks: rows that reach three rows on one side and two on
+    /// the other, alternately.
+    fn blocks_of(sizes: &[(usize, usize)], sym: bool, seed: f64) -> CsrMatrix {
+        let n: usize = sizes.iter().map(|b| b.0).sum();
         assert_ne!(n % 5, 0);
         let dof = |i: usize| (5 * i) % n;
         let mut t = TripletBuilder::new(n);
         let mut start = 0;
-        for &m in sizes {
+        for &(m, hb) in sizes {
             for i in 0..m {
                 let r = start + i;
                 t.add(dof(r), dof(r), 8.0 + (seed * r as f64).sin());
                 for k in 1..=3 {
-                    if i + k < m {
+                    // Alternating: even rows reach 3 ahead (and so odd rows 3 back), odd rows 2.
+                    let reaches = if hb == 0 {
+                        k <= 2 || i % 2 == 0
+                    } else {
+                        k <= hb
+                    };
+                    if i + k < m && reaches {
                         let v = 1.0 / (k as f64 + 0.5) + 0.1 * (seed * (r + 3 * k) as f64).cos();
                         let w = if sym { v } else { v - 0.05 * k as f64 };
                         t.add(dof(r), dof(r + k), v);
@@ -483,10 +592,11 @@ mod tests {
         assert_eq!(slots.len(), n);
         let inv = ord.old_to_new();
         assert!((0..n).all(|d| layout.rows[layout.slot_of(d)] == inv[d]));
-        let (l1, l2) = (
+        let pair = LanePair::new(
             LaneBand::new(&BandedMatrix::new(&b1, &ord, bw), &layout).unwrap(),
             LaneBand::new(&BandedMatrix::new(&b2, &ord, bw), &layout).unwrap(),
-        );
+        )
+        .unwrap();
         let (m1, m2) = (
             BandedMatrix::new(&b1, &ord, bw),
             BandedMatrix::new(&b2, &ord, bw),
@@ -511,11 +621,11 @@ mod tests {
             let mut y = layout.zeros();
             let mut portable = layout.zeros();
             if neg {
-                l1.pair_onto::<true, false>(s, &fl, &x1l, &l2, &x2l, &mut y);
-                l1.pair_onto_portable::<true, false>(s, &fl, &x1l, &l2, &x2l, &mut portable);
+                pair.onto::<true, false>(s, &fl, &x1l, &x2l, &mut y);
+                pair.onto_portable::<true, false>(s, &fl, &x1l, &x2l, &mut portable);
             } else {
-                l1.pair_onto::<false, true>(s, &fl, &x1l, &l2, &x2l, &mut y);
-                l1.pair_onto_portable::<false, true>(s, &fl, &x1l, &l2, &x2l, &mut portable);
+                pair.onto::<false, true>(s, &fl, &x1l, &x2l, &mut y);
+                pair.onto_portable::<false, true>(s, &fl, &x1l, &x2l, &mut portable);
             }
             let mut got = vec![0.0; n];
             layout.scatter(&y, &mut got);
@@ -585,53 +695,99 @@ mod tests {
     }
 
     #[test]
-    fn pair_products_of_any_length_are_the_portable_ones_bit_for_bit() {
-        // The longest lane 1 to 16 groups long: shorter than the seven rows the window kernel
-        // takes at a time, a multiple of them, and every remainder.
+    fn pair_products_of_any_length_and_span_are_the_full_sums_bit_for_bit() {
+        // The longest lane 1 to 16 groups long (shorter than the seven rows the window kernel
+        // takes at a time, a multiple of them, and every remainder), its block of each kind:
+        // half-bandwidth 3, alternating 3 and 2 (the paper's lateral rows), 2 and 1.
         for longest in 1..=16usize {
-            let mut sizes = vec![longest, longest.div_ceil(2), 1, 1];
-            if (sizes.iter().sum::<usize>()) % 5 == 0 {
-                sizes.push(1);
-            }
-            let (a, b1, b2) = (
-                blocks_of(&sizes, true, 0.7),
-                blocks_of(&sizes, false, 1.3),
-                blocks_of(&sizes, false, 2.9),
-            );
-            let n = a.n();
-            let ord = Ordering::reverse_cuthill_mckee(&[&a, &b1, &b2]);
-            let bw = ord.bandwidth(&a).max(ord.bandwidth(&b1)).max(3);
-            let chol = BandedCholesky::new(&a, &ord, bw).unwrap();
-            let layout = LaneLayout::new(&ord, &chol).expect("the blocks fit the lanes");
-            assert_eq!(layout.groups, longest);
-            let band = |m: &CsrMatrix| LaneBand::new(&BandedMatrix::new(m, &ord, bw), &layout);
-            let (l1, l2) = (band(&b1).unwrap(), band(&b2).unwrap());
-            let lanes = |k: f64| {
-                let v: Vec<f64> = (0..n).map(|i| (k * i as f64 + 0.3).sin()).collect();
-                let mut l = layout.zeros();
-                layout.gather(&v, &mut l);
-                l
-            };
-            let (f, x1, x2) = (lanes(0.37), lanes(1.1), lanes(2.3));
-            let bits = |v: &LaneVector| v.data.iter().flatten().map(|x| x.to_bits()).collect();
-            let run = |neg: bool, portable: bool| -> Vec<u64> {
-                let mut y = layout.zeros();
-                match (neg, portable) {
-                    (true, false) => l1.pair_onto::<true, false>(0.0, &f, &x1, &l2, &x2, &mut y),
-                    (true, true) => {
-                        l1.pair_onto_portable::<true, false>(0.0, &f, &x1, &l2, &x2, &mut y)
+            for hb in [3, 0, 2, 1] {
+                let mut sizes = vec![(longest, hb), (longest.div_ceil(2), 1), (1, 3), (1, 1)];
+                if sizes.iter().map(|b| b.0).sum::<usize>() % 5 == 0 {
+                    sizes.push((1, 1));
+                }
+                let (a, b1, b2) = (
+                    blocks_of(&sizes, true, 0.7),
+                    blocks_of(&sizes, false, 1.3),
+                    blocks_of(&sizes, false, 2.9),
+                );
+                let n = a.n();
+                let ord = Ordering::reverse_cuthill_mckee(&[&a, &b1, &b2]);
+                let chol = BandedCholesky::new(&a, &ord, 3).unwrap();
+                let layout = LaneLayout::new(&ord, &chol).expect("the blocks fit the lanes");
+                assert_eq!(layout.groups, longest);
+                let band = |m: &CsrMatrix| LaneBand::new(&BandedMatrix::new(m, &ord, 3), &layout);
+                let (l1, l2) = (band(&b1).unwrap(), band(&b2).unwrap());
+                let pair = LanePair::new(l1.clone(), l2.clone()).unwrap();
+                if hb == 1 && longest > 2 {
+                    assert!(pair.spans.contains(&Span::Mid), "tridiagonal rows");
+                }
+                if hb == 0 && longest > 6 {
+                    assert!(pair.spans.contains(&Span::From1) && pair.spans.contains(&Span::To6));
+                }
+                let lanes = |k: f64| {
+                    let v: Vec<f64> = (0..n).map(|i| (k * i as f64 + 0.3).sin()).collect();
+                    let mut l = layout.zeros();
+                    layout.gather(&v, &mut l);
+                    l
+                };
+                let (f, x1, x2) = (lanes(0.37), lanes(1.1), lanes(2.3));
+                let bits = |v: &LaneVector| -> Vec<u64> {
+                    v.data.iter().flatten().map(|x| x.to_bits()).collect()
+                };
+                for (neg, s) in [(true, 0.0), (false, -0.3)] {
+                    // The reference: every row through all seven diagonals, zeros included.
+                    let mut want = layout.zeros();
+                    for g in 0..longest {
+                        let mut acc: [f64; LANES] = if neg {
+                            f.data[PAD + g]
+                        } else {
+                            f.data[PAD + g].map(|v| s * v)
+                        };
+                        for (c, x) in [(&l1.c[g], &x1), (&l2.c[g], &x2)] {
+                            for j in 0..DIAGS {
+                                for l in 0..LANES {
+                                    let p = c[j][l] * x.data[g + j][l];
+                                    acc[l] = if neg { acc[l] - p } else { acc[l] + p };
+                                }
+                            }
+                        }
+                        want.data[PAD + g] = acc;
                     }
-                    (false, false) => l1.pair_onto::<false, true>(-0.3, &f, &x1, &l2, &x2, &mut y),
-                    (false, true) => {
-                        l1.pair_onto_portable::<false, true>(-0.3, &f, &x1, &l2, &x2, &mut y)
+                    let (mut got, mut portable) = (layout.zeros(), layout.zeros());
+                    if neg {
+                        pair.onto::<true, false>(s, &f, &x1, &x2, &mut got);
+                        pair.onto_portable::<true, false>(s, &f, &x1, &x2, &mut portable);
+                    } else {
+                        pair.onto::<false, true>(s, &f, &x1, &x2, &mut got);
+                        pair.onto_portable::<false, true>(s, &f, &x1, &x2, &mut portable);
+                    }
+                    let what = format!("{longest} groups, half-bandwidth {hb}, neg {neg}");
+                    assert_eq!(bits(&got), bits(&want), "{what}");
+                    assert_eq!(bits(&portable), bits(&want), "portable, {what}");
+                    assert!(
+                        bits(&got).iter().any(|&b| b != 0),
+                        "a product that is not zero"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_span_holds_the_diagonals_it_is_asked_for_and_no_wider_one_would_do() {
+        for lo in 0..=DIAGS {
+            for hi in lo..=DIAGS {
+                let r = Span::holding(lo, hi).range();
+                if lo < hi {
+                    assert!(r.start <= lo && hi <= r.end, "{lo}..{hi} in {r:?}");
+                }
+                // No narrower span of the four would hold them.
+                for other in [Span::All, Span::From1, Span::To6, Span::Mid] {
+                    let o = other.range();
+                    if lo < hi && o.start <= lo && hi <= o.end {
+                        assert!(r.len() <= o.len(), "{lo}..{hi}: {r:?} but {o:?}");
                     }
                 }
-                bits(&y)
-            };
-            for neg in [true, false] {
-                let got = run(neg, false);
-                assert_eq!(got, run(neg, true), "{longest} groups, neg {neg}");
-                assert!(got.iter().any(|&b| b != 0), "a product that is not zero");
             }
         }
     }

@@ -7,7 +7,7 @@
 
 use super::central_difference::Dynamics;
 use crate::linalg::banded::NotPositiveDefinite;
-use crate::linalg::interleaved::{LaneBand, LaneFactor, LaneLayout, LaneVector};
+use crate::linalg::interleaved::{LaneBand, LaneFactor, LaneLayout, LanePair, LaneVector};
 use crate::linalg::{BandedCholesky, BandedMatrix, Ordering, PaddedVector, SolveWork};
 
 /// A fixed-step scheme's matrices in the internal (banded) order — `A = M + Δt/2 C` and `M`
@@ -206,10 +206,10 @@ pub(super) struct Interleaved {
     internal: Vec<(usize, usize)>,
     a_factor: LaneFactor,
     m_factor: LaneFactor,
-    b_current: LaneBand,
-    b_previous: LaneBand,
-    damping: LaneBand,
-    stiffness: LaneBand,
+    /// `2M − Δt² K` and `Δt/2 C − M`, applied to `q` and `q₋`.
+    updates: LanePair,
+    /// `C` and `K`, applied to `q̇` and `q`.
+    forces: LanePair,
 }
 
 impl Interleaved {
@@ -222,10 +222,14 @@ impl Interleaved {
         Some(Self {
             a_factor: LaneFactor::new(&m.a_factor, &layout)?,
             m_factor: LaneFactor::new(&m.m_factor, &layout)?,
-            b_current: LaneBand::new(&m.b_current, &layout)?,
-            b_previous: LaneBand::new(&m.b_previous, &layout)?,
-            damping: LaneBand::new(&m.damping, &layout)?,
-            stiffness: LaneBand::new(&m.stiffness, &layout)?,
+            updates: LanePair::new(
+                LaneBand::new(&m.b_current, &layout)?,
+                LaneBand::new(&m.b_previous, &layout)?,
+            )?,
+            forces: LanePair::new(
+                LaneBand::new(&m.damping, &layout)?,
+                LaneBand::new(&m.stiffness, &layout)?,
+            )?,
             internal,
             layout,
         })
@@ -274,8 +278,7 @@ impl StepAlgebra for &Interleaved {
         q_dot: &LaneVector,
         acc: &mut LaneVector,
     ) {
-        self.damping
-            .pair_onto::<true, false>(0.0, f, q_dot, &self.stiffness, q, acc);
+        self.forces.onto::<true, false>(0.0, f, q_dot, q, acc);
         self.m_factor.solve(acc);
     }
 
@@ -288,8 +291,7 @@ impl StepAlgebra for &Interleaved {
         q_prev: &LaneVector,
         out: &mut LaneVector,
     ) {
-        self.b_current
-            .pair_onto::<false, true>(dt2, f, q, &self.b_previous, q_prev, out);
+        self.updates.onto::<false, true>(dt2, f, q, q_prev, out);
         self.a_factor.solve(out);
     }
 
@@ -302,10 +304,8 @@ impl StepAlgebra for &Interleaved {
         acc: &mut LaneVector,
         out: &mut LaneVector,
     ) {
-        self.damping
-            .pair_onto::<true, false>(0.0, f, q_dot, &self.stiffness, q, acc);
-        self.b_current
-            .pair_onto::<false, true>(dt2, f, q, &self.b_previous, q_prev, out);
+        self.forces.onto::<true, false>(0.0, f, q_dot, q, acc);
+        self.updates.onto::<false, true>(dt2, f, q, q_prev, out);
         self.m_factor.solve_with(acc, &self.a_factor, out);
     }
 }
