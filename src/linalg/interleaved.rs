@@ -154,7 +154,7 @@ impl LaneBand {
     fn nonzero_diagonals(&self, g: usize) -> (usize, usize) {
         let nonzero = |j: &usize| self.c[g][*j].iter().any(|&v| v != 0.0);
         match (0..DIAGS).find(nonzero) {
-            Some(lo) => (lo, (0..DIAGS).rfind(nonzero).map_or(lo, |h| h) + 1),
+            Some(lo) => (lo, (0..DIAGS).rfind(nonzero).unwrap_or(lo) + 1),
             None => (PAD, PAD),
         }
     }
@@ -190,7 +190,9 @@ impl Span {
         }
     }
 
-    fn range(self) -> std::ops::Range<usize> {
+    /// The diagonals themselves (the one place they are written; the AVX2 kernel takes them as
+    /// constants from here).
+    const fn range(self) -> std::ops::Range<usize> {
         match self {
             Span::All => 0..7,
             Span::From1 => 1..7,
@@ -243,9 +245,7 @@ impl LanePair {
     ) {
         #[cfg(target_arch = "x86_64")]
         if let Some(v3) = pulp::x86::V3::try_new() {
-            let groups = self.spans.len();
-            let lens = [&f.data, &x.data, &x2.data, &y.data].map(|d| d.len());
-            assert!(lens == [groups + 2 * PAD; 4]);
+            let groups = self.groups_of([f, x, x2, y]);
             v3.vectorize(PairWindowed::<NEG, SCALED> {
                 v3,
                 s,
@@ -260,6 +260,17 @@ impl LanePair {
         self.onto_portable::<NEG, SCALED>(s, f, x, x2, y);
     }
 
+    /// The number of groups, checking that the vectors `vs` are of this pair's layout.
+    #[inline(always)]
+    fn groups_of(&self, vs: [&LaneVector; 4]) -> usize {
+        let groups = self.spans.len();
+        assert!(
+            vs.iter().all(|v| v.data.len() == groups + 2 * PAD),
+            "a vector of another layout"
+        );
+        groups
+    }
+
     /// [`Self::onto`] in plain code (the compiler's vectorisation, `x` read from memory for
     /// every term).
     #[inline(always)]
@@ -271,9 +282,7 @@ impl LanePair {
         x2: &LaneVector,
         y: &mut LaneVector,
     ) {
-        let groups = self.spans.len();
-        let lens = [&f.data, &x.data, &x2.data, &y.data].map(|d| d.len());
-        debug_assert!(lens == [groups + 2 * PAD; 4]);
+        let groups = self.groups_of([f, x, x2, y]);
         let body = &mut y.data[PAD..PAD + groups];
         for (g, (yg, span)) in body.iter_mut().zip(&self.spans).enumerate() {
             let fg = &f.data[PAD + g];
@@ -312,6 +321,13 @@ impl<const NEG: bool, const SCALED: bool> pulp::NullaryFnOnce for PairWindowed<'
     }
 }
 
+/// A group of four doubles as one AVX2 vector (the same bits).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn ld(a: &[f64; LANES]) -> pulp::f64x4 {
+    pulp::cast(*a)
+}
+
 /// `pair_windowed_v3`: row `g` is the start (`from[g]`, or `s · from[g]`), then `∓ c₁[g][j] ·
 /// x₁[g + j]` for the diagonals `j` of the group's span, then the same with `c₂` and `x₂`, one
 /// multiply and one add (or subtract) per term, as [`LanePair::onto_portable`] forms it. Row
@@ -335,7 +351,6 @@ fn pair_windowed_v3<const NEG: bool, const SCALED: bool>(k: PairWindowed<'_, NEG
     assert!(from.len() == groups && c1.len() == groups && c2.len() == groups);
     assert!(spans.len() == groups);
     assert!(x1.len() == groups + 2 * PAD && x2.len() == groups + 2 * PAD);
-    let ld = |a: &[f64; LANES]| -> pulp::f64x4 { pulp::cast(*a) };
     let sv = v3.splat_f64x4(s);
     // The windows: row `g` reads `x[g + j]` from slot `(g + j) % 7`, so six of its seven slots
     // hold what row `g − 1` loaded, and it loads `x[g + 6]` into the seventh. Seven rows at a
@@ -361,7 +376,6 @@ fn pair_windowed_v3<const NEG: bool, const SCALED: bool>(k: PairWindowed<'_, NEG
         [w1, w2]: [&mut [pulp::f64x4; DIAGS]; 2],
         y: &mut [[f64; LANES]],
     ) {
-        let ld = |a: &[f64; LANES]| -> pulp::f64x4 { pulp::cast(*a) };
         w1[(R + DIAGS - 1) % DIAGS] = ld(&x1[g + DIAGS - 1]);
         w2[(R + DIAGS - 1) % DIAGS] = ld(&x2[g + DIAGS - 1]);
         let mut acc = if SCALED {
@@ -386,11 +400,23 @@ fn pair_windowed_v3<const NEG: bool, const SCALED: bool>(k: PairWindowed<'_, NEG
         ($g:expr, $r:literal) => {{
             let g = $g;
             let w = [&mut w1, &mut w2];
+            const ALL: std::ops::Range<usize> = Span::All.range();
+            const FROM1: std::ops::Range<usize> = Span::From1.range();
+            const TO6: std::ops::Range<usize> = Span::To6.range();
+            const MID: std::ops::Range<usize> = Span::Mid.range();
             match spans[g] {
-                Span::All => row::<NEG, SCALED, $r, 0, 7>(v3, sv, g, from, c, x, w, y),
-                Span::From1 => row::<NEG, SCALED, $r, 1, 7>(v3, sv, g, from, c, x, w, y),
-                Span::To6 => row::<NEG, SCALED, $r, 0, 6>(v3, sv, g, from, c, x, w, y),
-                Span::Mid => row::<NEG, SCALED, $r, 2, 5>(v3, sv, g, from, c, x, w, y),
+                Span::All => {
+                    row::<NEG, SCALED, $r, { ALL.start }, { ALL.end }>(v3, sv, g, from, c, x, w, y)
+                }
+                Span::From1 => row::<NEG, SCALED, $r, { FROM1.start }, { FROM1.end }>(
+                    v3, sv, g, from, c, x, w, y,
+                ),
+                Span::To6 => {
+                    row::<NEG, SCALED, $r, { TO6.start }, { TO6.end }>(v3, sv, g, from, c, x, w, y)
+                }
+                Span::Mid => {
+                    row::<NEG, SCALED, $r, { MID.start }, { MID.end }>(v3, sv, g, from, c, x, w, y)
+                }
             }
         }};
     }
