@@ -338,7 +338,12 @@ fn simulate_into<S: RowSink>(
             write_error = Some(e);
             return ControlFlow::Break(());
         }
-        let lateral = bit_lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b]));
+        // The bit's lateral displacement only where a window takes the step (the root costs
+        // more than the rest of the windows' work).
+        let lateral = match bit_lateral {
+            Some((a, b)) if accs.iter().any(|acc| acc.covers(v.time)) => v.q[a].hypot(v.q[b]),
+            _ => 0.0,
+        };
         for acc in accs.iter_mut() {
             acc.push(
                 v.time,
