@@ -338,8 +338,8 @@ fn simulate_into<S: RowSink>(
             write_error = Some(e);
             return ControlFlow::Break(());
         }
-        // The bit's lateral displacement only where a window takes the step (the root costs
-        // more than the rest of the windows' work).
+        // The bit's lateral displacement (a `hypot`) only at steps a window takes; the windows
+        // ignore it at the others.
         let lateral = match bit_lateral {
             Some((a, b)) if accs.iter().any(|acc| acc.covers(v.time)) => v.q[a].hypot(v.q[b]),
             _ => 0.0,
