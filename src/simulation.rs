@@ -338,19 +338,19 @@ fn simulate_into<S: RowSink>(
             write_error = Some(e);
             return ControlFlow::Break(());
         }
-        // The bit's lateral displacement (a `hypot`) only at steps a window takes; the windows
-        // ignore it at the others.
-        let lateral = match bit_lateral {
-            Some((a, b)) if accs.iter().any(|acc| acc.covers(v.time)) => v.q[a].hypot(v.q[b]),
-            _ => 0.0,
-        };
+        // The bit's lateral displacement (a `hypot`) once, at the first window that takes the step.
+        let mut lateral = None;
         for acc in accs.iter_mut() {
             acc.push(
                 v.time,
                 v.q_dot[bit_theta],
                 v.forces.wob,
                 v.forces.tob,
-                lateral,
+                || {
+                    *lateral.get_or_insert_with(|| {
+                        bit_lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b]))
+                    })
+                },
             );
         }
         ControlFlow::Continue(())

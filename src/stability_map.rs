@@ -532,13 +532,13 @@ impl crate::solvers::lanes::LaneObserver for MapLanes<'_> {
     }
 
     fn observe(&mut self, lane: usize, v: &crate::solvers::StepView<'_>) {
-        let lateral = self.bit_lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b]));
+        let bit_lateral = self.bit_lateral;
         self.accs[lane].push(
             v.time,
             v.q_dot[self.bit_theta],
             v.forces.wob,
             v.forces.tob,
-            lateral,
+            || bit_lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b])),
         );
     }
 

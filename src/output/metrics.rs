@@ -253,12 +253,20 @@ impl WindowAccumulator {
     }
 
     /// Adds step values at `time` if it lies in the window (with a tolerance of a thousandth of
-    /// a step for the end points).
+    /// a step for the end points); the bit's lateral displacement is asked of `lateral` only then.
     #[inline]
-    pub fn push(&mut self, time: f64, bit_speed: f64, wob: f64, tob: f64, lateral: f64) {
+    pub fn push(
+        &mut self,
+        time: f64,
+        bit_speed: f64,
+        wob: f64,
+        tob: f64,
+        lateral: impl FnOnce() -> f64,
+    ) {
         if !self.covers(time) {
             return;
         }
+        let lateral = lateral();
         self.bins.push(self.steps, bit_speed);
         self.steps += 1;
         self.speed.push(bit_speed);
@@ -386,7 +394,7 @@ mod tests {
         let n = ((window.t1 - window.t0) / dt).round() as u64;
         for k in 0..=n {
             let t = window.t0 + k as f64 * dt;
-            acc.push(t, f(t), 1.0, 1.0, 0.0);
+            acc.push(t, f(t), 1.0, 1.0, || 0.0);
         }
         assert!(acc.bins.sum.len() <= MAX_PERIOD_BINS + 1);
         acc.finish(15.0)
@@ -515,7 +523,7 @@ mod tests {
             (2.0, 2.0, 4.0),
             (2.5, 50.0, 1.0),
         ] {
-            w.push(t, s, wob, 2.0 * wob, 0.1 * s);
+            w.push(t, s, wob, 2.0 * wob, || 0.1 * s);
         }
         let m = w.finish(15.0);
         assert_eq!(m.steps, 3);

@@ -258,13 +258,12 @@ fn run_one(
     let mut acc = WindowAccumulator::new(window, req.dt);
     let (bit_theta, bit_lateral) = (model.dofs.bit_theta, model.dofs.bit_lateral);
     let mut observer = |v: &crate::solvers::StepView<'_>| {
-        let lateral = bit_lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b]));
         acc.push(
             v.time,
             v.q_dot[bit_theta],
             v.forces.wob,
             v.forces.tob,
-            lateral,
+            || bit_lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b])),
         );
         ControlFlow::Continue(())
     };
