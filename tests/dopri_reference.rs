@@ -916,7 +916,7 @@ fn recording_observer<'a>(
         speed.push(v.q_dot[bit]);
         let lat = lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b]));
         for a in accs.iter_mut() {
-            a.push(v.time, v.q_dot[bit], v.forces.wob, v.forces.tob, lat);
+            a.push(v.time, v.q_dot[bit], v.forces.wob, v.forces.tob, || lat);
         }
         ControlFlow::Continue(())
     }
