@@ -202,7 +202,9 @@ fn options_geometric_stiffness_and_pi_control_stay_bit_identical() {
         let (model, q0, v0) = drill_string("mc-s0-200.toml", |c| {
             c.model.geometric_stiffness = geometric;
         });
-        compare(
+        // Every lane must run its 800 steps: a lane that diverged early would be compared
+        // only up to its divergence.
+        let lanes = compare(
             &model,
             IntegratorKind::Paper,
             2e-4,
@@ -211,6 +213,7 @@ fn options_geometric_stiffness_and_pi_control_stay_bit_identical() {
             800,
             white(2000.0, 2e-4, None),
         );
+        assert!(lanes.iter().all(Result::is_ok), "{geometric:?}: {lanes:?}");
     }
     let mut case = tuned_well();
     case.model.geometric_stiffness = GeometricStiffness::Off;
@@ -221,7 +224,7 @@ fn options_geometric_stiffness_and_pi_control_stay_bit_identical() {
         .expect("limits")
         .dt_max()
         * 0.5;
-    compare(
+    let lanes = compare(
         &model,
         IntegratorKind::Paper,
         dt,
@@ -230,6 +233,7 @@ fn options_geometric_stiffness_and_pi_control_stay_bit_identical() {
         800,
         white(500.0, dt, None),
     );
+    assert!(lanes.iter().all(Result::is_ok), "PI well: {lanes:?}");
 }
 
 /// A damped two-mass chain with a motor on mass 1 and a cubic spring: it has no lane-wise force
@@ -302,7 +306,7 @@ impl Dynamics for Chain {
 fn the_default_per_lane_forces_of_any_system_are_bit_identical() {
     let chain = Chain::new();
     for kind in [IntegratorKind::Paper, IntegratorKind::Central] {
-        compare(
+        let lanes = compare(
             &chain,
             kind,
             1e-3,
@@ -311,6 +315,7 @@ fn the_default_per_lane_forces_of_any_system_are_bit_identical() {
             5000,
             white(0.5, 1e-3, None),
         );
+        assert!(lanes.iter().all(Result::is_ok), "{kind:?}: {lanes:?}");
     }
 }
 

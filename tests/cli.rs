@@ -486,3 +486,55 @@ fn the_default_window_is_the_second_half_after_the_last_set_point_change() {
         }
     }
 }
+
+#[test]
+fn central_is_refused_past_its_own_limit_with_the_contacts_and_runs_below_it() {
+    // `central`'s limit is 2/ω_max with the rock and wall springs engaged (docs/model.md §12);
+    // tests/stability_limits.rs checks that value against a dense eigensolution.
+    let model = common::example_model("stick-slip-15.toml");
+    let l = drillsim::solvers::limits(&model, drillsim::case::IntegratorKind::Central).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o_str = out.to_str().unwrap();
+    let case = common::example_path("stick-slip-15.toml");
+    let case = case.to_str().unwrap();
+    let past = format!("{:e}", 1.01 * l.dt_contact);
+    let o = drillsim(&[
+        "run",
+        case,
+        "--integrator",
+        "central",
+        "--dt",
+        &past,
+        "--duration",
+        "0.5",
+        "--out",
+        o_str,
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("--dt") && err.contains("central"), "{err}");
+    assert!(
+        err.contains(&format!("stability limit {:.4e} s", l.dt_contact)),
+        "the limit {:.4e} s expected: {err}",
+        l.dt_contact
+    );
+    assert!(err.contains("rock and wall springs"), "{err}");
+    assert!(!out.exists(), "nothing is written for refused input");
+
+    let below = format!("{:e}", 0.99 * l.dt_contact);
+    let o = drillsim(&[
+        "run",
+        case,
+        "--integrator",
+        "central",
+        "--dt",
+        &below,
+        "--duration",
+        "0.5",
+        "--out",
+        o_str,
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(out.join("summary.json").exists());
+}

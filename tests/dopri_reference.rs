@@ -1191,8 +1191,18 @@ fn full_80_s_steady_30() {
 #[test]
 #[ignore = "full 80-s runs (about 20 s in all); run with --ignored"]
 fn full_80_s_speed_up_30() {
-    // The paper scheme is off by 1.1 % (SSI, 40–80 s) and 2.2 % (period, 60–80 s) here.
-    full_run("speed-up-30.toml", None);
+    // The paper scheme is off by at most 1.1 % here (SSI, 40–80 s; measured 2026-12-25).
+    full_run("speed-up-30.toml", Some(0.02));
+}
+
+#[test]
+#[ignore = "full 80-s runs (about 20 s in all); run with --ignored"]
+fn full_80_s_hook_load_0_8() {
+    // After the hook load rises at 40 s the string leaves stick-slip slowly and its extremes are
+    // the most sensitive figures: the paper scheme (first order in its velocity) is off by 7.4 %
+    // on the least bit speed of 60–80 s, 2.8 % on its SSI and 2.5 % on the lateral maximum, and
+    // by under 1.2 % on everything else (measured 2026-12-25; the two references agree to 1e-7).
+    full_run("hook-load-0.8.toml", Some(0.1));
 }
 
 #[test]

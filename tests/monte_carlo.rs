@@ -253,17 +253,25 @@ fn example(name: &str) -> String {
 }
 
 #[test]
-fn stats_are_bit_identical_on_one_and_two_threads() {
+fn stats_are_bit_identical_on_any_thread_count() {
+    // 21 samples: two full groups of eight and a tail (docs/model.md §14), shared out unevenly
+    // over 2, 3 and (on a larger host) every logical CPU.
     let dir = tempfile::tempdir().unwrap();
     let case = example("mc-s0-2000.toml");
     let mut outs = Vec::new();
-    for threads in ["1", "2"] {
+    let all = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut counts = vec![1, 2, 3];
+    if all > 3 {
+        counts.push(all);
+    }
+    let counts: Vec<String> = counts.iter().map(|t| t.to_string()).collect();
+    for threads in &counts {
         let out = dir.path().join(format!("t{threads}"));
         let o = drillsim(&[
             "mc",
             &case,
             "--samples",
-            "5",
+            "21",
             "--duration",
             "3",
             "--seed",
@@ -281,24 +289,24 @@ fn stats_are_bit_identical_on_one_and_two_threads() {
         outs.push(out);
     }
     let read = |p: &Path| std::fs::read(p).unwrap();
-    assert_eq!(
-        read(&outs[0].join("stats.csv")),
-        read(&outs[1].join("stats.csv"))
-    );
-    assert_eq!(
-        read(&outs[0].join("paths.csv")),
-        read(&outs[1].join("paths.csv"))
-    );
-    let (s1, s2) = (summary(&outs[0]), summary(&outs[1]));
-    assert_eq!(s1["windows"], s2["windows"]);
-    assert_eq!(
-        (s1["threads"].as_u64(), s2["threads"].as_u64()),
-        (Some(1), Some(2))
-    );
-    for s in [&s1, &s2] {
+    let summaries: Vec<_> = outs.iter().map(|o| summary(o)).collect();
+    for (k, out) in outs.iter().enumerate().skip(1) {
+        for file in ["stats.csv", "paths.csv"] {
+            assert!(
+                read(&outs[0].join(file)) == read(&out.join(file)),
+                "{file} differs between 1 and {} threads",
+                counts[k]
+            );
+        }
+        assert_eq!(summaries[0]["windows"], summaries[k]["windows"]);
+    }
+    for (s, threads) in summaries.iter().zip(&counts) {
+        assert_eq!(s["threads"].as_u64(), Some(threads.parse().unwrap()));
+    }
+    for s in &summaries {
         assert_eq!(s["status"], "ok");
-        assert_eq!(s["samples"], 5);
-        assert_eq!(s["samples_completed"], 5);
+        assert_eq!(s["samples"], 21);
+        assert_eq!(s["samples_completed"], 21);
         assert_eq!(s["seed"], 42);
         assert_eq!(s["s0"], 2000.0);
         assert!(s["wall_time_s"].as_f64().unwrap() > 0.0);
@@ -342,7 +350,7 @@ fn stats_are_bit_identical_on_one_and_two_threads() {
         "mc",
         &case,
         "--samples",
-        "7",
+        "27",
         "--duration",
         "3",
         "--seed",

@@ -127,8 +127,11 @@ fn more_hook_load_alleviates_stick_slip_and_halves_the_wob_fig_6() {
         after.ssi.unwrap()
     );
     assert!(after.bit_speed.min > before.bit_speed.min);
+    // The paper's Fig. 6: the hook load ratio goes from 0.6 to 0.8 at 40 s, so the bit carries
+    // (1 − 0.8)/(1 − 0.6) = 0.5 of its earlier share of the weight.
     let pts = model.schedule.points();
-    let expected = pts[1].static_wob / pts[0].static_wob; // (1 − 0.8)/(1 − 0.6) = 0.5
+    assert_eq!(pts.len(), 2, "one change of hook load");
+    let expected = (1.0 - 0.8) / (1.0 - 0.6);
     let ratio = after.wob.mean / before.wob.mean;
     assert!(
         (ratio / expected - 1.0).abs() < 0.03,

@@ -101,8 +101,25 @@ fn sobol_estimators_recover_the_ishigami_indices() {
             st,
             total[i]
         );
-        // The intervals are informative: narrower than 0.1 at N = 20000.
-        assert!(s.ci95[1].unwrap() - s.ci95[0].unwrap() < 0.1);
+        // The estimates themselves are close: the Saltelli/Jansen estimators' standard errors at
+        // N = 20000 are below 0.01 for the Ishigami function (Saltelli et al. 2010, Comput. Phys.
+        // Commun. 181), so 0.02 is at least two of them.
+        for (e, want, name) in [(s, first[i], "S"), (st, total[i], "ST")] {
+            let got = e.value.unwrap();
+            assert!(
+                (got - want).abs() < 0.02,
+                "{name}{} = {got}, closed form {want}",
+                i + 1
+            );
+            // The intervals are informative: narrower than 0.05 at N = 20000 (about four
+            // standard errors).
+            assert!(
+                e.ci95[1].unwrap() - e.ci95[0].unwrap() < 0.05,
+                "{name}{}: {:?}",
+                i + 1,
+                e.ci95
+            );
+        }
     }
 }
 
