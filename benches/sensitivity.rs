@@ -104,7 +104,7 @@ fn main() {
             keep_paths: 0,
         };
         let r = run_monte_carlo(&model, &req, &mut |_, _| {}).expect("Monte Carlo runs");
-        serde_json::to_value(&r.windows[0]).expect("figures serialize")
+        serde_json::to_value(r.windows[0]).expect("figures serialize")
     };
     let paper = compare(
         "mc-s0-200.toml, 16 samples × 80 s, paper scheme: window figures",

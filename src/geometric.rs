@@ -139,6 +139,19 @@ pub fn assemble(mesh: &Mesh, n: &[f64], planes: Planes) -> CsrMatrix {
     k.build()
 }
 
+/// `K_G` of the static state at the operating point `op` (both bending planes): the prestress of
+/// the `static` option and of the modal analysis with prestress.
+pub fn static_geometric_stiffness(
+    model: &Model,
+    op: &crate::operation::OperatingPoint,
+) -> CsrMatrix {
+    assemble(
+        &model.mesh,
+        &static_axial_forces(model, op.static_wob),
+        Planes::Both,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -211,17 +224,4 @@ mod tests {
             assert!((e_wz - e).abs() <= 1e-10 * e.abs().max(1e-300));
         }
     }
-}
-
-/// `K_G` of the static state at the operating point `op` (both bending planes): the prestress of
-/// the `static` option and of the modal analysis with prestress.
-pub fn static_geometric_stiffness(
-    model: &Model,
-    op: &crate::operation::OperatingPoint,
-) -> CsrMatrix {
-    assemble(
-        &model.mesh,
-        &static_axial_forces(model, op.static_wob),
-        Planes::Both,
-    )
 }

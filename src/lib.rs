@@ -6,6 +6,9 @@
 
 // `!(x > 0.0)` is used on purpose throughout: unlike `x <= 0.0` it also rejects NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
+// The kernels index several arrays (lanes, rows, diagonals) with one loop index, in the shape the
+// vectoriser and the bit-identity of their sums were measured in (docs/performance.md).
+#![allow(clippy::needless_range_loop)]
 
 pub mod buckling;
 pub mod campbell;

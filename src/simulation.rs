@@ -278,6 +278,10 @@ pub fn simulate_streaming<S: RowSink>(
     simulate_streaming_with(model, req, noise, sink, None, progress, stop)
 }
 
+/// A second observer of a run's steps (see [`simulate_streaming_with`]): an error from it ends the
+/// run.
+pub type StepHook<'h> = &'h mut dyn FnMut(&crate::solvers::StepView<'_>) -> std::io::Result<()>;
+
 /// [`simulate_streaming`] with a second observer `extra` called at every step after the time
 /// series has recorded it (e.g. a [`crate::output::profile::ProfileRecorder`] writing the
 /// along-string profile); an error from it ends the run with [`RunError::Output`]. `extra` is
@@ -288,7 +292,7 @@ pub fn simulate_streaming_with<S: RowSink>(
     req: &RunRequest,
     noise: &mut impl NoiseSource,
     sink: S,
-    extra: Option<&mut dyn FnMut(&crate::solvers::StepView<'_>) -> std::io::Result<()>>,
+    extra: Option<StepHook<'_>>,
     progress: impl FnMut(f64),
     stop: &AtomicBool,
 ) -> Result<(RunResult, S), RunError> {
@@ -302,7 +306,7 @@ fn simulate_into<S: RowSink>(
     req: &RunRequest,
     noise: &mut impl NoiseSource,
     mut recorder: Recorder<S>,
-    mut extra: Option<&mut dyn FnMut(&crate::solvers::StepView<'_>) -> std::io::Result<()>>,
+    mut extra: Option<StepHook<'_>>,
     mut progress: impl FnMut(f64),
     stop: &AtomicBool,
 ) -> Result<(RunResult, Recorder<S>), RunError> {

@@ -137,7 +137,7 @@ fn drill_string(
     let mut case = example_case(case_name);
     edit(&mut case);
     let model = Model::new(&case).expect("model");
-    let st = solve_static(&model, &model.schedule.initial()).expect("static state");
+    let st = solve_static(&model, model.schedule.initial()).expect("static state");
     let v0 = initial_velocity(&model);
     (model, st.q0, v0)
 }
@@ -218,7 +218,7 @@ fn options_geometric_stiffness_and_pi_control_stay_bit_identical() {
     let mut case = tuned_well();
     case.model.geometric_stiffness = GeometricStiffness::Off;
     let model = Model::new(&case).expect("model");
-    let st = solve_static(&model, &model.schedule.initial()).expect("static");
+    let st = solve_static(&model, model.schedule.initial()).expect("static");
     let v0 = initial_velocity(&model);
     let dt = drillsim::solvers::paper_limits(&model)
         .expect("limits")
@@ -399,7 +399,7 @@ fn single_runs_give_the_same_bits_in_the_interleaved_and_the_banded_storage() {
         drillsim::case::TopDriveControl::PiSpeed
     );
     let model = Model::new(&case).expect("model");
-    let st = solve_static(&model, &model.schedule.initial()).expect("static");
+    let st = solve_static(&model, model.schedule.initial()).expect("static");
     let v0 = initial_velocity(&model);
     let dt = drillsim::solvers::paper_limits(&model)
         .expect("limits")
@@ -456,7 +456,7 @@ fn the_drill_strings_force_laws_over_lanes_give_its_natural_laws_bits() {
         }),
     ];
     let model = Model::new(&tuned_well()).expect("model");
-    let st = solve_static(&model, &model.schedule.initial()).expect("static");
+    let st = solve_static(&model, model.schedule.initial()).expect("static");
     let v0 = initial_velocity(&model);
     systems.push((model, st.q0, v0));
     let bits = |x: &[f64]| x.iter().map(|y| y.to_bits()).collect::<Vec<_>>();

@@ -33,7 +33,7 @@ fn stick_slip_mode_estimate(model: &Model) -> f64 {
         .sqrt()
 }
 
-fn window<'a>(r: &'a RunResult, t0: f64) -> &'a WindowMetrics {
+fn window(r: &RunResult, t0: f64) -> &WindowMetrics {
     r.windows
         .iter()
         .find(|w| w.t0 == t0)

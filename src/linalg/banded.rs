@@ -42,14 +42,11 @@ impl Ordering {
         let degree: Vec<usize> = adj.iter().map(Vec::len).collect();
         let mut visited = vec![false; n];
         let mut order = Vec::with_capacity(n);
-        loop {
-            // Start each component at an unvisited node of minimum degree (lowest index on ties).
-            let Some(start) = (0..n)
-                .filter(|&i| !visited[i])
-                .min_by_key(|&i| (degree[i], i))
-            else {
-                break;
-            };
+        // Start each component at an unvisited node of minimum degree (lowest index on ties).
+        while let Some(start) = (0..n)
+            .filter(|&i| !visited[i])
+            .min_by_key(|&i| (degree[i], i))
+        {
             visited[start] = true;
             let mut head = order.len();
             order.push(start);
@@ -1289,7 +1286,7 @@ mod tests {
                 for k in 1..=bw {
                     let within = !narrow || k == 1 || (wide(i) && wide(i + k));
                     let blocks = if narrow {
-                        !(i < 8 && i + k >= 8) && !(i < 20 && i + k >= 20)
+                        !(i < 8 && i + k >= 8 || i < 20 && i + k >= 20)
                     } else {
                         // Break the band at row 11 so half-bandwidth 3 has two decoupled blocks.
                         !(i < 11 && i + k >= 11)
