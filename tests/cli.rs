@@ -498,19 +498,22 @@ fn central_is_refused_past_its_own_limit_with_the_contacts_and_runs_below_it() {
     let o_str = out.to_str().unwrap();
     let case = common::example_path("stick-slip-15.toml");
     let case = case.to_str().unwrap();
-    let past = format!("{:e}", 1.01 * l.dt_contact);
-    let o = drillsim(&[
-        "run",
-        case,
-        "--integrator",
-        "central",
-        "--dt",
-        &past,
-        "--duration",
-        "0.5",
-        "--out",
-        o_str,
-    ]);
+    let run = |dt: f64| {
+        let dt = format!("{dt:e}");
+        drillsim(&[
+            "run",
+            case,
+            "--integrator",
+            "central",
+            "--dt",
+            &dt,
+            "--duration",
+            "0.5",
+            "--out",
+            o_str,
+        ])
+    };
+    let o = run(1.01 * l.dt_contact);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let err = stderr(&o);
     assert!(err.contains("--dt") && err.contains("central"), "{err}");
@@ -522,19 +525,7 @@ fn central_is_refused_past_its_own_limit_with_the_contacts_and_runs_below_it() {
     assert!(err.contains("rock and wall springs"), "{err}");
     assert!(!out.exists(), "nothing is written for refused input");
 
-    let below = format!("{:e}", 0.99 * l.dt_contact);
-    let o = drillsim(&[
-        "run",
-        case,
-        "--integrator",
-        "central",
-        "--dt",
-        &below,
-        "--duration",
-        "0.5",
-        "--out",
-        o_str,
-    ]);
+    let o = run(0.99 * l.dt_contact);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(out.join("summary.json").exists());
 }
