@@ -60,6 +60,12 @@ fn the_test_command_installs_what_the_tests_need_then_runs_every_binary() {
         .iter()
         .position(|l| l == "cargo test --release --no-fail-fast")
         .expect(".ci/run runs every test binary");
+    // The benchmarks behind the README's speed numbers are built too.
+    assert!(
+        lines[cargo + 1..]
+            .iter()
+            .any(|l| l == "cargo bench --no-run")
+    );
     assert!(
         lines[cargo + 1..]
             .iter()
