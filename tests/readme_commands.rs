@@ -88,3 +88,36 @@ fn the_test_command_installs_what_the_tests_need_then_runs_every_binary() {
         .expect(".ci/run checks for chromium first");
     assert!(check < install && install < cargo);
 }
+
+#[test]
+fn the_library_layout_table_lists_every_public_module() {
+    // Every `pub mod` of src/lib.rs appears, in backticks, in the first column of the README's
+    // "Library layout" table.
+    let readme = read("README.md");
+    let start = readme
+        .find("## Library layout")
+        .expect("README has a Library layout section");
+    let section = &readme[start..];
+    let end = section[3..].find("\n## ").map_or(section.len(), |e| e + 3);
+    let listed: Vec<&str> = section[..end]
+        .lines()
+        .filter_map(|l| l.strip_prefix("| "))
+        .filter_map(|l| l.split(" | ").next())
+        .flat_map(|cell| cell.split(", "))
+        .filter_map(|m| m.strip_prefix('`').and_then(|m| m.strip_suffix('`')))
+        .collect();
+    let modules: Vec<String> = read("src/lib.rs")
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("pub mod "))
+        .map(|m| m.trim_end_matches(';').to_owned())
+        .collect();
+    assert!(modules.len() > 10, "{modules:?}");
+    let missing: Vec<&String> = modules
+        .iter()
+        .filter(|m| !listed.contains(&m.as_str()))
+        .collect();
+    assert!(
+        missing.is_empty(),
+        "README's library layout lacks {missing:?} (listed: {listed:?})"
+    );
+}
