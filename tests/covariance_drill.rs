@@ -526,3 +526,49 @@ fn periodic_lyapunov_matches_smith_and_leaves_out_neutral_modes() {
         assert!((a - c64::new(e, 0.0)).norm() < 1e-12, "{a} vs {e}");
     }
 }
+
+/// What docs/model.md §19 says the covariance does not cover is refused, and only that: the PI
+/// speed controller, `dynamic` geometric stiffness, `static` with a change of hook load; `static`
+/// at a constant hook load and the paper case are accepted.
+#[test]
+fn the_cases_the_tangent_map_does_not_cover_are_refused() {
+    use drillsim::case::IntegratorKind;
+    use drillsim::covariance::check_covariance_request;
+    use drillsim::geometric::GeometricStiffness;
+    let check = |case: &drillsim::case::Case| {
+        let model = Model::new(case).expect("model");
+        let mut run = RunRequest::from_model(&model);
+        run.integrator = IntegratorKind::Paper;
+        run.dt = 2e-4;
+        check_covariance_request(&model, &run).map_err(|e| e.to_string())
+    };
+    let paper = common::example_case("mc-s0-200.toml");
+    assert_eq!(check(&paper), Ok(()));
+
+    let mut tuned = drillsim::case::parse_case(
+        "well",
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/examples/field/well-3000m-tuned.toml"
+        ))
+        .unwrap(),
+    )
+    .unwrap()
+    .0;
+    tuned.simulation.integrator = IntegratorKind::Paper;
+    let err = check(&tuned).unwrap_err();
+    assert!(err.contains("pi_speed"), "{err}");
+
+    let mut dynamic = paper.clone();
+    dynamic.model.geometric_stiffness = GeometricStiffness::Dynamic;
+    let err = check(&dynamic).unwrap_err();
+    assert!(err.contains("dynamic"), "{err}");
+
+    let mut fixed = paper.clone();
+    fixed.model.geometric_stiffness = GeometricStiffness::Static;
+    assert_eq!(check(&fixed), Ok(()), "static K_G at a constant hook load");
+    let mut changing = common::example_case("hook-load-0.8.toml");
+    changing.model.geometric_stiffness = GeometricStiffness::Static;
+    let err = check(&changing).unwrap_err();
+    assert!(err.contains("hook load"), "{err}");
+}
