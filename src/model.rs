@@ -31,6 +31,15 @@ pub struct KeyDofs {
     pub bit_lateral: Option<(usize, usize)>,
 }
 
+impl KeyDofs {
+    /// The bit's lateral displacement `√(v² + w²)` in the state `q` (0 when the bit node has no
+    /// lateral DOFs): the window metrics' maximum lateral excursion (docs/model.md §13).
+    #[inline]
+    pub fn bit_lateral_displacement(&self, q: &[f64]) -> f64 {
+        self.bit_lateral.map_or(0.0, |(a, b)| q[a].hypot(q[b]))
+    }
+}
+
 /// A lateral node in the wall-contact loop: `(v, w, θu)` global DOFs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LateralNode {
@@ -1286,5 +1295,31 @@ impl Model {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::KeyDofs;
+
+    #[test]
+    fn bit_lateral_displacement_is_the_radius_of_v_and_w() {
+        let mut dofs = KeyDofs {
+            top_u: None,
+            top_theta: None,
+            bit_u: 0,
+            bit_theta: 1,
+            bit_lateral: Some((2, 4)),
+        };
+        // √(3² + 4²) = 5, read from the bit's v and w only.
+        assert_eq!(
+            dofs.bit_lateral_displacement(&[9.0, 9.0, -3.0, 9.0, 4.0]),
+            5.0
+        );
+        dofs.bit_lateral = None;
+        assert_eq!(
+            dofs.bit_lateral_displacement(&[9.0, 9.0, -3.0, 9.0, 4.0]),
+            0.0
+        );
     }
 }

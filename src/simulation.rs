@@ -320,7 +320,7 @@ fn simulate_into<S: RowSink>(
         .map(|&w| WindowAccumulator::new(w, req.dt))
         .collect();
     let kn = model.top_drive.torque_constant();
-    let (bit_theta, bit_lateral) = (model.dofs.bit_theta, model.dofs.bit_lateral);
+    let dofs = model.dofs;
     let q_dot0 = initial_velocity(model);
     let start = Instant::now();
     let progress_every = (n_steps / 100).clamp(1, 10_000);
@@ -347,14 +347,10 @@ fn simulate_into<S: RowSink>(
         for acc in accs.iter_mut() {
             acc.push(
                 v.time,
-                v.q_dot[bit_theta],
+                v.q_dot[dofs.bit_theta],
                 v.forces.wob,
                 v.forces.tob,
-                || {
-                    *lateral.get_or_insert_with(|| {
-                        bit_lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b]))
-                    })
-                },
+                || *lateral.get_or_insert_with(|| dofs.bit_lateral_displacement(v.q)),
             );
         }
         ControlFlow::Continue(())
@@ -362,8 +358,8 @@ fn simulate_into<S: RowSink>(
     // Between output steps the recorder reads nothing and the windows the bit's speed and
     // lateral displacement; an extra observer reads everything.
     let mut observer = crate::solvers::ReadsBetween {
-        dofs: std::iter::once(bit_theta)
-            .chain(bit_lateral.into_iter().flat_map(|(a, b)| [a, b]))
+        dofs: std::iter::once(dofs.bit_theta)
+            .chain(dofs.bit_lateral.into_iter().flat_map(|(a, b)| [a, b]))
             .collect(),
         every: if extra_reads_all {
             1

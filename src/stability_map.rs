@@ -514,8 +514,8 @@ fn map_point(job: &MapJob, metrics: Option<WindowMetrics>) -> MapPoint {
 struct MapLanes<'a> {
     accs: Vec<crate::output::metrics::WindowAccumulator>,
     dt: f64,
-    bit_theta: usize,
-    bit_lateral: Option<(usize, usize)>,
+    /// The run's key DOFs (the bit's twist and lateral DOFs are what the metrics read).
+    dofs: crate::model::KeyDofs,
     kept: usize,
     stop: &'a AtomicBool,
     last_time: f64,
@@ -532,13 +532,13 @@ impl crate::solvers::lanes::LaneObserver for MapLanes<'_> {
     }
 
     fn observe(&mut self, lane: usize, v: &crate::solvers::StepView<'_>) {
-        let bit_lateral = self.bit_lateral;
+        let dofs = self.dofs;
         self.accs[lane].push(
             v.time,
-            v.q_dot[self.bit_theta],
+            v.q_dot[dofs.bit_theta],
             v.forces.wob,
             v.forces.tob,
-            || bit_lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b])),
+            || dofs.bit_lateral_displacement(v.q),
         );
     }
 
@@ -595,8 +595,7 @@ fn run_batch<const W: usize>(
             .map(|_| crate::output::metrics::WindowAccumulator::new(req.window, run.dt))
             .collect(),
         dt: run.dt,
-        bit_theta: first.dofs.bit_theta,
-        bit_lateral: first.dofs.bit_lateral,
+        dofs: first.dofs,
         kept: group.len(),
         stop,
         last_time: 0.0,

@@ -911,12 +911,18 @@ fn recording_observer<'a>(
     speed: &'a mut Vec<f64>,
     accs: &'a mut [WindowAccumulator],
 ) -> impl FnMut(&StepView<'_>) -> ControlFlow<()> + 'a {
-    let (bit, lateral) = (model.dofs.bit_theta, model.dofs.bit_lateral);
+    let dofs = model.dofs;
     move |v: &StepView<'_>| {
-        speed.push(v.q_dot[bit]);
-        let lat = lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b]));
+        speed.push(v.q_dot[dofs.bit_theta]);
+        let lat = dofs.bit_lateral_displacement(v.q);
         for a in accs.iter_mut() {
-            a.push(v.time, v.q_dot[bit], v.forces.wob, v.forces.tob, || lat);
+            a.push(
+                v.time,
+                v.q_dot[dofs.bit_theta],
+                v.forces.wob,
+                v.forces.tob,
+                || lat,
+            );
         }
         ControlFlow::Continue(())
     }

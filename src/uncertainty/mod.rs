@@ -256,14 +256,14 @@ fn run_one(
     let q_dot0 = initial_velocity(&model);
     let window = req.windows[0];
     let mut acc = WindowAccumulator::new(window, req.dt);
-    let (bit_theta, bit_lateral) = (model.dofs.bit_theta, model.dofs.bit_lateral);
+    let dofs = model.dofs;
     let mut observer = |v: &crate::solvers::StepView<'_>| {
         acc.push(
             v.time,
-            v.q_dot[bit_theta],
+            v.q_dot[dofs.bit_theta],
             v.forces.wob,
             v.forces.tob,
-            || bit_lateral.map_or(0.0, |(a, b)| v.q[a].hypot(v.q[b])),
+            || dofs.bit_lateral_displacement(v.q),
         );
         ControlFlow::Continue(())
     };
